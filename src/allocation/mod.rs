@@ -1,0 +1,224 @@
+//! Control allocation: one [`Allocator`] trait, one file per method (SPEC §3).
+//!
+//! Every allocator answers the same [`Request`] — desired moments d_des, the
+//! effectiveness estimate W = diag(eff), ρ and optionally the previous command
+//! for rate limits — with an [`Allocation`] whose `lambda` is always the squared
+//! worst-case residual max_{‖θ‖≤ρ} ‖B(Θ)Wu − d_des‖² of the returned u, so that
+//! the methods can be compared on the RFTCA criterion.
+
+pub mod bounds;
+pub mod cgi;
+pub mod pinv;
+pub mod rftca;
+pub mod rlsca;
+pub mod wls;
+pub mod worst_case;
+
+use crate::airframe::Airframe;
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+pub use bounds::Bounds;
+
+/// Outcome of one allocation (SPEC §4 `alloc_status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Solved to full accuracy.
+    Optimal = 0,
+    /// The solver stopped at reduced accuracy; u is inside the bounds.
+    Inaccurate = 1,
+    /// The method could not answer; u is the bounded pseudo-inverse (or neutral).
+    Fallback = 2,
+}
+
+impl Status {
+    pub fn code(self) -> i32 {
+        self as i32
+    }
+}
+
+/// The allocation methods (SPEC §4 numbering, used by the FMU's `allocator`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Robust fault-tolerant CA, the SDP of the paper's Theorem 3.
+    #[default]
+    Rftca = 0,
+    /// Clipped pseudo-inverse.
+    Pinv = 1,
+    /// Cascaded generalized inverse (redistributed pseudo-inverse).
+    Cgi = 2,
+    /// Weighted least squares by active set (QCAT `wls_alloc`).
+    Wls = 3,
+    /// Robust least squares for unstructured uncertainty (SOCP).
+    Rlsca = 4,
+}
+
+impl Method {
+    pub const ALL: [Method; 5] = [Method::Rftca, Method::Pinv, Method::Cgi, Method::Wls, Method::Rlsca];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Rftca => "rftca",
+            Method::Pinv => "pinv",
+            Method::Cgi => "cgi",
+            Method::Wls => "wls",
+            Method::Rlsca => "rlsca",
+        }
+    }
+
+    pub fn from_code(code: i64) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| *m as i64 == code)
+    }
+
+    /// A fresh allocator of this method for `airframe`.
+    pub fn build(self, airframe: &Airframe) -> Box<dyn Allocator + Send> {
+        match self {
+            Method::Rftca => Box::new(rftca::RftcaSdp::new(airframe)),
+            Method::Pinv => Box::new(pinv::Pinv::new(airframe)),
+            Method::Cgi => Box::new(cgi::Cgi::new(airframe)),
+            Method::Wls => Box::new(wls::Wls::new(airframe)),
+            Method::Rlsca => Box::new(rlsca::Rlsca::new(airframe)),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown method `{s}` (expected one of rftca, pinv, cgi, wls, rlsca)"))
+    }
+}
+
+/// One allocation request.
+#[derive(Debug, Clone)]
+pub struct Request {
+    /// Desired moments d_des (3).
+    pub d_des: DVector<f64>,
+    /// Effectiveness estimate fᵢ ∈ [0, 1] (m); W = diag(eff).
+    pub eff: DVector<f64>,
+    /// Uncertainty bound ρ ≥ 0.
+    pub rho: f64,
+    /// Previous command: when given, rate limits u_prev ± rate·Ts apply.
+    pub u_prev: Option<DVector<f64>>,
+}
+
+/// Why a request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    #[error("{field} has {found} entries, expected {expected}")]
+    Length {
+        field: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    #[error("{field}[{index}] = {value} is not a finite number")]
+    NotFinite {
+        field: &'static str,
+        index: usize,
+        value: f64,
+    },
+    #[error("eff[{index}] = {value} lies outside [0, 1]")]
+    Effectiveness { index: usize, value: f64 },
+    #[error("rho = {0} must be a finite number ≥ 0")]
+    Rho(f64),
+}
+
+impl Request {
+    /// Healthy request with the airframe's ρ.
+    pub fn healthy(airframe: &Airframe, d_des: DVector<f64>) -> Self {
+        Self {
+            d_des,
+            eff: DVector::from_element(airframe.n_surfaces(), 1.0),
+            rho: airframe.rho,
+            u_prev: None,
+        }
+    }
+
+    /// Check lengths and values against the airframe.
+    pub fn validate(&self, airframe: &Airframe) -> Result<(), RequestError> {
+        let m = airframe.n_surfaces();
+        let check = |field: &'static str, v: &DVector<f64>, expected: usize| -> Result<(), RequestError> {
+            if v.len() != expected {
+                return Err(RequestError::Length {
+                    field,
+                    expected,
+                    found: v.len(),
+                });
+            }
+            if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(RequestError::NotFinite { field, index, value });
+            }
+            Ok(())
+        };
+        check("d_des", &self.d_des, 3)?;
+        check("eff", &self.eff, m)?;
+        if let Some(up) = &self.u_prev {
+            check("u_prev", up, m)?;
+        }
+        if let Some((index, &value)) = self.eff.iter().enumerate().find(|(_, f)| !(0.0..=1.0).contains(*f)) {
+            return Err(RequestError::Effectiveness { index, value });
+        }
+        if !(self.rho.is_finite() && self.rho >= 0.0) {
+            return Err(RequestError::Rho(self.rho));
+        }
+        Ok(())
+    }
+}
+
+/// The answer to a [`Request`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Allocation {
+    /// Surface command u (m), deg, inside the bounds.
+    pub u: DVector<f64>,
+    /// Squared worst-case residual max_{‖θ‖≤ρ} ‖B(Θ)Wu − d_des‖² of u.
+    pub lambda: f64,
+    pub status: Status,
+    /// Solver iterations (0 for closed-form methods).
+    pub iterations: u32,
+    /// Wall time of the allocation, µs.
+    pub solve_us: f64,
+}
+
+/// A control allocation method (PX4's `ControlAllocation` in spirit).
+pub trait Allocator {
+    fn method(&self) -> Method;
+
+    /// Allocate for a request already checked with [`Request::validate`]:
+    /// implementors may assume finite values of the right lengths.
+    fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation;
+
+    /// Validate, bound, allocate, time. Never panics on bad input.
+    fn allocate(&mut self, airframe: &Airframe, req: &Request) -> Result<Allocation, RequestError> {
+        req.validate(airframe)?;
+        let t0 = std::time::Instant::now();
+        let bounds = Bounds::new(airframe, req);
+        let mut out = if bounds.all_lost() {
+            // Nothing can produce a moment: a defined degraded answer.
+            let u = bounds.hold.clone();
+            Allocation {
+                lambda: worst_case::squared_residual(airframe, &req.eff, req.rho, &u, &req.d_des),
+                u,
+                status: Status::Fallback,
+                iterations: 0,
+                solve_us: 0.0,
+            }
+        } else {
+            self.solve(req, &bounds)
+        };
+        out.solve_us = t0.elapsed().as_secs_f64() * 1e6;
+        Ok(out)
+    }
+}

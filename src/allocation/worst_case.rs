@@ -1,0 +1,146 @@
+//! The squared worst-case residual r²(u) = max_{‖θ‖₂≤ρ} ‖B(Θ)Wu − d‖²
+//! (the paper's Eq. 10), computed directly as a trust-region maximisation —
+//! a route independent of the SDP, which only bounds it from above.
+//!
+//! With N = BWu − d and M = [B₁Wu … B_qWu], r² = max_{‖θ‖≤1} ‖N + ρMθ‖².
+//! The image of the unit ball under ρM is the ellipsoid {V S z : ‖z‖ ≤ 1}
+//! where ρ²MMᵀ = V S² Vᵀ, so the maximisation is over z ∈ ℝ³ only. A convex
+//! function is maximised on the sphere; stationarity gives
+//! zⱼ = sⱼnⱼ/(μ − sⱼ²) with μ ≥ max sⱼ², n = VᵀN, and μ solves the secular
+//! equation Σ zⱼ² = 1 (or the hard case μ = max sⱼ²).
+
+use crate::airframe::Airframe;
+use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+
+/// The nominal effectiveness B and the uncertainty directions Bⱼ.
+#[derive(Debug, Clone)]
+pub struct Effectiveness {
+    pub b: DMatrix<f64>,
+    pub b_unc: Vec<DMatrix<f64>>,
+}
+
+impl Effectiveness {
+    pub fn of(af: &Airframe) -> Self {
+        Self {
+            b: af.b.clone(),
+            b_unc: af.b_unc.clone(),
+        }
+    }
+
+    /// M(u) = [B₁Wu, …, B_qWu] (3×q), the paper's Eq. 8a.
+    pub fn m_matrix(&self, eff: &DVector<f64>, u: &DVector<f64>) -> DMatrix<f64> {
+        let wu = eff.component_mul(u);
+        let mut m = DMatrix::zeros(3, self.b_unc.len());
+        for (j, bj) in self.b_unc.iter().enumerate() {
+            m.set_column(j, &(bj * &wu));
+        }
+        m
+    }
+
+    /// N(u) = BWu − d (3), the paper's Eq. 8b.
+    pub fn n_vector(&self, eff: &DVector<f64>, u: &DVector<f64>, d: &DVector<f64>) -> DVector<f64> {
+        &self.b * eff.component_mul(u) - d
+    }
+
+    /// r²(u) = max_{‖θ‖≤ρ} ‖B(Θ)Wu − d‖².
+    pub fn squared_residual(&self, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
+        let m = self.m_matrix(eff, u) * rho;
+        let n = self.n_vector(eff, u, d);
+        max_over_ball(&m, &Vector3::new(n[0], n[1], n[2]))
+    }
+}
+
+/// r²(u) for the airframe's uncertainty structure.
+pub fn squared_residual(af: &Airframe, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
+    Effectiveness::of(af).squared_residual(eff, rho, u, d)
+}
+
+/// max_{‖θ‖≤1} ‖n + Pθ‖² for P (3×q).
+pub fn max_over_ball(p: &DMatrix<f64>, n: &Vector3<f64>) -> f64 {
+    let g: DMatrix<f64> = p * p.transpose();
+    let g = Matrix3::from_fn(|i, j| g[(i, j)]);
+    let eig = SymmetricEigen::new(g);
+    let s2: Vector3<f64> = eig.eigenvalues.map(|v| v.max(0.0));
+    let nv: Vector3<f64> = eig.eigenvectors.transpose() * n;
+    let smax2 = s2.max();
+    let scale = smax2.max(n.norm_squared()).max(1e-300);
+    if smax2 <= 1e-15 * scale {
+        return n.norm_squared();
+    }
+    let value = |z: &Vector3<f64>| (0..3).map(|j| (nv[j] + s2[j].sqrt() * z[j]).powi(2)).sum::<f64>();
+    let z_of = |mu: f64| Vector3::from_fn(|j, _| s2[j].sqrt() * nv[j] / (mu - s2[j]));
+    // Hard case: no weight on the top direction(s); z there fills the sphere.
+    let top = |j: usize| s2[j] >= smax2 * (1.0 - 1e-12);
+    let phi_at_top: f64 = (0..3)
+        .filter(|&j| !top(j))
+        .map(|j| s2[j] * nv[j].powi(2) / (smax2 - s2[j]).powi(2))
+        .sum();
+    let top_weight: f64 = (0..3).filter(|&j| top(j)).map(|j| nv[j].powi(2)).sum();
+    let mut best = f64::NEG_INFINITY;
+    if top_weight <= 1e-24 * scale && phi_at_top <= 1.0 {
+        let mut z = Vector3::zeros();
+        for j in (0..3).filter(|&j| !top(j)) {
+            z[j] = s2[j].sqrt() * nv[j] / (smax2 - s2[j]);
+        }
+        let jt = (0..3).find(|&j| top(j)).unwrap_or(0);
+        z[jt] = (1.0 - phi_at_top).max(0.0).sqrt();
+        best = value(&z);
+    }
+    // Regular case: φ(μ) = ‖z(μ)‖² decreases from +∞ (or φ_at_top) to 0 on (smax², ∞).
+    let phi = |mu: f64| z_of(mu).norm_squared();
+    let mut lo = smax2;
+    let mut hi = smax2 + s2.iter().sum::<f64>().sqrt() * nv.norm() + smax2 + 1e-300;
+    while phi(hi) > 1.0 {
+        hi = smax2 + 2.0 * (hi - smax2);
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if phi(mid) > 1.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    if phi(hi).is_finite() {
+        let z = z_of(hi);
+        let nz = z.norm();
+        if nz > 0.0 {
+            best = best.max(value(&(z / nz)));
+        }
+    }
+    // The top eigen-direction alone, both signs: covers degenerate numerics.
+    let jt = s2.imax();
+    for sgn in [1.0, -1.0] {
+        let mut z = Vector3::zeros();
+        z[jt] = sgn;
+        best = best.max(value(&z));
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force over a fine grid of the sphere in the q = 2 case.
+    #[test]
+    fn matches_brute_force_on_circle() {
+        let p = DMatrix::from_row_slice(3, 2, &[0.3, -0.1, 0.2, 0.5, 0.0, 0.1]);
+        for n in [Vector3::new(1.0, -2.0, 0.5), Vector3::zeros(), Vector3::new(0.0, 0.0, 1e-3)] {
+            let exact = max_over_ball(&p, &n);
+            let brute = (0..200_000)
+                .map(|k| {
+                    let t = k as f64 * std::f64::consts::TAU / 200_000.0;
+                    {
+                    let pt = &p * DVector::from_vec(vec![t.cos(), t.sin()]);
+                    (n + Vector3::new(pt[0], pt[1], pt[2])).norm_squared()
+                }
+                })
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!((exact - brute).abs() <= 1e-8 * (1.0 + brute), "{exact} vs {brute}");
+        }
+    }
+}
