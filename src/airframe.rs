@@ -365,3 +365,51 @@ pub fn per_surface_directions(b: &DMatrix<f64>) -> Vec<DMatrix<f64>> {
         })
         .collect()
 }
+
+impl AirframeFile {
+    /// JSON with each matrix row on one line, as the shipped file is written.
+    pub fn to_json(&self) -> String {
+        let v = serde_json::to_value(self).expect("an airframe file is plain data");
+        let mut out = String::new();
+        write_compact(&v, 0, &mut out);
+        out.push('\n');
+        out
+    }
+}
+
+/// Pretty-print JSON, keeping arrays of scalars and objects of scalars on one line.
+fn write_compact(v: &serde_json::Value, indent: usize, out: &mut String) {
+    use serde_json::Value;
+    let flat = |v: &Value| match v {
+        Value::Array(a) => a.iter().all(|x| !x.is_array() && !x.is_object()),
+        Value::Object(o) => o.values().all(|x| !x.is_array() && !x.is_object()),
+        _ => true,
+    };
+    let pad = "  ".repeat(indent + 1);
+    match v {
+        _ if flat(v) => out.push_str(&serde_json::to_string(v).unwrap_or_default()),
+        Value::Array(a) => {
+            out.push_str("[\n");
+            for (i, x) in a.iter().enumerate() {
+                out.push_str(&pad);
+                write_compact(x, indent + 1, out);
+                out.push_str(if i + 1 < a.len() { ",\n" } else { "\n" });
+            }
+            out.push_str(&"  ".repeat(indent));
+            out.push(']');
+        }
+        Value::Object(o) => {
+            out.push_str("{\n");
+            for (i, (k, x)) in o.iter().enumerate() {
+                out.push_str(&pad);
+                out.push_str(&serde_json::to_string(k).unwrap_or_default());
+                out.push_str(": ");
+                write_compact(x, indent + 1, out);
+                out.push_str(if i + 1 < o.len() { ",\n" } else { "\n" });
+            }
+            out.push_str(&"  ".repeat(indent));
+            out.push('}');
+        }
+        _ => unreachable!("scalars are flat"),
+    }
+}

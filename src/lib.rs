@@ -12,3 +12,10 @@
 pub mod airframe;
 pub mod allocation;
 pub mod sdp;
+pub mod controller;
+pub mod synthesis;
+pub mod flight_control;
+pub mod simulation;
+pub mod plots;
+pub mod report;
+pub mod bench;

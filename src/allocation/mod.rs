@@ -41,7 +41,7 @@ impl Status {
 }
 
 /// The allocation methods (SPEC §4 numbering, used by the FMU's `allocator`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// Robust fault-tolerant CA, the SDP of the paper's Theorem 3.

@@ -1,1 +1,56 @@
-fn main(){}
+//! `rftca`: the command line of SPEC §4.
+
+mod allocate;
+mod bench;
+mod simulate;
+mod synthesize;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "rftca", version, about = "Robust fault-tolerant control allocation for over-actuated aircraft")]
+struct Cli {
+    /// Airframe file (JSON); default: the shipped ADMIRE model.
+    #[arg(long, global = true, value_name = "FILE")]
+    airframe: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Native closed loop of a fault case: CSV, PNG figures, summary table.
+    Simulate(simulate::Args),
+    /// Allocate from JSON lines on stdin, one JSON line out per line in.
+    Allocate(allocate::Args),
+    /// LMI design of the robust virtual controller (SPEC §2).
+    Synthesize(synthesize::Args),
+    /// Allocation timing per method (median, p99).
+    Bench(bench::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let af = match rftca::airframe::Airframe::load_or_default(cli.airframe.as_deref()) {
+        Ok(af) => af,
+        Err(e) => {
+            eprintln!("rftca: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Simulate(a) => simulate::run(&af, a),
+        Command::Allocate(a) => allocate::run(&af, a),
+        Command::Synthesize(a) => synthesize::run(&af, cli.airframe.as_deref(), a),
+        Command::Bench(a) => bench::run(&af, a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rftca: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

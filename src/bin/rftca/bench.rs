@@ -1,0 +1,40 @@
+use rftca::airframe::Airframe;
+use rftca::allocation::Method;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Number of random problems.
+    #[arg(long, default_value_t = 1000)]
+    problems: usize,
+    /// Passes over the problem set.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Problem seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Methods to time (default: all).
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<Method>>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
+    if a.problems == 0 || a.repeats == 0 {
+        return Err("--problems and --repeats must be at least 1".into());
+    }
+    let methods = a.methods.unwrap_or_else(|| Method::ALL.to_vec());
+    let problems = rftca::bench::problems(af, a.problems, a.seed);
+    let timings = rftca::bench::run(af, &methods, &problems, a.repeats);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&timings).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    println!("| method | problems × repeats | median (µs) | p99 (µs) | mean (µs) |");
+    println!("|---|---:|---:|---:|---:|");
+    for t in &timings {
+        println!("| {} | {} × {} | {:.1} | {:.1} | {:.1} |", t.method, t.problems, a.repeats, t.median_us, t.p99_us, t.mean_us);
+    }
+    Ok(())
+}

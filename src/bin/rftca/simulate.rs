@@ -1,0 +1,103 @@
+use rftca::airframe::Airframe;
+use rftca::allocation::Method;
+use rftca::controller::VirtualController;
+use rftca::report::{figures, summary_table};
+use rftca::simulation::closed_loop::{SimConfig, run as run_loop};
+use rftca::simulation::faults::FaultCase;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Fault case: none, 1 or 2.
+    #[arg(long, default_value = "none")]
+    case: FaultCase,
+    /// Allocation method: rftca, pinv, cgi, wls, rlsca.
+    #[arg(long, default_value = "rftca")]
+    allocator: Method,
+    /// Keep the allocator on W = I while the plant is faulty.
+    #[arg(long)]
+    no_reconfig: bool,
+    /// Disturbance seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Duration, s.
+    #[arg(long, default_value_t = 50.0)]
+    duration: f64,
+    /// Actuator rate limits in the plant and the allocator.
+    #[arg(long)]
+    rate_limits: bool,
+    /// Uncertainty bound ρ for the allocator (default: the airframe's).
+    #[arg(long)]
+    rho: Option<f64>,
+    /// True uncertainty θ, comma separated (default: zeros).
+    #[arg(long, value_delimiter = ',')]
+    theta: Option<Vec<f64>>,
+    /// Disturbance variance.
+    #[arg(long, default_value_t = 0.3)]
+    w_variance: f64,
+    /// Output folder.
+    #[arg(long, default_value = "out/simulate")]
+    out: PathBuf,
+}
+
+pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
+    let ctrl = VirtualController::from_airframe(af).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let mut cfg = SimConfig::paper(af, a.case, a.allocator);
+    cfg.reconfigure = !a.no_reconfig;
+    cfg.seed = a.seed;
+    cfg.duration = a.duration;
+    cfg.rate_limits = a.rate_limits;
+    cfg.w_variance = a.w_variance;
+    if let Some(rho) = a.rho {
+        cfg.rho = rho;
+    }
+    if let Some(theta) = a.theta {
+        cfg.theta = theta;
+    }
+    // The fault-free run with the same settings is the comparison line of the figures.
+    let mut runs = vec![];
+    if a.case != FaultCase::None {
+        let mut free = cfg.clone();
+        free.case = FaultCase::None;
+        runs.push(("Fault free".to_string(), run_loop(af, &ctrl, &free)?));
+    }
+    let tag = format!(
+        "{}_{}{}",
+        match a.case {
+            FaultCase::None => "none".to_string(),
+            c => format!("case{}", c as u8),
+        },
+        a.allocator,
+        if a.no_reconfig { "_noreconfig" } else { "" }
+    );
+    let label = if a.case == FaultCase::None { "Fault free".to_string() } else { format!("Fault ({})", a.case.label()) };
+    runs.push((label, run_loop(af, &ctrl, &cfg)?));
+    let mut summaries = Vec::new();
+    for (label, tr) in &runs {
+        let file = a.out.join(format!(
+            "{tag}{}.csv",
+            if label == "Fault free" && a.case != FaultCase::None { "_faultfree" } else { "" }
+        ));
+        std::fs::write(&file, tr.to_csv(af)).map_err(|e| format!("{}: {e}", file.display()))?;
+        eprintln!("wrote {}", file.display());
+        summaries.push(tr.summary(af, &format!("{label}, {}{}", a.allocator, if a.no_reconfig { ", no reconfig" } else { "" })));
+    }
+    let refs: Vec<(&str, &_)> = runs.iter().map(|(l, t)| (l.as_str(), t)).collect();
+    let title = format!("{}, allocator {}{}", a.case.label(), a.allocator, if a.no_reconfig { ", no reconfiguration" } else { "" });
+    for f in figures(af, &a.out, &tag, &title, &refs)? {
+        eprintln!("wrote {f}");
+    }
+    let table = summary_table(af, &summaries);
+    if summaries.len() == 2 {
+        let (f, c) = (&summaries[0], &summaries[1]);
+        let ratio: Vec<String> = (0..3).map(|j| format!("{:.3}", c.rms[j] / f.rms[j])).collect();
+        println!("{table}\nRMS ratio faulty / fault-free (α, β, p): {}", ratio.join(", "));
+    } else {
+        println!("{table}");
+    }
+    let file = a.out.join(format!("summary_{tag}.json"));
+    std::fs::write(&file, serde_json::to_string_pretty(&summaries).map_err(|e| e.to_string())?)
+        .map_err(|e| format!("{}: {e}", file.display()))?;
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! The robust virtual controller (SPEC §2): d_des(k) = K x(k) + Kref r(k), with
+//! the feed-forward Kref = [C (I − A − Bv K)⁻¹ Bv]⁻¹ of the paper's Eq. 6–7 so
+//! that the tracked outputs y = C x follow constant references.
+
+use crate::airframe::Airframe;
+use nalgebra::{DMatrix, DVector};
+
+#[derive(Debug, Clone)]
+pub struct VirtualController {
+    /// State feedback K (3×n).
+    pub k: DMatrix<f64>,
+    /// Feed-forward Kref (3×p).
+    pub kref: DMatrix<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControllerError {
+    #[error("the airframe file has no controller gains: run `rftca synthesize --write FILE` first")]
+    Missing,
+    #[error("K has shape {0}×{1}, expected 3×{2}")]
+    Shape(usize, usize, usize),
+    #[error("I − A − Bv K is singular: the closed loop has a pole at 1, so no Kref exists")]
+    Singular,
+    #[error("C (I − A − Bv K)⁻¹ Bv is singular: the outputs cannot all be tracked")]
+    NotTrackable,
+}
+
+impl VirtualController {
+    /// The controller stored in the airframe file.
+    pub fn from_airframe(af: &Airframe) -> Result<Self, ControllerError> {
+        match (&af.k, &af.kref) {
+            (Some(k), Some(kref)) => Ok(Self {
+                k: k.clone(),
+                kref: kref.clone(),
+            }),
+            _ => Err(ControllerError::Missing),
+        }
+    }
+
+    /// K with the feed-forward recomputed from the closed form.
+    pub fn with_feedforward(af: &Airframe, k: DMatrix<f64>) -> Result<Self, ControllerError> {
+        let kref = feedforward(af, &k)?;
+        Ok(Self { k, kref })
+    }
+
+    /// d_des = K x + Kref r.
+    pub fn d_des(&self, x: &DVector<f64>, r: &DVector<f64>) -> DVector<f64> {
+        &self.k * x + &self.kref * r
+    }
+
+    /// Closed-loop state matrix A + Bv K.
+    pub fn closed_loop(&self, af: &Airframe) -> DMatrix<f64> {
+        &af.a + &af.bv * &self.k
+    }
+}
+
+/// Kref = [C (I − A − Bv K)⁻¹ Bv]⁻¹ (SPEC §2).
+pub fn feedforward(af: &Airframe, k: &DMatrix<f64>) -> Result<DMatrix<f64>, ControllerError> {
+    let n = af.n_states();
+    if k.nrows() != 3 || k.ncols() != n {
+        return Err(ControllerError::Shape(k.nrows(), k.ncols(), n));
+    }
+    let m = DMatrix::identity(n, n) - &af.a - &af.bv * k;
+    let inv = m.try_inverse().ok_or(ControllerError::Singular)?;
+    let dc = &af.c * inv * &af.bv;
+    dc.try_inverse().ok_or(ControllerError::NotTrackable)
+}
+
+/// Spectral radius: the largest |eigenvalue| of a square matrix.
+pub fn spectral_radius(a: &DMatrix<f64>) -> f64 {
+    eigenvalues(a).iter().map(|z| z.norm()).fold(0.0, f64::max)
+}
+
+/// Eigenvalues of a real square matrix.
+pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<nalgebra::Complex<f64>> {
+    a.complex_eigenvalues().iter().copied().collect()
+}

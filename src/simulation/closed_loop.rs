@@ -1,0 +1,192 @@
+//! The closed loop of SPEC §4 `rftca simulate`: at each sample k the plant
+//! gives x(k) and the true effectiveness, the controller computes
+//! d_des(k) = K x(k) + Kref r(k), the allocator gives u(k), and the plant moves
+//! to x(k+1) = A x(k) + Bv B(Θ) W(k) u(k) + Bd w(k).
+
+use super::faults::FaultCase;
+use super::plant::Plant;
+use super::scenario::paper_reference;
+use crate::airframe::Airframe;
+use crate::allocation::{Method, Status};
+use crate::controller::VirtualController;
+use crate::flight_control::FlightControl;
+use nalgebra::DVector;
+use serde::Serialize;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SimConfig {
+    pub case: FaultCase,
+    pub method: Method,
+    /// Give the allocator the true effectiveness (an ideal fault detector);
+    /// false: the allocator keeps assuming W = I.
+    pub reconfigure: bool,
+    pub seed: u64,
+    pub duration: f64,
+    /// Actuator rate limits in the plant and in the allocator.
+    pub rate_limits: bool,
+    /// True uncertainty θ (q entries).
+    pub theta: Vec<f64>,
+    pub w_variance: f64,
+    /// ρ given to the allocator.
+    pub rho: f64,
+}
+
+impl SimConfig {
+    pub fn paper(af: &Airframe, case: FaultCase, method: Method) -> Self {
+        Self {
+            case,
+            method,
+            reconfigure: true,
+            seed: 1,
+            duration: 50.0,
+            rate_limits: false,
+            theta: vec![0.0; af.b_unc.len()],
+            w_variance: 0.3,
+            rho: af.rho,
+        }
+    }
+}
+
+/// Every signal at one sample.
+#[derive(Debug, Clone, Serialize)]
+pub struct Sample {
+    pub t: f64,
+    pub x: Vec<f64>,
+    pub r: Vec<f64>,
+    pub d_des: Vec<f64>,
+    pub u: Vec<f64>,
+    pub eff: Vec<f64>,
+    pub lambda: f64,
+    pub status: Status,
+    pub iterations: u32,
+    pub solve_us: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub config: SimConfig,
+    pub samples: Vec<Sample>,
+}
+
+/// Summary figures of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub label: String,
+    /// RMS of y − r for α, β, p.
+    pub rms: [f64; 3],
+    /// max |uᵢ| per surface.
+    pub max_abs_u: Vec<f64>,
+    pub worst_lambda: f64,
+    pub median_solve_us: f64,
+    pub fallbacks: usize,
+}
+
+pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<Trajectory, String> {
+    if !(cfg.duration.is_finite() && cfg.duration > 0.0) {
+        return Err(format!("duration {} must be a positive number of seconds", cfg.duration));
+    }
+    let mut plant = Plant::new(af, &cfg.theta, cfg.w_variance, cfg.seed)?;
+    plant.rate_limits = cfg.rate_limits;
+    let mut fc = FlightControl::new(af, ctrl.clone(), cfg.method);
+    fc.rho = cfg.rho;
+    fc.rate_limits = cfg.rate_limits;
+    let m = af.n_surfaces();
+    let steps = (cfg.duration / af.ts).round() as u64;
+    let mut samples = Vec::with_capacity(steps as usize + 1);
+    for k in 0..=steps {
+        let t = k as f64 * af.ts;
+        let eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
+        let eff_used = if cfg.reconfigure {
+            eff_true.clone()
+        } else {
+            DVector::from_element(m, 1.0)
+        };
+        let r = DVector::from_row_slice(&paper_reference(t));
+        let out = fc.step(&plant.x, &r, &eff_used).map_err(|e| format!("t = {t:.2} s: {e}"))?;
+        let a = &out.allocation;
+        samples.push(Sample {
+            t,
+            x: plant.x.iter().copied().collect(),
+            r: r.iter().copied().collect(),
+            d_des: out.d_des.iter().copied().collect(),
+            u: a.u.iter().copied().collect(),
+            eff: eff_true.iter().copied().collect(),
+            lambda: a.lambda,
+            status: a.status,
+            iterations: a.iterations,
+            solve_us: a.solve_us,
+        });
+        if k < steps {
+            plant.step(&a.u, &eff_true);
+        }
+    }
+    Ok(Trajectory {
+        config: cfg.clone(),
+        samples,
+    })
+}
+
+impl Trajectory {
+    /// Tracked outputs y = C x at each sample.
+    pub fn outputs(&self, af: &Airframe) -> Vec<[f64; 3]> {
+        self.samples
+            .iter()
+            .map(|s| {
+                let y = &af.c * DVector::from_row_slice(&s.x);
+                [y[0], y[1], y[2]]
+            })
+            .collect()
+    }
+
+    pub fn summary(&self, af: &Airframe, label: &str) -> Summary {
+        let ys = self.outputs(af);
+        let n = self.samples.len().max(1) as f64;
+        let mut rms = [0.0; 3];
+        for (s, y) in self.samples.iter().zip(&ys) {
+            for j in 0..3 {
+                rms[j] += (y[j] - s.r[j]).powi(2);
+            }
+        }
+        rms.iter_mut().for_each(|v| *v = (*v / n).sqrt());
+        let m = af.n_surfaces();
+        let max_abs_u = (0..m)
+            .map(|i| self.samples.iter().map(|s| s.u[i].abs()).fold(0.0, f64::max))
+            .collect();
+        let mut times: Vec<f64> = self.samples.iter().map(|s| s.solve_us).collect();
+        times.sort_by(f64::total_cmp);
+        Summary {
+            label: label.to_string(),
+            rms,
+            max_abs_u,
+            worst_lambda: self.samples.iter().map(|s| s.lambda).fold(0.0, f64::max),
+            median_solve_us: times.get(times.len() / 2).copied().unwrap_or(0.0),
+            fallbacks: self.samples.iter().filter(|s| s.status == Status::Fallback).count(),
+        }
+    }
+
+    /// CSV of every signal, one row per sample.
+    pub fn to_csv(&self, af: &Airframe) -> String {
+        let mut head = vec!["t".to_string()];
+        head.extend(af.states.iter().cloned());
+        head.extend(af.outputs.iter().map(|o| format!("{o}_ref")));
+        head.extend((1..=3).map(|i| format!("d_des{i}")));
+        head.extend(af.surfaces.iter().map(|s| format!("u_{}", s.name)));
+        head.extend(af.surfaces.iter().map(|s| format!("eff_{}", s.name)));
+        head.extend(["lambda", "alloc_status", "iterations", "solve_us"].map(String::from));
+        let mut out = head.join(",");
+        out.push('\n');
+        for s in &self.samples {
+            let mut row: Vec<String> = vec![format!("{:.2}", s.t)];
+            for v in s.x.iter().chain(&s.r).chain(&s.d_des).chain(&s.u).chain(&s.eff) {
+                row.push(format!("{v:.17e}"));
+            }
+            row.push(format!("{:.17e}", s.lambda));
+            row.push(s.status.code().to_string());
+            row.push(s.iterations.to_string());
+            row.push(format!("{:.1}", s.solve_us));
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+}
