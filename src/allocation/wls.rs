@@ -41,7 +41,11 @@ impl Wls {
         let set: Vec<usize> = (0..b.ncols()).filter(|&i| bounds.free[i]).collect();
         let k = set.len();
         let g = self.gamma.sqrt();
-        let fixed_moment = b * req.eff.component_mul(&bounds.hold);
+        let mut fixed = req.eff.component_mul(&bounds.hold);
+        for &i in &set {
+            fixed[i] = 0.0;
+        }
+        let fixed_moment = b * fixed;
         let mut a = DMatrix::zeros(3 + k, k);
         let mut rhs = DVector::zeros(3 + k);
         for r in 0..3 {
