@@ -11,10 +11,7 @@ fn gcc_file(name: &str) -> Option<PathBuf> {
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    let openblas_dirs = [
-        "/usr/lib/x86_64-linux-gnu/openblas-pthread",
-        "/usr/lib/aarch64-linux-gnu/openblas-pthread",
-    ];
+    let openblas_dirs = ["/usr/lib/x86_64-linux-gnu/openblas-pthread", "/usr/lib/aarch64-linux-gnu/openblas-pthread"];
     let dir = openblas_dirs
         .iter()
         .find(|d| PathBuf::from(d).join("libopenblas.a").exists())

@@ -16,21 +16,11 @@ pub const ADMIRE_JSON: &str = include_str!("../airframes/admire.json");
 #[derive(Debug, thiserror::Error)]
 pub enum AirframeError {
     #[error("{file}: cannot read: {source}")]
-    Io {
-        file: String,
-        source: std::io::Error,
-    },
+    Io { file: String, source: std::io::Error },
     #[error("{file}: not a valid airframe file: {source}")]
-    Parse {
-        file: String,
-        source: serde_json::Error,
-    },
+    Parse { file: String, source: serde_json::Error },
     #[error("{file}: field `{field}`: {msg}")]
-    Field {
-        file: String,
-        field: String,
-        msg: String,
-    },
+    Field { file: String, field: String, msg: String },
 }
 
 /// One control surface (SPEC §1: order, position and rate limits).
@@ -133,11 +123,7 @@ struct Checker<'a> {
 
 impl Checker<'_> {
     fn err(&self, field: &str, msg: impl Into<String>) -> AirframeError {
-        AirframeError::Field {
-            file: self.file.to_string(),
-            field: field.to_string(),
-            msg: msg.into(),
-        }
+        AirframeError::Field { file: self.file.to_string(), field: field.to_string(), msg: msg.into() }
     }
 
     fn matrix(
@@ -156,10 +142,9 @@ impl Checker<'_> {
         }
         for (i, r) in rows.iter().enumerate() {
             if r.len() != nc {
-                return Err(self.err(
-                    field,
-                    format!("row {} has {} entries, expected {nc} (shape {nr}×{nc})", i + 1, r.len()),
-                ));
+                return Err(
+                    self.err(field, format!("row {} has {} entries, expected {nc} (shape {nr}×{nc})", i + 1, r.len()))
+                );
             }
             if let Some(j) = r.iter().position(|v| !v.is_finite()) {
                 return Err(self.err(field, format!("entry ({}, {}) is not finite", i + 1, j + 1)));
@@ -179,10 +164,7 @@ impl Airframe {
     /// Load and check an airframe file.
     pub fn load(path: &Path) -> Result<Self, AirframeError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| AirframeError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| AirframeError::Io { file: file.clone(), source })?;
         Self::from_json(&text, &file)
     }
 
@@ -193,10 +175,8 @@ impl Airframe {
 
     /// Parse and check; `file` names the source in error messages.
     pub fn from_json(text: &str, file: &str) -> Result<Self, AirframeError> {
-        let raw: AirframeFile = serde_json::from_str(text).map_err(|source| AirframeError::Parse {
-            file: file.to_string(),
-            source,
-        })?;
+        let raw: AirframeFile =
+            serde_json::from_str(text).map_err(|source| AirframeError::Parse { file: file.to_string(), source })?;
         Self::from_file(raw, file)
     }
 
@@ -299,16 +279,11 @@ impl Airframe {
             b: rows(&self.b),
             c: rows(&self.c),
             surfaces: self.surfaces.clone(),
-            uncertainty: UncertaintyFile {
-                rho: self.rho,
-                structure: self.structure.clone(),
-            },
+            uncertainty: UncertaintyFile { rho: self.rho, structure: self.structure.clone() },
             controller: match (&self.k, &self.kref) {
-                (Some(k), Some(kref)) => Some(ControllerFile {
-                    k: rows(k),
-                    kref: rows(kref),
-                    design: self.design.clone(),
-                }),
+                (Some(k), Some(kref)) => {
+                    Some(ControllerFile { k: rows(k), kref: rows(kref), design: self.design.clone() })
+                }
                 _ => None,
             },
         }

@@ -29,12 +29,7 @@ pub fn problems(af: &Airframe, count: usize, seed: u64) -> Vec<Request> {
                 }
                 _ => eff.iter_mut().for_each(|e| *e = rng.random_range(0.5..1.0)),
             }
-            Request {
-                d_des,
-                eff,
-                rho: rng.random_range(0.01..0.3),
-                u_prev: None,
-            }
+            Request { d_des, eff, rho: rng.random_range(0.01..0.3), u_prev: None }
         })
         .collect()
 }

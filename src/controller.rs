@@ -29,10 +29,7 @@ impl VirtualController {
     /// The controller stored in the airframe file.
     pub fn from_airframe(af: &Airframe) -> Result<Self, ControllerError> {
         match (&af.k, &af.kref) {
-            (Some(k), Some(kref)) => Ok(Self {
-                k: k.clone(),
-                kref: kref.clone(),
-            }),
+            (Some(k), Some(kref)) => Ok(Self { k: k.clone(), kref: kref.clone() }),
             _ => Err(ControllerError::Missing),
         }
     }

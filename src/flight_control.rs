@@ -27,14 +27,7 @@ pub struct FlightControl {
 
 impl FlightControl {
     pub fn new(af: &Airframe, ctrl: VirtualController, method: Method) -> Self {
-        Self {
-            allocator: method.build(af),
-            rho: af.rho,
-            af: af.clone(),
-            ctrl,
-            rate_limits: false,
-            u_prev: None,
-        }
+        Self { allocator: method.build(af), rho: af.rho, af: af.clone(), ctrl, rate_limits: false, u_prev: None }
     }
 
     pub fn airframe(&self) -> &Airframe {
@@ -58,7 +51,12 @@ impl FlightControl {
     }
 
     /// d_des = K x + Kref r, then allocate with effectiveness estimate `eff`.
-    pub fn step(&mut self, x: &DVector<f64>, r: &DVector<f64>, eff: &DVector<f64>) -> Result<ControlOutput, RequestError> {
+    pub fn step(
+        &mut self,
+        x: &DVector<f64>,
+        r: &DVector<f64>,
+        eff: &DVector<f64>,
+    ) -> Result<ControlOutput, RequestError> {
         self.step_with_offset(x, r, eff, None)
     }
 
@@ -73,11 +71,7 @@ impl FlightControl {
     ) -> Result<ControlOutput, RequestError> {
         let check = |field: &'static str, v: &DVector<f64>, n: usize| {
             if v.len() != n {
-                return Err(RequestError::Length {
-                    field,
-                    expected: n,
-                    found: v.len(),
-                });
+                return Err(RequestError::Length { field, expected: n, found: v.len() });
             }
             match v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
                 Some((index, &value)) => Err(RequestError::NotFinite { field, index, value }),

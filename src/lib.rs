@@ -11,11 +11,11 @@
 
 pub mod airframe;
 pub mod allocation;
-pub mod sdp;
+pub mod bench;
 pub mod controller;
-pub mod synthesis;
 pub mod flight_control;
-pub mod simulation;
 pub mod plots;
 pub mod report;
-pub mod bench;
+pub mod sdp;
+pub mod simulation;
+pub mod synthesis;

@@ -12,10 +12,8 @@ pub struct Series<'a> {
     pub channels: Vec<Vec<f64>>,
 }
 
-const FONT_PATHS: [&str; 2] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-];
+const FONT_PATHS: [&str; 2] =
+    ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/dejavu/DejaVuSans.ttf"];
 
 /// Register a sans-serif font for the labels (plotters draws text with ab_glyph).
 fn ensure_font() -> Result<(), String> {
@@ -119,8 +117,7 @@ pub fn panels(
                     .draw_series(DashedLineSeries::new([(0.0, v), (t_end, v)], 8, 4, grey.stroke_width(1)))
                     .map_err(e)?;
                 if k == 0 {
-                    line.label("Bound")
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey));
+                    line.label("Bound").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey));
                 }
             }
         }
@@ -145,8 +142,5 @@ pub fn state_names(af: &Airframe) -> Vec<String> {
 
 /// Names of the surface panels.
 pub fn surface_names(af: &Airframe) -> Vec<String> {
-    af.surfaces
-        .iter()
-        .map(|s| format!("δ{} — {} (deg)", s.name, s.description))
-        .collect()
+    af.surfaces.iter().map(|s| format!("δ{} — {} (deg)", s.name, s.description)).collect()
 }

@@ -31,7 +31,11 @@ pub fn summary_table(af: &Airframe, rows: &[Summary]) -> String {
     s
 }
 
-fn series<'a>(label: &'a str, tr: &Trajectory, pick: impl Fn(&crate::simulation::closed_loop::Sample) -> &[f64]) -> Series<'a> {
+fn series<'a>(
+    label: &'a str,
+    tr: &Trajectory,
+    pick: impl Fn(&crate::simulation::closed_loop::Sample) -> &[f64],
+) -> Series<'a> {
     let width = tr.samples.first().map_or(0, |s| pick(s).len());
     Series {
         label,
@@ -42,7 +46,13 @@ fn series<'a>(label: &'a str, tr: &Trajectory, pick: impl Fn(&crate::simulation:
 
 /// Figures like the paper's: `states_<tag>.png` (states with the references)
 /// and `surfaces_<tag>.png` (surfaces with their bounds), one line per run.
-pub fn figures(af: &Airframe, dir: &Path, tag: &str, title: &str, runs: &[(&str, &Trajectory)]) -> Result<Vec<String>, String> {
+pub fn figures(
+    af: &Airframe,
+    dir: &Path,
+    tag: &str,
+    title: &str,
+    runs: &[(&str, &Trajectory)],
+) -> Result<Vec<String>, String> {
     let Some((_, first)) = runs.first() else {
         return Ok(Vec::new());
     };

@@ -9,8 +9,8 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SecondOrderConeT,
-    SolverStatus, SupportedConeT, ZeroConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SecondOrderConeT, SolverStatus,
+    SupportedConeT, ZeroConeT,
 };
 use std::collections::BTreeMap;
 
@@ -23,17 +23,11 @@ pub struct Affine {
 
 impl Affine {
     pub fn constant(c: f64) -> Self {
-        Self {
-            constant: c,
-            terms: Vec::new(),
-        }
+        Self { constant: c, terms: Vec::new() }
     }
 
     pub fn var(i: usize) -> Self {
-        Self {
-            constant: 0.0,
-            terms: vec![(i, 1.0)],
-        }
+        Self { constant: 0.0, terms: vec![(i, 1.0)] }
     }
 
     pub fn add_term(&mut self, var: usize, coef: f64) {
@@ -66,10 +60,7 @@ pub struct AffineMatrix {
 
 impl AffineMatrix {
     pub fn new(n: usize) -> Self {
-        Self {
-            n,
-            entries: BTreeMap::new(),
-        }
+        Self { n, entries: BTreeMap::new() }
     }
 
     pub fn dim(&self) -> usize {
@@ -215,20 +206,13 @@ impl ConicProgram {
         let a = csc_from_colmajor(m, n, &a_map);
         let p_map: BTreeMap<(usize, usize), f64> = self.p.iter().map(|(&(i, j), &v)| ((j, i), v)).collect();
         let p = csc_from_colmajor(n, n, &p_map);
-        let mut settings = DefaultSettings::<f64> {
-            verbose: false,
-            ..Default::default()
-        };
+        let mut settings = DefaultSettings::<f64> { verbose: false, ..Default::default() };
         tune(&mut settings);
-        let mut solver = DefaultSolver::new(&p, &self.q, &a, &b, &self.cones, settings).map_err(|e| format!("{e:?}"))?;
+        let mut solver =
+            DefaultSolver::new(&p, &self.q, &a, &b, &self.cones, settings).map_err(|e| format!("{e:?}"))?;
         solver.solve();
         let sol = &solver.solution;
-        Ok(SdpSolution {
-            x: sol.x.clone(),
-            status: sol.status,
-            objective: sol.obj_val,
-            iterations: sol.iterations,
-        })
+        Ok(SdpSolution { x: sol.x.clone(), status: sol.status, objective: sol.obj_val, iterations: sol.iterations })
     }
 }
 

@@ -39,13 +39,7 @@ pub struct Design {
 impl Default for Design {
     /// The design that produced the shipped gains (see README).
     fn default() -> Self {
-        Self {
-            r_p: 0.98,
-            w_y: 1.0,
-            w_u: 0.02,
-            gamma: Some(0.5),
-            margin: 1e-9,
-        }
+        Self { r_p: 0.98, w_y: 1.0, w_u: 0.02, gamma: Some(0.5), margin: 1e-9 }
     }
 }
 
@@ -164,11 +158,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
     let nw = af.bd.ncols();
     let p = af.c.nrows();
     let mut cp = ConicProgram::new();
-    let vars = Vars {
-        n,
-        x: cp.vars(n * (n + 1) / 2),
-        v: cp.vars(3 * n),
-    };
+    let vars = Vars { n, x: cp.vars(n * (n + 1) / 2), v: cp.vars(3 * n) };
     let nvar = cp.vars(nw * (nw + 1) / 2);
     let nsym = |i: usize, j: usize| {
         let (i, j) = if i <= j { (i, j) } else { (j, i) };
@@ -183,7 +173,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
     // Disk pole placement.
     let mut f = AffineMatrix::new(2 * n);
     add_block(&mut f, 0, 0, n, n, |i, j| x(i, j).scaled(design.r_p));
-    add_block(&mut f, 0, n, n, n, &y);
+    add_block(&mut f, 0, n, n, n, y);
     add_block(&mut f, n, n, n, n, |i, j| x(i, j).scaled(design.r_p));
     add_margin(&mut f, design.margin);
     cp.psd(&f);
@@ -200,11 +190,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
     let nz = p + 3;
     let wc = &af.c * design.w_y;
     let z = |i: usize, j: usize| {
-        if i < p {
-            vars.lx_rv(&wc, None, i, j)
-        } else {
-            vars.v(i - p, j).scaled(design.w_u)
-        }
+        if i < p { vars.lx_rv(&wc, None, i, j) } else { vars.v(i - p, j).scaled(design.w_u) }
     };
     let mut f = AffineMatrix::new(2 * n + nz);
     add_block(&mut f, 0, 0, n, n, x);
@@ -223,7 +209,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
         let dim = 2 * n + nw + p;
         let mut f = AffineMatrix::new(dim);
         add_block(&mut f, 0, 0, n, n, x);
-        add_block(&mut f, 0, n, n, n, &y);
+        add_block(&mut f, 0, n, n, n, y);
         add_const_block(&mut f, 0, 2 * n, &af.bd);
         add_block(&mut f, n, n, n, n, x);
         // X Cᵀ: entry (i, j) = (C X)(j, i)
@@ -251,10 +237,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
         sol.x[vars.x[j * (j + 1) / 2 + i]]
     });
     let vm = DMatrix::from_fn(3, n, |i, j| sol.x[vars.v[i * n + j]]);
-    let xinv = xm
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| SynthesisError::Infeasible("X is singular".into()))?;
+    let xinv = xm.clone().try_inverse().ok_or_else(|| SynthesisError::Infeasible("X is singular".into()))?;
     let k = &vm * xinv;
     let kref = feedforward(af, &k)?;
     let ctrl = VirtualController { k, kref };
@@ -315,10 +298,8 @@ pub fn hinf_norm(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>) -> f64 {
             None => f64::INFINITY,
         }
     };
-    let grid: Vec<f64> = (0..=2000)
-        .map(|k| 1e-6 * (std::f64::consts::PI / 1e-6).powf(k as f64 / 2000.0))
-        .chain([0.0])
-        .collect();
+    let grid: Vec<f64> =
+        (0..=2000).map(|k| 1e-6 * (std::f64::consts::PI / 1e-6).powf(k as f64 / 2000.0)).chain([0.0]).collect();
     let (mut best_w, mut best) = (0.0, 0.0);
     for &w in &grid {
         let g = gain(w);

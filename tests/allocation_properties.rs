@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::RngExt;
 use rftca::airframe::Airframe;
 use rftca::allocation::worst_case::{Effectiveness, max_over_ball};
-use rftca::allocation::{Allocator, Bounds, Method, Status};
+use rftca::allocation::{Bounds, Method, Status};
 
 /// max ‖n + Pθ‖² over ‖θ‖ ≤ 1 by ascent from random starts: θ ← g/‖g‖ with
 /// g = Pᵀ(n + Pθ) maximises the linearisation over the ball, so each step
@@ -34,7 +34,12 @@ fn ascent_max(p: &DMatrix<f64>, n: &DVector<f64>, rng: &mut impl rand::Rng) -> f
 }
 
 /// The worst case of u for a request, by [`ascent_max`] on θ = ρθ̃.
-fn ascent_worst_case(e: &Effectiveness, req: &rftca::allocation::Request, u: &DVector<f64>, rng: &mut impl rand::Rng) -> f64 {
+fn ascent_worst_case(
+    e: &Effectiveness,
+    req: &rftca::allocation::Request,
+    u: &DVector<f64>,
+    rng: &mut impl rand::Rng,
+) -> f64 {
     let p = e.m_matrix(&req.eff, u) * req.rho;
     let n = e.n_vector(&req.eff, u, &req.d_des);
     ascent_max(&p, &n, rng)

@@ -105,7 +105,8 @@ fn rlsca_minimises_its_objective() {
     let af = Airframe::admire();
     let mut rng = common::rng(14);
     let mut rlsca = Rlsca::new(&af);
-    let mut others: Vec<_> = [Method::Pinv, Method::Cgi, Method::Wls, Method::Rftca].iter().map(|m| m.build(&af)).collect();
+    let mut others: Vec<_> =
+        [Method::Pinv, Method::Cgi, Method::Wls, Method::Rftca].iter().map(|m| m.build(&af)).collect();
     for case in 0..200 {
         let req = common::random_request(&af, &mut rng);
         let bounds = Bounds::new(&af, &req);

@@ -52,7 +52,11 @@ fn h2_norm_matches_the_impulse_response_energy() {
 fn hinf_norm_is_the_peak_gain_on_the_unit_circle() {
     // A first-order system has the closed form ‖c/(z − a)‖∞ = |c| / (1 − |a|) at z = sign(a).
     for a in [0.5, -0.8, 0.95] {
-        let h = rftca::synthesis::hinf_norm(&DMatrix::from_element(1, 1, a), &DMatrix::from_element(1, 1, 1.0), &DMatrix::from_element(1, 1, 2.0));
+        let h = rftca::synthesis::hinf_norm(
+            &DMatrix::from_element(1, 1, a),
+            &DMatrix::from_element(1, 1, 1.0),
+            &DMatrix::from_element(1, 1, 2.0),
+        );
         let exact = 2.0 / (1.0 - f64::abs(a));
         assert!((h - exact).abs() < 1e-6 * exact, "a = {a}: {h} vs {exact}");
     }

@@ -1,1 +1,4 @@
-fn main() { eprintln!("gateway: not yet implemented (issue 4)"); std::process::exit(2); }
+fn main() {
+    eprintln!("gateway: not yet implemented (issue 4)");
+    std::process::exit(2);
+}

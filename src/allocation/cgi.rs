@@ -14,9 +14,7 @@ pub struct Cgi {
 
 impl Cgi {
     pub fn new(af: &Airframe) -> Self {
-        Self {
-            eff_model: Effectiveness::of(af),
-        }
+        Self { eff_model: Effectiveness::of(af) }
     }
 }
 

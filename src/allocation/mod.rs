@@ -119,17 +119,9 @@ pub struct Request {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RequestError {
     #[error("{field} has {found} entries, expected {expected}")]
-    Length {
-        field: &'static str,
-        expected: usize,
-        found: usize,
-    },
+    Length { field: &'static str, expected: usize, found: usize },
     #[error("{field}[{index}] = {value} is not a finite number")]
-    NotFinite {
-        field: &'static str,
-        index: usize,
-        value: f64,
-    },
+    NotFinite { field: &'static str, index: usize, value: f64 },
     #[error("eff[{index}] = {value} lies outside [0, 1]")]
     Effectiveness { index: usize, value: f64 },
     #[error("rho = {0} must be a finite number ≥ 0")]
@@ -139,12 +131,7 @@ pub enum RequestError {
 impl Request {
     /// Healthy request with the airframe's ρ.
     pub fn healthy(airframe: &Airframe, d_des: DVector<f64>) -> Self {
-        Self {
-            d_des,
-            eff: DVector::from_element(airframe.n_surfaces(), 1.0),
-            rho: airframe.rho,
-            u_prev: None,
-        }
+        Self { d_des, eff: DVector::from_element(airframe.n_surfaces(), 1.0), rho: airframe.rho, u_prev: None }
     }
 
     /// Check lengths and values against the airframe.
@@ -152,11 +139,7 @@ impl Request {
         let m = airframe.n_surfaces();
         let check = |field: &'static str, v: &DVector<f64>, expected: usize| -> Result<(), RequestError> {
             if v.len() != expected {
-                return Err(RequestError::Length {
-                    field,
-                    expected,
-                    found: v.len(),
-                });
+                return Err(RequestError::Length { field, expected, found: v.len() });
             }
             if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
                 return Err(RequestError::NotFinite { field, index, value });

@@ -12,9 +12,7 @@ pub struct Pinv {
 
 impl Pinv {
     pub fn new(af: &Airframe) -> Self {
-        Self {
-            eff_model: Effectiveness::of(af),
-        }
+        Self { eff_model: Effectiveness::of(af) }
     }
 }
 

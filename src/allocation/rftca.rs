@@ -138,11 +138,7 @@ impl Allocator for RftcaSdp {
             u[i] = sol.x[v];
         }
         bounds.clamp(&mut u);
-        let status = if sol.status == SolverStatus::Solved {
-            Status::Optimal
-        } else {
-            Status::Inaccurate
-        };
+        let status = if sol.status == SolverStatus::Solved { Status::Optimal } else { Status::Inaccurate };
         Allocation {
             u,
             // The SDP's own certificate: an upper bound on r²(u), tight at the optimum.

@@ -19,11 +19,7 @@ pub struct Rlsca {
 
 impl Rlsca {
     pub fn new(af: &Airframe) -> Self {
-        Self {
-            eff_model: Effectiveness::of(af),
-            neutral: af.u_neutral(),
-            fallback: pinv::Pinv::new(af),
-        }
+        Self { eff_model: Effectiveness::of(af), neutral: af.u_neutral(), fallback: pinv::Pinv::new(af) }
     }
 }
 

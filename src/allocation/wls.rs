@@ -23,10 +23,7 @@ pub struct Wls {
 
 impl Wls {
     pub fn new(af: &Airframe) -> Self {
-        Self {
-            eff_model: Effectiveness::of(af),
-            gamma: DEFAULT_GAMMA,
-        }
+        Self { eff_model: Effectiveness::of(af), gamma: DEFAULT_GAMMA }
     }
 
     pub fn with_gamma(mut self, gamma: f64) -> Self {

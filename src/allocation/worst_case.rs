@@ -21,10 +21,7 @@ pub struct Effectiveness {
 
 impl Effectiveness {
     pub fn of(af: &Airframe) -> Self {
-        Self {
-            b: af.b.clone(),
-            b_unc: af.b_unc.clone(),
-        }
+        Self { b: af.b.clone(), b_unc: af.b_unc.clone() }
     }
 
     /// M(u) = [B₁Wu, …, B_qWu] (3×q), the paper's Eq. 8a.
@@ -71,10 +68,7 @@ pub fn max_over_ball(p: &DMatrix<f64>, n: &Vector3<f64>) -> f64 {
     let z_of = |mu: f64| Vector3::from_fn(|j, _| s2[j].sqrt() * nv[j] / (mu - s2[j]));
     // Hard case: no weight on the top direction(s); z there fills the sphere.
     let top = |j: usize| s2[j] >= smax2 * (1.0 - 1e-12);
-    let phi_at_top: f64 = (0..3)
-        .filter(|&j| !top(j))
-        .map(|j| s2[j] * nv[j].powi(2) / (smax2 - s2[j]).powi(2))
-        .sum();
+    let phi_at_top: f64 = (0..3).filter(|&j| !top(j)).map(|j| s2[j] * nv[j].powi(2) / (smax2 - s2[j]).powi(2)).sum();
     let top_weight: f64 = (0..3).filter(|&j| top(j)).map(|j| nv[j].powi(2)).sum();
     let mut best = f64::NEG_INFINITY;
     if top_weight <= 1e-24 * scale && phi_at_top <= 1.0 {
@@ -135,9 +129,9 @@ mod tests {
                 .map(|k| {
                     let t = k as f64 * std::f64::consts::TAU / 200_000.0;
                     {
-                    let pt = &p * DVector::from_vec(vec![t.cos(), t.sin()]);
-                    (n + Vector3::new(pt[0], pt[1], pt[2])).norm_squared()
-                }
+                        let pt = &p * DVector::from_vec(vec![t.cos(), t.sin()]);
+                        (n + Vector3::new(pt[0], pt[1], pt[2])).norm_squared()
+                    }
                 })
                 .fold(f64::NEG_INFINITY, f64::max);
             assert!((exact - brute).abs() <= 1e-8 * (1.0 + brute), "{exact} vs {brute}");

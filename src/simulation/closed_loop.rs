@@ -96,11 +96,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
     for k in 0..=steps {
         let t = k as f64 * af.ts;
         let eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
-        let eff_used = if cfg.reconfigure {
-            eff_true.clone()
-        } else {
-            DVector::from_element(m, 1.0)
-        };
+        let eff_used = if cfg.reconfigure { eff_true.clone() } else { DVector::from_element(m, 1.0) };
         let r = DVector::from_row_slice(&paper_reference(t));
         let out = fc.step(&plant.x, &r, &eff_used).map_err(|e| format!("t = {t:.2} s: {e}"))?;
         let a = &out.allocation;
@@ -120,10 +116,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
             plant.step(&a.u, &eff_true);
         }
     }
-    Ok(Trajectory {
-        config: cfg.clone(),
-        samples,
-    })
+    Ok(Trajectory { config: cfg.clone(), samples })
 }
 
 impl Trajectory {
@@ -149,9 +142,7 @@ impl Trajectory {
         }
         rms.iter_mut().for_each(|v| *v = (*v / n).sqrt());
         let m = af.n_surfaces();
-        let max_abs_u = (0..m)
-            .map(|i| self.samples.iter().map(|s| s.u[i].abs()).fold(0.0, f64::max))
-            .collect();
+        let max_abs_u = (0..m).map(|i| self.samples.iter().map(|s| s.u[i].abs()).fold(0.0, f64::max)).collect();
         let mut times: Vec<f64> = self.samples.iter().map(|s| s.solve_us).collect();
         times.sort_by(f64::total_cmp);
         Summary {

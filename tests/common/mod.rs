@@ -25,13 +25,8 @@ pub fn random_request(af: &Airframe, rng: &mut ChaCha8Rng) -> Request {
         let j = rng.random_range(0..m);
         eff[j] *= rng.random_range(0.2..1.0);
     }
-    let u_prev = rng.random_bool(0.3).then(|| {
-        DVector::from_fn(m, |i, _| rng.random_range(af.surfaces[i].min..af.surfaces[i].max))
-    });
-    Request {
-        d_des,
-        eff,
-        rho: rng.random_range(0.01..0.3),
-        u_prev,
-    }
+    let u_prev = rng
+        .random_bool(0.3)
+        .then(|| DVector::from_fn(m, |i, _| rng.random_range(af.surfaces[i].min..af.surfaces[i].max)));
+    Request { d_des, eff, rho: rng.random_range(0.01..0.3), u_prev }
 }

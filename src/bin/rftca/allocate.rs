@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::io::{BufRead, Write};
 
-
 #[derive(clap::Args)]
 pub struct Args {}
 
@@ -31,14 +30,16 @@ struct Output {
     solve_us: f64,
 }
 
-fn answer(af: &Airframe, allocators: &mut HashMap<Method, Box<dyn Allocator + Send>>, line: &str) -> Result<Output, String> {
+fn answer(
+    af: &Airframe,
+    allocators: &mut HashMap<Method, Box<dyn Allocator + Send>>,
+    line: &str,
+) -> Result<Output, String> {
     let input: Input = serde_json::from_str(line).map_err(|e| format!("bad JSON line: {e}"))?;
     let method: Method = input.method.as_deref().unwrap_or("rftca").parse()?;
     let req = Request {
         d_des: DVector::from_vec(input.d_des),
-        eff: input
-            .eff
-            .map_or_else(|| DVector::from_element(af.n_surfaces(), 1.0), DVector::from_vec),
+        eff: input.eff.map_or_else(|| DVector::from_element(af.n_surfaces(), 1.0), DVector::from_vec),
         rho: input.rho.unwrap_or(af.rho),
         u_prev: input.u_prev.map(DVector::from_vec),
     };

@@ -34,7 +34,10 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     println!("| method | problems × repeats | median (µs) | p99 (µs) | mean (µs) |");
     println!("|---|---:|---:|---:|---:|");
     for t in &timings {
-        println!("| {} | {} × {} | {:.1} | {:.1} | {:.1} |", t.method, t.problems, a.repeats, t.median_us, t.p99_us, t.mean_us);
+        println!(
+            "| {} | {} × {} | {:.1} | {:.1} | {:.1} |",
+            t.method, t.problems, a.repeats, t.median_us, t.p99_us, t.mean_us
+        );
     }
     Ok(())
 }

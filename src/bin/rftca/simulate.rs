@@ -71,7 +71,8 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         a.allocator,
         if a.no_reconfig { "_noreconfig" } else { "" }
     );
-    let label = if a.case == FaultCase::None { "Fault free".to_string() } else { format!("Fault ({})", a.case.label()) };
+    let label =
+        if a.case == FaultCase::None { "Fault free".to_string() } else { format!("Fault ({})", a.case.label()) };
     runs.push((label, run_loop(af, &ctrl, &cfg)?));
     let mut summaries = Vec::new();
     for (label, tr) in &runs {
@@ -81,10 +82,17 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         ));
         std::fs::write(&file, tr.to_csv(af)).map_err(|e| format!("{}: {e}", file.display()))?;
         eprintln!("wrote {}", file.display());
-        summaries.push(tr.summary(af, &format!("{label}, {}{}", a.allocator, if a.no_reconfig { ", no reconfig" } else { "" })));
+        summaries.push(
+            tr.summary(af, &format!("{label}, {}{}", a.allocator, if a.no_reconfig { ", no reconfig" } else { "" })),
+        );
     }
     let refs: Vec<(&str, &_)> = runs.iter().map(|(l, t)| (l.as_str(), t)).collect();
-    let title = format!("{}, allocator {}{}", a.case.label(), a.allocator, if a.no_reconfig { ", no reconfiguration" } else { "" });
+    let title = format!(
+        "{}, allocator {}{}",
+        a.case.label(),
+        a.allocator,
+        if a.no_reconfig { ", no reconfiguration" } else { "" }
+    );
     for f in figures(af, &a.out, &tag, &title, &refs)? {
         eprintln!("wrote {f}");
     }

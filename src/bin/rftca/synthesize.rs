@@ -28,13 +28,8 @@ pub struct Args {
 }
 
 pub fn run(af: &Airframe, _source: Option<&Path>, a: Args) -> Result<(), String> {
-    let design = Design {
-        r_p: a.r_p,
-        w_y: a.w_y,
-        w_u: a.w_u,
-        gamma: (!a.no_hinf).then_some(a.gamma),
-        ..Design::default()
-    };
+    let design =
+        Design { r_p: a.r_p, w_y: a.w_y, w_u: a.w_u, gamma: (!a.no_hinf).then_some(a.gamma), ..Design::default() };
     let res = synthesize(af, &design).map_err(|e| e.to_string())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?);
