@@ -2,6 +2,7 @@
 
 mod allocate;
 mod bench;
+mod paper;
 mod simulate;
 mod synthesize;
 
@@ -23,6 +24,8 @@ struct Cli {
 enum Command {
     /// Native closed loop of a fault case: CSV, PNG figures, summary table.
     Simulate(simulate::Args),
+    /// The paper's fault cases end to end: CSV, figures, summary.md.
+    Paper(paper::Args),
     /// Allocate from JSON lines on stdin, one JSON line out per line in.
     Allocate(allocate::Args),
     /// LMI design of the robust virtual controller (SPEC §2).
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Simulate(a) => simulate::run(&af, a),
+        Command::Paper(a) => paper::run(&af, a),
         Command::Allocate(a) => allocate::run(&af, a),
         Command::Synthesize(a) => synthesize::run(&af, cli.airframe.as_deref(), a),
         Command::Bench(a) => bench::run(&af, a),
