@@ -14,6 +14,7 @@ pub mod allocation;
 pub mod bench;
 pub mod controller;
 pub mod flight_control;
+pub mod fmi;
 pub mod plots;
 pub mod report;
 pub mod sdp;

@@ -2,6 +2,7 @@
 
 mod allocate;
 mod bench;
+mod pack;
 mod paper;
 mod simulate;
 mod synthesize;
@@ -22,6 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Pack the FMUs: DIR/rftca_controller.fmu and DIR/admire_plant.fmu.
+    Pack(pack::Args),
     /// Native closed loop of a fault case: CSV, PNG figures, summary table.
     Simulate(simulate::Args),
     /// The paper's fault cases end to end: CSV, figures, summary.md.
@@ -44,6 +47,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Pack(a) => pack::run(a),
         Command::Simulate(a) => simulate::run(&af, a),
         Command::Paper(a) => paper::run(&af, a),
         Command::Allocate(a) => allocate::run(&af, a),

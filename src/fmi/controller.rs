@@ -1,0 +1,140 @@
+//! The controller + allocator FMU `rftca_controller` (SPEC §4): at each sample
+//! d_des = K x + Kref r, then the allocator; `doStep(t_k, Ts)` computes u(k)
+//! from the inputs set before it, so a Gauss–Seidel master reproduces the
+//! native `rftca simulate` loop exactly.
+
+use super::vars::rftca_controller as v;
+use super::{Check, Model, ModelInfo, Notes, Store};
+use crate::airframe::Airframe;
+use crate::allocation::{Method, Status};
+use crate::controller::VirtualController;
+use crate::flight_control::FlightControl;
+use nalgebra::DVector;
+
+pub static INFO: ModelInfo = ModelInfo {
+    identifier: v::MODEL_IDENTIFIER,
+    guid: v::GUID,
+    xml: v::XML,
+    variables: v::VARIABLES,
+    n_real: v::N_REAL,
+    n_integer: v::N_INTEGER,
+    n_boolean: v::N_BOOLEAN,
+};
+
+const STATE: [u32; 5] = [v::ALPHA, v::BETA, v::P, v::Q, v::R];
+const REF: [u32; 3] = [v::ALPHA_REF, v::BETA_REF, v::P_REF];
+
+pub struct ControllerModel {
+    af: Airframe,
+    fc: Option<FlightControl>,
+    /// The last good command, held when an input is not finite.
+    u_last: DVector<f64>,
+}
+
+impl Default for ControllerModel {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ControllerModel {
+    pub fn new() -> Self {
+        let af = Airframe::admire();
+        Self { u_last: af.u_neutral(), af, fc: None }
+    }
+
+    fn write_outputs(store: &mut Store, u: &DVector<f64>, d_des: &DVector<f64>, lambda: f64, status: Status) {
+        store.set_reals(&v::U, u.as_slice());
+        store.set_reals(&v::D_DES, d_des.as_slice());
+        store.reals[v::LAMBDA as usize] = lambda;
+        store.integers[v::ALLOC_STATUS as usize] = status.code();
+    }
+}
+
+impl Model for ControllerModel {
+    fn info(&self) -> &'static ModelInfo {
+        &INFO
+    }
+
+    fn check_real(&self, vr: u32, value: f64) -> Check<f64> {
+        if v::EFF.contains(&vr) {
+            if value.is_nan() {
+                return Check::Reject(format!("effectiveness {value} is not a number"));
+            }
+            if !(0.0..=1.0).contains(&value) {
+                let c = value.clamp(0.0, 1.0);
+                return Check::Adjust(c, format!("effectiveness {value} lies outside [0, 1]: clamped to {c}"));
+            }
+        } else if vr == v::RHO && !(value.is_finite() && value >= 0.0) {
+            return Check::Reject(format!("rho = {value} must be a finite number ≥ 0"));
+        } else if vr == v::TS && (value - self.af.ts).abs() > 1e-12 {
+            return Check::Reject(format!(
+                "Ts = {value}: the discrete-time model and the gains are designed for Ts = {} s",
+                self.af.ts
+            ));
+        } else if !value.is_finite() && (STATE.contains(&vr) || REF.contains(&vr)) {
+            return Check::Adjust(
+                value,
+                format!("input = {value} is not finite: the next step holds the last command (alloc_status 2)"),
+            );
+        }
+        Check::Accept
+    }
+
+    fn check_integer(&self, vr: u32, value: i32) -> Check<i32> {
+        if vr == v::ALLOCATOR && Method::from_code(value.into()).is_none() {
+            return Check::Reject(format!(
+                "allocator = {value} is not a method (0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca)"
+            ));
+        }
+        Check::Accept
+    }
+
+    fn initialize(&mut self, store: &mut Store) -> Result<Notes, String> {
+        let ctrl = VirtualController::from_airframe(&self.af).map_err(|e| e.to_string())?;
+        let method = Method::from_code(store.integers[v::ALLOCATOR as usize].into())
+            .ok_or("allocator parameter out of range")?;
+        let mut fc = FlightControl::new(&self.af, ctrl, method);
+        fc.rho = store.real(v::RHO);
+        self.fc = Some(fc);
+        self.u_last = self.af.u_neutral();
+        Self::write_outputs(store, &self.u_last, &DVector::zeros(3), 0.0, Status::Optimal);
+        Ok(Notes::new())
+    }
+
+    fn do_step(&mut self, store: &mut Store, _t: f64, n: u64) -> Result<Notes, String> {
+        let fc = self.fc.as_mut().ok_or("not initialised")?;
+        // Tunable parameters take effect at the next step.
+        let method = Method::from_code(store.integers[v::ALLOCATOR as usize].into())
+            .ok_or("allocator parameter out of range")?;
+        fc.set_method(method);
+        fc.rho = store.real(v::RHO);
+        let x = store.reals_at(&STATE);
+        let r = store.reals_at(&REF);
+        let eff = store.reals_at(&v::EFF);
+        let mut notes = Notes::new();
+        for _ in 0..n {
+            match fc.step(&x, &r, &eff) {
+                Ok(out) => {
+                    let a = &out.allocation;
+                    if a.status == Status::Fallback {
+                        notes.push("allocation fell back to the bounded pseudo-inverse".into());
+                    }
+                    self.u_last = a.u.clone();
+                    Self::write_outputs(store, &a.u, &out.d_des, a.lambda, a.status);
+                }
+                Err(e) => {
+                    notes.push(format!("{e}: holding the last command"));
+                    let d = store.reals_at(&v::D_DES);
+                    let lambda = store.real(v::LAMBDA);
+                    Self::write_outputs(store, &self.u_last.clone(), &d, lambda, Status::Fallback);
+                }
+            }
+        }
+        Ok(notes)
+    }
+
+    fn sample_time(&self, store: &Store) -> f64 {
+        store.real(v::TS)
+    }
+}
