@@ -9,6 +9,13 @@
 //!
 //! with M(u) = [B₁Wu … B_qWu], N(u) = BWu − d_des. Surfaces that are not free
 //! (lost, or pinned by the rate window) are substituted by their held value.
+//!
+//! For the interior-point solver the LMI is scaled by the congruence
+//! diag(I₃, I_q/σ, 1/σ), where σ² is the worst case of the clipped
+//! pseudo-inverse answer (an upper bound on λ*, floored at 1): M and N enter
+//! divided by σ and (λ, τ) are solved as (λ/σ², τ/σ²) ≈ O(1), so that far
+//! unattainable demands (λ ~ 10⁵) are as well conditioned as small ones and
+//! the solver's tolerances stay relative to λ. The optimum is unchanged.
 //! The small ε term (u₀ = neutral) makes the minimiser unique where λ alone
 //! leaves directions free; ε = 0 gives the paper's problem exactly.
 
@@ -47,8 +54,9 @@ impl RftcaSdp {
         self
     }
 
-    /// Build the conic program; returns it with the indices of u's free entries, λ and τ.
-    fn program(&self, req: &Request, bounds: &Bounds) -> (ConicProgram, Vec<(usize, usize)>, usize, usize) {
+    /// Build the conic program scaled by σ; returns it with the indices of u's
+    /// free entries and of λ/σ².
+    fn program(&self, req: &Request, bounds: &Bounds, sigma: f64) -> (ConicProgram, Vec<(usize, usize)>, usize) {
         let m = self.b.ncols();
         let q = self.b_unc.len();
         let mut cp = ConicProgram::new();
@@ -76,11 +84,11 @@ impl RftcaSdp {
             }
             let ui = u_expr(i);
             for r in 0..3 {
-                // N(u) column: B W u − d
-                f.add(r, 3 + q, &ui.clone().scaled(self.b[(r, i)] * wi));
-                // ρ M(u) block: column j is ρ Bⱼ W u
+                // N(u)/σ column: (B W u − d)/σ
+                f.add(r, 3 + q, &ui.clone().scaled(self.b[(r, i)] * wi / sigma));
+                // ρ M(u)/σ block: column j is ρ Bⱼ W u / σ
                 for (j, bj) in self.b_unc.iter().enumerate() {
-                    let c = req.rho * bj[(r, i)] * wi;
+                    let c = req.rho * bj[(r, i)] * wi / sigma;
                     if c != 0.0 {
                         f.add(r, 3 + j, &ui.clone().scaled(c));
                     }
@@ -88,7 +96,7 @@ impl RftcaSdp {
             }
         }
         for r in 0..3 {
-            f.add_const(r, 3 + q, -req.d_des[r]);
+            f.add_const(r, 3 + q, -req.d_des[r] / sigma);
         }
         for j in 0..q {
             f.add(3 + j, 3 + j, &Affine::var(tau));
@@ -105,13 +113,14 @@ impl RftcaSdp {
         cp.nonneg(&rows);
 
         if self.epsilon > 0.0 {
+            // (ε/σ²)(u − u₀)² = (ε/σ²)(u² − 2u₀u) + const: the objective λ + ε‖u − u₀‖², divided by σ².
+            let e = self.epsilon / (sigma * sigma);
             for &(i, v) in &free {
-                // ε(u − u₀)² = ε u² − 2ε u₀ u + const
-                cp.quad_cost(v, 2.0 * self.epsilon);
-                cp.cost(v, -2.0 * self.epsilon * self.neutral[i]);
+                cp.quad_cost(v, 2.0 * e);
+                cp.cost(v, -2.0 * e * self.neutral[i]);
             }
         }
-        (cp, free, lambda, tau)
+        (cp, free, lambda)
     }
 }
 
@@ -122,15 +131,15 @@ impl Allocator for RftcaSdp {
 
     fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation {
         single_threaded_blas();
-        let (cp, free, lambda, _tau) = self.program(req, bounds);
+        let fallback = self.fallback.solve(req, bounds);
+        let sigma = fallback.lambda.sqrt().max(1.0);
+        let (cp, free, lambda) = self.program(req, bounds, sigma);
         let sol = cp.solve(|s| {
             s.max_iter = 100;
         });
         let usable = matches!(&sol, Ok(s) if s.usable());
         if !usable {
-            let mut out = self.fallback.solve(req, bounds);
-            out.status = Status::Fallback;
-            return out;
+            return Allocation { status: Status::Fallback, ..fallback };
         }
         let sol = sol.expect("checked usable");
         let mut u = bounds.hold.clone();
@@ -142,7 +151,7 @@ impl Allocator for RftcaSdp {
         Allocation {
             u,
             // The SDP's own certificate: an upper bound on r²(u), tight at the optimum.
-            lambda: sol.x[lambda],
+            lambda: sol.x[lambda] * sigma * sigma,
             status,
             iterations: sol.iterations,
             solve_us: 0.0,

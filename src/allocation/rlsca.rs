@@ -2,7 +2,11 @@
 //! Cui & Yang 2011): min_u max_{‖ΔB‖₂≤ρ} ‖(B + ΔB)Wu − d‖ = ‖BWu − d‖ + ρ‖Wu‖
 //! (El Ghaoui & Lebret 1997), as the SOCP
 //!
-//! min t₁ + ρt₂ + ε‖u − u₀‖²  s.t. ‖BWu − d‖ ≤ t₁, ‖Wu‖ ≤ t₂, lo ≤ u ≤ hi.
+//! min t₁ + ρt₂ + ε‖u − u₀‖²  s.t. ‖BWu − d‖ ≤ t₁, ‖Wu‖ ≤ t₂, lo ≤ u ≤ hi,
+//!
+//! solved with both cones divided by σ = max(1, ‖d‖) (so t₁, t₂ are in units
+//! of σ and the ε term is divided by σ), which keeps far unattainable demands
+//! well conditioned without moving the optimum.
 
 use super::rftca::DEFAULT_EPSILON;
 use super::worst_case::Effectiveness;
@@ -32,6 +36,7 @@ impl Allocator for Rlsca {
         single_threaded_blas();
         let b = &self.eff_model.b;
         let m = b.ncols();
+        let sigma = req.d_des.norm().max(1.0);
         let mut cp = ConicProgram::new();
         let free: Vec<(usize, usize)> = (0..m).filter(|&i| bounds.free[i]).map(|i| (i, cp.var())).collect();
         let t1 = cp.var();
@@ -40,13 +45,13 @@ impl Allocator for Rlsca {
         cp.cost(t2, req.rho);
         let wu = |i: usize| -> Affine {
             match free.iter().find(|(s, _)| *s == i) {
-                Some(&(_, v)) => Affine::var(v).scaled(req.eff[i]),
-                None => Affine::constant(bounds.hold[i] * req.eff[i]),
+                Some(&(_, v)) => Affine::var(v).scaled(req.eff[i] / sigma),
+                None => Affine::constant(bounds.hold[i] * req.eff[i] / sigma),
             }
         };
         let mut res = vec![Affine::var(t1)];
         for r in 0..3 {
-            let mut e = Affine::constant(-req.d_des[r]);
+            let mut e = Affine::constant(-req.d_des[r] / sigma);
             for i in 0..m {
                 e = e.plus(&wu(i).scaled(b[(r, i)]));
             }
@@ -60,8 +65,9 @@ impl Allocator for Rlsca {
         for &(i, v) in &free {
             rows.push(Affine::constant(bounds.hi[i]).plus(&Affine::var(v).scaled(-1.0)));
             rows.push(Affine::var(v).plus(&Affine::constant(-bounds.lo[i])));
-            cp.quad_cost(v, 2.0 * DEFAULT_EPSILON);
-            cp.cost(v, -2.0 * DEFAULT_EPSILON * self.neutral[i]);
+            let e = DEFAULT_EPSILON / sigma;
+            cp.quad_cost(v, 2.0 * e);
+            cp.cost(v, -2.0 * e * self.neutral[i]);
         }
         cp.nonneg(&rows);
         let sol = match cp.solve(|s| s.max_iter = 100) {

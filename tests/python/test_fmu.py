@@ -1,0 +1,239 @@
+"""The two FMUs with fmpy (issue 3): validation, simulate_fmu on each alone,
+the Gauss–Seidel co-simulation against the native `rftca simulate`, and
+misuse of the FMI API: defined status, a log line, and a process that lives on."""
+
+import subprocess
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from conftest import AIRFRAME, STATES, TS, Fmu, cosimulate, names
+from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+A = np.array(AIRFRAME["a"])
+BV = np.array(AIRFRAME["bv"])
+B = np.array(AIRFRAME["b"])
+C = np.array(AIRFRAME["c"])
+K = np.array(AIRFRAME["controller"]["k"])
+KREF = np.array(AIRFRAME["controller"]["kref"])
+UMIN = np.array([s["min"] for s in AIRFRAME["surfaces"]])
+UMAX = np.array([s["max"] for s in AIRFRAME["surfaces"]])
+
+
+@pytest.mark.parametrize("which", ["controller_fmu", "plant_fmu"])
+def test_validates_with_no_problems(which, request):
+    assert validate_fmu(str(request.getfixturevalue(which))) == []
+
+
+@pytest.mark.parametrize("which", ["controller_fmu", "plant_fmu"])
+def test_binary_depends_only_on_the_c_runtime(which, request, tmp_path):
+    path = request.getfixturevalue(which)
+    with zipfile.ZipFile(path) as z:
+        so = [n for n in z.namelist() if n.startswith("binaries/linux64/")]
+        assert so == [f"binaries/linux64/{path.stem}.so"]
+        z.extract(so[0], tmp_path)
+    out = subprocess.run(["ldd", str(tmp_path / so[0])], capture_output=True, text=True, check=True).stdout
+    libs = {line.split()[0] for line in out.splitlines() if line.strip()}
+    allowed = ("linux-vdso", "libc.so", "libm.so", "libgcc_s.so", "libpthread.so", "libdl.so", "ld-linux", "/lib64/ld-linux")
+    assert libs and all(l.startswith(allowed) for l in libs), libs
+
+
+def test_plant_alone_follows_the_difference_equation(plant_fmu):
+    u = np.array([2.0, -1.0, 3.0, 0.5, -0.5, 1.0, 4.0])
+    sig = np.array([(0.0, *u), (2.0, *u)], dtype=[("time", float)] + [(n, float) for n in names("u", 7)])
+    res = simulate_fmu(str(plant_fmu), stop_time=2.0, step_size=TS, output_interval=TS, input=sig,
+                       start_values={"w_variance": 0.0}, output=STATES)
+    x = np.zeros(5)
+    for row in res:
+        assert np.allclose([row[s] for s in STATES], x, atol=1e-12, rtol=1e-10), row["time"]
+        x = A @ x + BV @ (B @ u)
+
+
+def test_controller_alone_computes_the_control_law(controller_fmu):
+    xs = {"alpha": 1.0, "beta": -0.5, "p": 2.0, "q": 0.3, "r": -0.2, "alpha_ref": 3.0, "beta_ref": 0.0, "p_ref": 1.0}
+    eff = [1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.8]
+    start = dict(xs, **{f"eff[{i + 1}]": e for i, e in enumerate(eff)})
+    res = simulate_fmu(str(controller_fmu), stop_time=0.05, step_size=TS, output_interval=TS, start_values=start,
+                       output=names("u", 7) + names("d_des", 3) + ["lambda", "alloc_status"])
+    row = res[-1]
+    x = np.array([xs[s] for s in STATES])
+    r = np.array([xs["alpha_ref"], xs["beta_ref"], xs["p_ref"]])
+    d = K @ x + KREF @ r
+    assert np.allclose([row[n] for n in names("d_des", 3)], d, rtol=1e-12, atol=1e-12)
+    u = np.array([row[n] for n in names("u", 7)])
+    assert np.all(u >= UMIN) and np.all(u <= UMAX)
+    assert u[3] == 0.0  # the lost surface is held at neutral
+    # The nominal residual can be no larger than the certified worst case.
+    assert np.sum((B @ (np.array(eff) * u) - d) ** 2) <= row["lambda"] * (1 + 1e-9)
+    assert row["alloc_status"] == 0
+
+
+@pytest.mark.parametrize("case", [0, 1, 2])
+def test_cosimulation_equals_native_simulation(case, controller_fmu, plant_fmu, native_runs):
+    native = native_runs[case]
+    x, u, status = cosimulate(controller_fmu, plant_fmu, case, native)
+    nx = np.column_stack([native[s] for s in STATES])
+    nu = np.column_stack([native[f"u_{s['name']}"] for s in AIRFRAME["surfaces"]])
+    assert x.shape == nx.shape
+    assert np.max(np.abs(x - nx)) <= 1e-9
+    assert np.max(np.abs(u - nu)) <= 1e-9
+    assert np.array_equal(status, native["alloc_status"].astype(int))
+    assert np.count_nonzero(status == 2) == 0  # no fallback
+
+
+def test_cosimulation_tracks_faults_as_well_as_fault_free(controller_fmu, plant_fmu, native_runs):
+    refs = native_runs[0]
+    r = np.column_stack([refs["alpha_ref"], refs["beta_ref"], refs["p_ref"]])
+
+    def rms(case):
+        x, _, _ = cosimulate(controller_fmu, plant_fmu, case, refs)
+        return np.sqrt(np.mean((x @ C.T - r) ** 2, axis=0))
+
+    with ThreadPoolExecutor(3) as pool:
+        free, c1, c2 = pool.map(rms, [0, 1, 2])
+    for faulty in (c1, c2):
+        assert np.all(faulty / free <= 1.25), faulty / free
+
+
+# ---------------------------------------------------------------- misuse
+
+
+def status_of(call):
+    """The fmi2Status a wrapped fmpy call returned (fmpy raises above warning)."""
+    try:
+        call()
+        return 0
+    except FMICallException as e:
+        return e.status
+
+
+def test_wrong_call_order_is_refused_and_logged(controller_fmu):
+    f = Fmu(controller_fmu, "order")
+    assert status_of(lambda: f.fmu.doStep(0.0, TS)) == 3
+    assert any("illegal call in state Instantiated" in m for m in f.messages())
+    assert status_of(lambda: f.fmu.exitInitializationMode()) == 3
+    assert status_of(lambda: f.fmu.setReal([f.vr["u[1]"]], [1.0])) == 3
+    assert any("u[1] is an Output" in m for m in f.messages())
+    # After the refusals the instance still works normally.
+    f.start()
+    assert status_of(lambda: f.fmu.doStep(0.0, TS)) == 0
+    assert status_of(lambda: f.fmu.setReal([f.vr["Ts"]], [0.01])) == 3  # fixed parameter after initialisation
+    assert any("cannot be set in state StepComplete" in m for m in f.messages())
+    assert status_of(lambda: f.fmu.enterInitializationMode()) == 3
+    assert status_of(lambda: f.fmu.getFMUState()) == 3
+    f.free()
+
+
+def test_nan_input_holds_the_last_command(controller_fmu, plant_fmu):
+    f = Fmu(controller_fmu, "nan")
+    f.start()
+    f.fmu.setReal(f.vrs(["alpha", "alpha_ref"]), [1.0, 2.0])
+    f.fmu.doStep(0.0, TS)
+    u_good = f.real(names("u", 7))
+    st = f.fmu.fmi2SetReal(f.fmu.component, (ctypes_vr := _vr_array([f.vr["beta"]])), 1, _real_array([float("nan")]))
+    assert st == 1 and any("not finite" in m for m in f.messages())
+    assert f.fmu.fmi2DoStep(f.fmu.component, TS, TS, 1) == 1
+    assert np.array_equal(f.real(names("u", 7)), u_good)
+    assert f.fmu.getInteger([f.vr["alloc_status"]])[0] == 2
+    assert any("holding the last command" in m for m in f.messages())
+    # A finite input again: a normal step.
+    f.fmu.setReal([f.vr["beta"]], [0.0])
+    assert f.fmu.fmi2DoStep(f.fmu.component, 2 * TS, TS, 1) == 0
+    assert f.fmu.getInteger([f.vr["alloc_status"]])[0] == 0
+    f.free()
+    del ctypes_vr
+    # The plant cannot integrate NaN: refused, old value kept.
+    p = Fmu(plant_fmu, "plant-nan")
+    p.start({"w_variance": 0.0})
+    assert status_of(lambda: p.fmu.setReal([p.vr["u[2]"]], [float("nan")])) == 3
+    assert any("not a finite number" in m for m in p.messages())
+    assert p.real(["u[2]"])[0] == 0.0
+    p.fmu.doStep(0.0, TS)
+    p.free()
+
+
+def _vr_array(v):
+    from fmpy.fmi2 import fmi2ValueReference
+    return (fmi2ValueReference * len(v))(*v)
+
+
+def _real_array(v):
+    from fmpy.fmi2 import fmi2Real
+    return (fmi2Real * len(v))(*v)
+
+
+def test_effectiveness_outside_unit_interval_is_clamped_with_a_warning(controller_fmu):
+    f = Fmu(controller_fmu, "eff")
+    f.start()
+    st = f.fmu.fmi2SetReal(f.fmu.component, _vr_array([f.vr["eff[2]"], f.vr["eff[5]"]]), 2, _real_array([1.5, -0.2]))
+    assert st == 1
+    assert np.array_equal(f.real(["eff[2]", "eff[5]"]), [1.0, 0.0])
+    assert sum("lies outside [0, 1]" in m for m in f.messages()) == 2
+    assert status_of(lambda: f.fmu.setReal([f.vr["eff[3]"]], [float("nan")])) == 3
+    assert status_of(lambda: f.fmu.setInteger([f.vr["allocator"]], [9])) == 3
+    assert status_of(lambda: f.fmu.setReal([f.vr["rho"]], [-1.0])) == 3
+    assert status_of(lambda: f.fmu.doStep(0.0, TS)) == 0
+    f.free()
+
+
+def test_step_size_must_be_a_multiple_of_ts(controller_fmu, plant_fmu):
+    p = Fmu(plant_fmu, "multi")
+    p.start({"w_variance": 0.0})
+    assert status_of(lambda: p.fmu.doStep(0.0, 0.015)) == 3
+    assert any("not a whole multiple of the sample time" in m for m in p.messages())
+    assert status_of(lambda: p.fmu.doStep(0.0, 0.0)) == 3
+    # A step of 3·Ts runs three plant samples: equal to three single steps of another instance.
+    u = [1.0, 2.0, -1.0, 0.0, 0.5, 0.0, 3.0]
+    p.fmu.setReal(p.vrs(names("u", 7)), u)
+    p.fmu.doStep(0.0, 3 * TS)
+    q = Fmu(plant_fmu, "single")
+    q.start({"w_variance": 0.0})
+    q.fmu.setReal(q.vrs(names("u", 7)), u)
+    for k in range(3):
+        q.fmu.doStep(k * TS, TS)
+    assert np.array_equal(p.real(STATES), q.real(STATES))
+    # The communication point must follow the FMU's time.
+    assert status_of(lambda: p.fmu.doStep(0.5, TS)) == 3
+    assert any("differs from the FMU's time" in m for m in p.messages())
+    p.free()
+    q.free()
+
+
+def test_twenty_instances_side_by_side_from_threads(controller_fmu):
+    def run(i, threaded_result=None):
+        f = Fmu(controller_fmu, f"c{i}")
+        f.start({"allocator": i % 5})
+        for k in range(20):
+            f.fmu.setReal(f.vrs(["alpha", "p_ref", "beta_ref"]), [0.1 * i, 0.2 * k, -0.05 * i])
+            f.fmu.doStep(k * TS, TS)
+        out = f.real(names("u", 7) + ["lambda"])
+        f.free()
+        return out
+
+    instances = [Fmu(controller_fmu, f"side{i}") for i in range(20)]  # alive together
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(run, range(20)))
+    sequential = [run(i) for i in range(20)]
+    for a, b in zip(threaded, sequential):
+        assert np.array_equal(a, b)
+    assert not np.array_equal(threaded[1], threaded[6])  # different inputs, same method: different answers
+    for f in instances:
+        f.free()
+
+
+def test_reset_returns_to_a_fresh_instance(plant_fmu):
+    p = Fmu(plant_fmu, "reset")
+    p.start({"seed": 4})
+    for k in range(10):
+        p.fmu.doStep(k * TS, TS)
+    first = p.real(STATES)
+    p.fmu.reset()
+    p.start({"seed": 4})
+    for k in range(10):
+        p.fmu.doStep(k * TS, TS)
+    assert np.array_equal(p.real(STATES), first)
+    assert not np.allclose(first, 0.0)
+    p.free()
