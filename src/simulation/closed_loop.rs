@@ -155,6 +155,51 @@ impl Trajectory {
         }
     }
 
+    /// Read back a CSV written by [`Trajectory::to_csv`] (or by any tool that
+    /// writes the same columns, such as the FMU co-simulation script).
+    pub fn from_csv(af: &Airframe, config: SimConfig, text: &str) -> Result<Self, String> {
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().ok_or("empty CSV")?.split(',').collect();
+        let col = |name: &str| head.iter().position(|h| *h == name).ok_or(format!("CSV lacks the column `{name}`"));
+        let cols = |names: Vec<String>| names.iter().map(|n| col(n)).collect::<Result<Vec<_>, _>>();
+        let t = col("t")?;
+        let x = cols(af.states.clone())?;
+        let r = cols(af.outputs.iter().map(|o| format!("{o}_ref")).collect())?;
+        let d = cols((1..=3).map(|i| format!("d_des{i}")).collect())?;
+        let u = cols(af.surfaces.iter().map(|s| format!("u_{}", s.name)).collect())?;
+        let eff = cols(af.surfaces.iter().map(|s| format!("eff_{}", s.name)).collect())?;
+        let (lam, st, it, us) = (col("lambda")?, col("alloc_status")?, col("iterations")?, col("solve_us")?);
+        let mut samples = Vec::new();
+        for (n, line) in lines.enumerate() {
+            let f: Vec<f64> = line
+                .split(',')
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| format!("CSV line {}: {e}", n + 2))?;
+            if f.len() != head.len() {
+                return Err(format!("CSV line {}: {} fields, expected {}", n + 2, f.len(), head.len()));
+            }
+            let pick = |c: &[usize]| c.iter().map(|&i| f[i]).collect::<Vec<f64>>();
+            samples.push(Sample {
+                t: f[t],
+                x: pick(&x),
+                r: pick(&r),
+                d_des: pick(&d),
+                u: pick(&u),
+                eff: pick(&eff),
+                lambda: f[lam],
+                status: match f[st] as i64 {
+                    0 => Status::Optimal,
+                    1 => Status::Inaccurate,
+                    _ => Status::Fallback,
+                },
+                iterations: f[it] as u32,
+                solve_us: f[us],
+            });
+        }
+        Ok(Self { config, samples })
+    }
+
     /// CSV of every signal, one row per sample.
     pub fn to_csv(&self, af: &Airframe) -> String {
         let mut head = vec!["t".to_string()];

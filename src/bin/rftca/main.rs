@@ -4,6 +4,7 @@ mod allocate;
 mod bench;
 mod pack;
 mod paper;
+mod plot;
 mod simulate;
 mod synthesize;
 
@@ -29,6 +30,8 @@ enum Command {
     Simulate(simulate::Args),
     /// The paper's fault cases end to end: CSV, figures, summary.md.
     Paper(paper::Args),
+    /// Figures and summary from CSV files of closed-loop runs.
+    Plot(plot::Args),
     /// Allocate from JSON lines on stdin, one JSON line out per line in.
     Allocate(allocate::Args),
     /// LMI design of the robust virtual controller (SPEC §2).
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Pack(a) => pack::run(a),
         Command::Simulate(a) => simulate::run(&af, a),
         Command::Paper(a) => paper::run(&af, a),
+        Command::Plot(a) => plot::run(&af, a),
         Command::Allocate(a) => allocate::run(&af, a),
         Command::Synthesize(a) => synthesize::run(&af, cli.airframe.as_deref(), a),
         Command::Bench(a) => bench::run(&af, a),
