@@ -4,22 +4,14 @@
 //! native `rftca simulate` loop exactly.
 
 use super::vars::rftca_controller as v;
-use super::{Check, Model, ModelInfo, Notes, Store};
+use super::{Check, Model, ModelInfo, Notes, Store, model_info};
 use crate::airframe::Airframe;
 use crate::allocation::{Method, Status};
 use crate::controller::VirtualController;
 use crate::flight_control::FlightControl;
 use nalgebra::DVector;
 
-pub static INFO: ModelInfo = ModelInfo {
-    identifier: v::MODEL_IDENTIFIER,
-    guid: v::GUID,
-    xml: v::XML,
-    variables: v::VARIABLES,
-    n_real: v::N_REAL,
-    n_integer: v::N_INTEGER,
-    n_boolean: v::N_BOOLEAN,
-};
+pub static INFO: ModelInfo = model_info!(super::vars::rftca_controller);
 
 const STATE: [u32; 5] = [v::ALPHA, v::BETA, v::P, v::Q, v::R];
 const REF: [u32; 3] = [v::ALPHA_REF, v::BETA_REF, v::P_REF];

@@ -62,6 +62,23 @@ pub mod vars {
     include!(concat!(env!("OUT_DIR"), "/model_variables.rs"));
 }
 
+/// The [`ModelInfo`] of a generated variable module.
+macro_rules! model_info {
+    ($v:path) => {{
+        use $v as v;
+        $crate::fmi::ModelInfo {
+            identifier: v::MODEL_IDENTIFIER,
+            guid: v::GUID,
+            xml: v::XML,
+            variables: v::VARIABLES,
+            n_real: v::N_REAL,
+            n_integer: v::N_INTEGER,
+            n_boolean: v::N_BOOLEAN,
+        }
+    }};
+}
+pub(crate) use model_info;
+
 /// What the export layer needs to know about a model.
 #[derive(Debug)]
 pub struct ModelInfo {

@@ -2,21 +2,13 @@
 //! effectiveness at t_k; `doStep(t_k, Ts)` applies u(k) and moves to x(k+1).
 
 use super::vars::admire_plant as v;
-use super::{Check, Model, ModelInfo, Notes, Store};
+use super::{Check, Model, ModelInfo, Notes, Store, model_info};
 use crate::airframe::Airframe;
 use crate::simulation::faults::FaultCase;
 use crate::simulation::plant::Plant;
 use nalgebra::DVector;
 
-pub static INFO: ModelInfo = ModelInfo {
-    identifier: v::MODEL_IDENTIFIER,
-    guid: v::GUID,
-    xml: v::XML,
-    variables: v::VARIABLES,
-    n_real: v::N_REAL,
-    n_integer: v::N_INTEGER,
-    n_boolean: v::N_BOOLEAN,
-};
+pub static INFO: ModelInfo = model_info!(super::vars::admire_plant);
 
 const STATE: [u32; 5] = [v::ALPHA, v::BETA, v::P, v::Q, v::R];
 
