@@ -10,6 +10,7 @@ pub mod bounds;
 pub mod cgi;
 pub mod pinv;
 pub mod rftca;
+pub mod rftca_fast;
 pub mod rlsca;
 pub mod wls;
 pub mod worst_case;
@@ -40,11 +41,13 @@ impl Status {
     }
 }
 
-/// The allocation methods (SPEC §4 numbering, used by the FMU's `allocator`).
+/// The allocation methods (SPEC §4 numbering, used by the FMU's `allocator`;
+/// codes 0–4 as in SPEC §4, the clarabel SDP route added as 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Robust fault-tolerant CA, the SDP of the paper's Theorem 3.
+    /// Robust fault-tolerant CA (the paper's Theorem 3, SPEC §3), by the fast
+    /// exact barrier Newton solver [`rftca_fast::RftcaFast`]: the default.
     #[default]
     Rftca = 0,
     /// Clipped pseudo-inverse.
@@ -55,10 +58,15 @@ pub enum Method {
     Wls = 3,
     /// Robust least squares for unstructured uncertainty (SOCP).
     Rlsca = 4,
+    /// RFTCA by the clarabel SDP of Theorem 3 ([`rftca::RftcaSdp`]): the reference
+    /// the fast solver is certified against (CLI name `rftca-sdp`).
+    #[serde(rename = "rftca-sdp")]
+    RftcaSdp = 5,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [Method::Rftca, Method::Pinv, Method::Cgi, Method::Wls, Method::Rlsca];
+    pub const ALL: [Method; 6] =
+        [Method::Rftca, Method::Pinv, Method::Cgi, Method::Wls, Method::Rlsca, Method::RftcaSdp];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -67,6 +75,7 @@ impl Method {
             Method::Cgi => "cgi",
             Method::Wls => "wls",
             Method::Rlsca => "rlsca",
+            Method::RftcaSdp => "rftca-sdp",
         }
     }
 
@@ -77,7 +86,8 @@ impl Method {
     /// A fresh allocator of this method for `airframe`.
     pub fn build(self, airframe: &Airframe) -> Box<dyn Allocator + Send> {
         match self {
-            Method::Rftca => Box::new(rftca::RftcaSdp::new(airframe)),
+            Method::Rftca => Box::new(rftca_fast::RftcaFast::new(airframe)),
+            Method::RftcaSdp => Box::new(rftca::RftcaSdp::new(airframe)),
             Method::Pinv => Box::new(pinv::Pinv::new(airframe)),
             Method::Cgi => Box::new(cgi::Cgi::new(airframe)),
             Method::Wls => Box::new(wls::Wls::new(airframe)),
@@ -98,7 +108,7 @@ impl FromStr for Method {
         Self::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown method `{s}` (expected one of rftca, pinv, cgi, wls, rlsca)"))
+            .ok_or_else(|| format!("unknown method `{s}` (expected one of rftca, pinv, cgi, wls, rlsca, rftca-sdp)"))
     }
 }
 

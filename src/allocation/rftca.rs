@@ -27,6 +27,8 @@ pub struct RftcaSdp {
     b_unc: Vec<DMatrix<f64>>,
     neutral: DVector<f64>,
     epsilon: f64,
+    /// clarabel's gap and feasibility tolerances (None: clarabel's defaults, 1e-8).
+    tolerance: Option<f64>,
     fallback: pinv::Pinv,
 }
 
@@ -37,6 +39,7 @@ impl RftcaSdp {
             b_unc: af.b_unc.clone(),
             neutral: af.u_neutral(),
             epsilon: DEFAULT_EPSILON,
+            tolerance: None,
             fallback: pinv::Pinv::new(af),
         }
     }
@@ -44,6 +47,13 @@ impl RftcaSdp {
     /// Set the uniqueness weight ε (0: the paper's problem exactly).
     pub fn with_epsilon(mut self, epsilon: f64) -> Self {
         self.epsilon = epsilon;
+        self
+    }
+
+    /// Solve to tighter (or looser) clarabel tolerances `tol` on the absolute and
+    /// relative gap and on feasibility; the reference for the fast solver's tests.
+    pub fn with_tolerance(mut self, tol: f64) -> Self {
+        self.tolerance = Some(tol);
         self
     }
 
@@ -117,14 +127,20 @@ impl RftcaSdp {
 
 impl Allocator for RftcaSdp {
     fn method(&self) -> Method {
-        Method::Rftca
+        Method::RftcaSdp
     }
 
     fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation {
         single_threaded_blas();
         let (cp, free, lambda, _tau) = self.program(req, bounds);
+        let tolerance = self.tolerance;
         let sol = cp.solve(|s| {
             s.max_iter = 100;
+            if let Some(t) = tolerance {
+                s.tol_gap_abs = t;
+                s.tol_gap_rel = t;
+                s.tol_feas = t;
+            }
         });
         let usable = matches!(&sol, Ok(s) if s.usable());
         if !usable {

@@ -1,0 +1,666 @@
+//! RFTCA by a structure-exploiting barrier Newton method (issue 5): the same
+//! optimum as the SDP of the paper's Theorem 3 ([`super::rftca::RftcaSdp`],
+//! SPEC §3), in microseconds, with 3×3 linear algebra only.
+//!
+//! # The reduced problem
+//!
+//! With M(u) = [B₁Wu … B_qWu] (3×q), N(u) = BWu − d_des and S(u, τ) = τI₃ − ρ²M Mᵀ,
+//! the Schur complement of the τI_q block of the SPEC §3 LMI gives, for τ > 0 and S ≻ 0,
+//!
+//! ```text
+//! LMI ⪰ 0  ⇔  λ ≥ f(u, τ) = τ + Nᵀ(I₃ − (ρ²/τ) M Mᵀ)⁻¹N = τ (1 + Nᵀ S⁻¹ N),
+//! ```
+//!
+//! so the SDP is min f(u, τ) + ε‖u − u₀‖² over lo ≤ u ≤ hi and S ≻ 0. f is jointly
+//! convex (the λ-projection of the LMI's feasible set), and min_τ f(u, τ) = r²(u),
+//! the squared worst-case residual of the paper's Eq. 10 (S-lemma). For the
+//! per-surface structure Bᵢ = B ξᵢ ξᵢᵀ, M Mᵀ = B diag(Wu)² Bᵀ; explicit Bᵢ are handled
+//! by the same code, since M(u) = M₀ + Σᵢ uᵢ Aᵢ is linear in u either way
+//! (Aᵢ = [B₁Wξᵢ … B_qWξᵢ]). Surfaces that are not free (lost, or pinned by the rate
+//! window) contribute their held value to M₀ and N₀, exactly as in the SDP; the
+//! uniqueness term ε‖u − u₀‖² (u₀ = neutral, ε = [`DEFAULT_EPSILON`]) is the SDP's.
+//!
+//! # The method
+//!
+//! A primal log-barrier path-following method on x = (u_free, τ):
+//!
+//! ```text
+//! min f(u, τ) + ε‖u − u₀‖² − μ [ log det S(u, τ) + Σ log(uᵢ − loᵢ) + Σ log(hiᵢ − uᵢ) ]
+//! ```
+//!
+//! −log det S is convex (S is matrix-concave in (u, τ)) and keeps the iterates in
+//! the domain of f, also in the "hard case" where the optimal τ lies on
+//! τ = ρ²λ_max(M Mᵀ). Each μ is followed by damped Newton steps with exact
+//! gradient and Hessian (formulas at [`RftcaFast::derivatives`]); μ shrinks until
+//! the central-path gap bound ν μ (ν = 3 + 2·#free) is below the tolerance. Every
+//! iterate is strictly feasible, so at any stop (also at the iteration bound, status
+//! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
+//! certificate: an upper bound on r²(u), tight at the optimum.
+//!
+//! Per call the solver allocates nothing but the returned `Allocation`'s u: all
+//! work arrays are sized at construction ([`Workspace`]).
+
+// Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
+#![allow(clippy::needless_range_loop)]
+
+use super::{Allocation, Allocator, Bounds, Method, Request, Status};
+use crate::airframe::Airframe;
+use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+
+/// Default uniqueness weight ε, the same as the SDP's.
+pub use super::rftca::DEFAULT_EPSILON;
+
+/// Newton steps after which the solver stops with [`Status::Inaccurate`].
+pub const DEFAULT_MAX_ITER: u32 = 150;
+
+/// Relative and absolute tolerance on the gap bound ν μ of the final central point.
+const GAP_REL: f64 = 1e-10;
+const GAP_ABS: f64 = 1e-12;
+/// Barrier reduction per outer step.
+const MU_FACTOR: f64 = 0.1;
+
+/// Work arrays, sized for m surfaces and q uncertainty directions at construction.
+struct Workspace {
+    /// Indices of the free surfaces.
+    free: Vec<usize>,
+    /// cᵢ = B W ξᵢ for each free surface (the column of BW).
+    c: Vec<Vector3<f64>>,
+    /// A_{i,j} = Bⱼ W ξᵢ, flat [k·q + j] for the k-th free surface.
+    a: Vec<Vector3<f64>>,
+    /// Constant parts M₀ (q columns) and N₀ from the held surfaces and d_des.
+    m0: Vec<Vector3<f64>>,
+    n0: Vector3<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    u0: Vec<f64>,
+    /// Current point x = (u_free, τ), Newton step, trial point.
+    x: Vec<f64>,
+    dx: Vec<f64>,
+    xt: Vec<f64>,
+    grad: Vec<f64>,
+    /// Hessian and its Cholesky factor (n×n, row-major).
+    hess: Vec<f64>,
+    chol: Vec<f64>,
+    /// M columns at the current point.
+    m: Vec<Vector3<f64>>,
+    /// Per variable k: v_k = N_k − S_k y, S⁻¹v_k, and S⁻¹S_k.
+    v: Vec<Vector3<f64>>,
+    sv: Vec<Vector3<f64>>,
+    t: Vec<Matrix3<f64>>,
+    /// A_{i,j}ᵀ y and S⁻¹A_{i,j}, flat like `a`.
+    aty: Vec<f64>,
+    sa: Vec<Vector3<f64>>,
+    p: Vec<f64>,
+    /// τ − ρ²λ_max(M Mᵀ) at the current point: the guess for the next centring.
+    t_gap: f64,
+}
+
+impl Workspace {
+    fn new(m: usize, q: usize) -> Self {
+        let n = m + 1;
+        Self {
+            free: Vec::with_capacity(m),
+            c: vec![Vector3::zeros(); m],
+            a: vec![Vector3::zeros(); m * q],
+            m0: vec![Vector3::zeros(); q],
+            n0: Vector3::zeros(),
+            lo: vec![0.0; m],
+            hi: vec![0.0; m],
+            u0: vec![0.0; m],
+            x: vec![0.0; n],
+            dx: vec![0.0; n],
+            xt: vec![0.0; n],
+            grad: vec![0.0; n],
+            hess: vec![0.0; n * n],
+            chol: vec![0.0; n * n],
+            m: vec![Vector3::zeros(); q],
+            v: vec![Vector3::zeros(); n],
+            sv: vec![Vector3::zeros(); n],
+            t: vec![Matrix3::zeros(); n],
+            aty: vec![0.0; m * q],
+            sa: vec![Vector3::zeros(); m * q],
+            p: vec![0.0; q],
+            t_gap: 1.0,
+        }
+    }
+}
+
+/// The quantities of one point that the objective and the derivatives share.
+struct Point {
+    /// N(u), S(u, τ), S⁻¹, y = S⁻¹N.
+    n: Vector3<f64>,
+    s_inv: Matrix3<f64>,
+    y: Vector3<f64>,
+    /// f(u, τ) + ε‖u − u₀‖² and the barrier −log det S − Σ box logs.
+    objective: f64,
+    barrier: f64,
+    /// f(u, τ) alone: the certificate λ.
+    f: f64,
+    /// τ − ρ²λ_max(M Mᵀ) > 0.
+    t: f64,
+}
+
+/// Fast exact RFTCA (see the module documentation).
+pub struct RftcaFast {
+    b: DMatrix<f64>,
+    b_unc: Vec<DMatrix<f64>>,
+    neutral: DVector<f64>,
+    epsilon: f64,
+    max_iter: u32,
+    ws: Workspace,
+}
+
+impl RftcaFast {
+    pub fn new(af: &Airframe) -> Self {
+        let m = af.n_surfaces();
+        let q = af.b_unc.len();
+        Self {
+            b: af.b.clone(),
+            b_unc: af.b_unc.clone(),
+            neutral: af.u_neutral(),
+            epsilon: DEFAULT_EPSILON,
+            max_iter: DEFAULT_MAX_ITER,
+            ws: Workspace::new(m, q),
+        }
+    }
+
+    /// Set the uniqueness weight ε (0: the paper's problem exactly).
+    pub fn with_epsilon(mut self, epsilon: f64) -> Self {
+        self.epsilon = epsilon;
+        self
+    }
+
+    /// Set the bound on Newton steps.
+    pub fn with_max_iter(mut self, max_iter: u32) -> Self {
+        self.max_iter = max_iter;
+        self
+    }
+
+    fn q(&self) -> usize {
+        self.b_unc.len()
+    }
+
+    /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
+    fn setup(&mut self, req: &Request, bounds: &Bounds) {
+        let q = self.q();
+        let m = self.b.ncols();
+        let ws = &mut self.ws;
+        ws.free.clear();
+        ws.free.extend((0..m).filter(|&i| bounds.free[i]));
+        ws.n0 = -Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
+        for i in 0..m {
+            let w = req.eff[i];
+            let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * w;
+            if bounds.free[i] {
+                let k = ws.free.iter().position(|&f| f == i).expect("free index");
+                ws.c[k] = col(&self.b);
+                for (j, bj) in self.b_unc.iter().enumerate() {
+                    ws.a[k * q + j] = col(bj);
+                }
+                ws.lo[k] = bounds.lo[i];
+                ws.hi[k] = bounds.hi[i];
+                ws.u0[k] = self.neutral[i];
+            } else if w != 0.0 {
+                let h = bounds.hold[i];
+                ws.n0 += col(&self.b) * h;
+                for (j, bj) in self.b_unc.iter().enumerate() {
+                    ws.m0[j] += col(bj) * h;
+                }
+            }
+        }
+    }
+
+    /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
+    /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
+    /// or at the τ stored in the point for None; None outside the domain.
+    ///
+    /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
+    /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
+    fn evaluate(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
+        let q = self.q();
+        let eps = self.epsilon;
+        let ws = &mut self.ws;
+        let nf = ws.free.len();
+        let t_guess = ws.t_gap;
+        let x = if use_trial { &mut ws.xt } else { &mut ws.x };
+        let mut barrier = 0.0;
+        let mut reg = 0.0;
+        let mut n = ws.n0;
+        for k in 0..nf {
+            let u = x[k];
+            let (a, b) = (u - ws.lo[k], ws.hi[k] - u);
+            if !(a > 0.0 && b > 0.0) {
+                return None;
+            }
+            barrier -= a.ln() + b.ln();
+            reg += (u - ws.u0[k]).powi(2);
+            n += ws.c[k] * u;
+        }
+        let mut g = Matrix3::zeros();
+        for j in 0..q {
+            let mut mj = ws.m0[j];
+            for k in 0..nf {
+                mj += ws.a[k * q + j] * x[k];
+            }
+            ws.m[j] = mj;
+            g += mj * mj.transpose();
+        }
+        let eig = SymmetricEigen::new(g * (rho * rho));
+        let a = eig.eigenvalues;
+        let v = eig.eigenvectors;
+        let a_max = a.max();
+        let nk = v.transpose() * n;
+        let d = a.map(|ak| a_max - ak);
+        let t = match centre {
+            Some(mu) => centre_tau(&a, &d, &nk.component_mul(&nk), mu, t_guess),
+            None => x[nf] - a_max,
+        };
+        if !(t > 0.0 && t.is_finite()) {
+            return None;
+        }
+        let tau = a_max + t;
+        x[nf] = tau;
+        let inv = d.map(|dk| 1.0 / (t + dk));
+        let s_inv = v * Matrix3::from_diagonal(&inv) * v.transpose();
+        let y = v * nk.component_mul(&inv);
+        let h: f64 = (0..3).map(|k| nk[k] * nk[k] * inv[k]).sum();
+        let logdet: f64 = inv.iter().map(|w| -w.ln()).sum();
+        let f = tau * (1.0 + h);
+        if !(f.is_finite() && logdet.is_finite()) {
+            return None;
+        }
+        barrier -= logdet;
+        Some(Point { n, s_inv, y, objective: f + eps * reg, barrier, f, t })
+    }
+
+    /// Gradient and Hessian of objective + μ·barrier at the current point.
+    ///
+    /// With h = NᵀS⁻¹N, y = S⁻¹N, S_k = ∂S/∂x_k, v_k = N_k − S_k y:
+    /// h_k = (v_k + N_k)ᵀy, h_kl = 2 v_kᵀS⁻¹v_l − yᵀS_kl y; f = τ(1 + h) gives
+    /// f_k = δ_kτ(1 + h) + τh_k, f_kl = δ_kτ h_l + δ_lτ h_k + τh_kl. For log det S:
+    /// ∂_k = tr(S⁻¹S_k), ∂_kl = tr(S⁻¹S_kl) − tr(S⁻¹S_k S⁻¹S_l). For uᵢ,
+    /// S_k = −ρ²Σⱼ(A_{i,j}Mⱼᵀ + MⱼA_{i,j}ᵀ), S_kl = −ρ²Σⱼ(A_{i,j}A_{l,j}ᵀ + A_{l,j}A_{i,j}ᵀ);
+    /// for τ, S_τ = I and N_τ = 0.
+    fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
+        let q = self.q();
+        let eps = self.epsilon;
+        let ws = &mut self.ws;
+        let nf = ws.free.len();
+        let n = nf + 1;
+        let tau = ws.x[nf];
+        let r2 = rho * rho;
+        let y = pt.y;
+        let h = pt.n.dot(&y);
+        for j in 0..q {
+            ws.p[j] = ws.m[j].dot(&y);
+        }
+        // First-order pieces per variable.
+        for k in 0..nf {
+            let mut sky = Vector3::zeros();
+            let mut sk = Matrix3::zeros();
+            for j in 0..q {
+                let a = ws.a[k * q + j];
+                let aty = a.dot(&y);
+                ws.aty[k * q + j] = aty;
+                ws.sa[k * q + j] = pt.s_inv * a;
+                sky += a * ws.p[j] + ws.m[j] * aty;
+                let am = a * ws.m[j].transpose();
+                sk += am + am.transpose();
+            }
+            sky *= -r2;
+            sk *= -r2;
+            ws.v[k] = ws.c[k] - sky;
+            ws.sv[k] = pt.s_inv * ws.v[k];
+            ws.t[k] = pt.s_inv * sk;
+        }
+        ws.v[nf] = -y;
+        ws.sv[nf] = pt.s_inv * ws.v[nf];
+        ws.t[nf] = pt.s_inv;
+        // h_k, then gradient.
+        let hk = |k: usize, ws: &Workspace| -> f64 {
+            let nk = if k < nf { ws.c[k] } else { Vector3::zeros() };
+            (ws.v[k] + nk).dot(&y)
+        };
+        for k in 0..n {
+            let hkv = hk(k, ws);
+            let mut g = tau * hkv - mu * ws.t[k].trace();
+            if k == nf {
+                g += 1.0 + h;
+            } else {
+                let u = ws.x[k];
+                g += 2.0 * eps * (u - ws.u0[k]) - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
+            }
+            ws.grad[k] = g;
+        }
+        // Hessian (lower triangle, mirrored).
+        for k in 0..n {
+            for l in 0..=k {
+                let mut hkl = 2.0 * ws.v[k].dot(&ws.sv[l]);
+                let mut tr_skl = 0.0;
+                if k < nf && l < nf {
+                    let mut ya = 0.0;
+                    let mut asa = 0.0;
+                    for j in 0..q {
+                        ya += ws.aty[k * q + j] * ws.aty[l * q + j];
+                        asa += ws.a[l * q + j].dot(&ws.sa[k * q + j]);
+                    }
+                    hkl += 2.0 * r2 * ya;
+                    tr_skl = -2.0 * r2 * asa;
+                }
+                let mut fkl = tau * hkl;
+                if k == nf {
+                    fkl += hk(l, ws);
+                }
+                if l == nf {
+                    fkl += hk(k, ws);
+                }
+                let tt = (ws.t[k] * ws.t[l]).trace();
+                let mut val = fkl - mu * (tr_skl - tt);
+                if k == l && k < nf {
+                    let u = ws.x[k];
+                    val += 2.0 * eps + mu / (u - ws.lo[k]).powi(2) + mu / (ws.hi[k] - u).powi(2);
+                }
+                ws.hess[k * n + l] = val;
+                ws.hess[l * n + k] = val;
+            }
+        }
+    }
+
+    /// Solve H dx = −g by Cholesky (H ≻ 0; a small diagonal shift if roundoff says otherwise).
+    fn newton_step(&mut self) -> bool {
+        let ws = &mut self.ws;
+        let n = ws.free.len() + 1;
+        let scale = (0..n).map(|k| ws.hess[k * n + k].abs()).fold(0.0, f64::max).max(1e-300);
+        for shift in [0.0, 1e-12, 1e-8] {
+            ws.chol[..n * n].copy_from_slice(&ws.hess[..n * n]);
+            for k in 0..n {
+                ws.chol[k * n + k] += shift * scale;
+            }
+            if cholesky_in_place(&mut ws.chol, n) {
+                for k in 0..n {
+                    ws.dx[k] = -ws.grad[k];
+                }
+                cholesky_solve(&ws.chol, n, &mut ws.dx);
+                return ws.dx[..n].iter().all(|v| v.is_finite());
+            }
+        }
+        false
+    }
+
+    /// Solve the reduced problem; leaves u_free in `ws.x` and returns (λ, status, Newton steps).
+    fn run(&mut self, req: &Request, bounds: &Bounds) -> (f64, Status, u32) {
+        self.setup(req, bounds);
+        let rho = req.rho;
+        let nf = self.ws.free.len();
+        let n = nf + 1;
+        // Start: the neutral position pulled into the box interior.
+        {
+            let ws = &mut self.ws;
+            for k in 0..nf {
+                let (lo, hi) = (ws.lo[k], ws.hi[k]);
+                let frac = ((ws.u0[k] - lo) / (hi - lo)).clamp(0.25, 0.75);
+                ws.x[k] = lo + frac * (hi - lo);
+            }
+            ws.t_gap = 1.0;
+        }
+        let nu = (3 + 2 * nf) as f64;
+        // μ₀ from the objective's scale at the start.
+        let Some(pt0) = self.evaluate(rho, Some(1.0), false) else {
+            return (f64::NAN, Status::Fallback, 0);
+        };
+        let mut mu = (pt0.objective.abs() + 1e-6) / nu;
+        let mut iters = 0u32;
+        loop {
+            let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
+                return (f64::NAN, Status::Fallback, iters);
+            };
+            self.ws.t_gap = pt.t;
+            let tol = GAP_ABS + GAP_REL * pt.objective.abs();
+            let last = nu * mu <= tol * (1.0 + 1e-9);
+            // Centre for this μ: Newton on ψ(u) = min_τ Φ(u, τ) (the joint Newton step's
+            // u part, since ∂Φ/∂τ = 0 at τ*), line search with τ re-centred.
+            let mut centred = false;
+            for _ in 0..50 {
+                if iters >= self.max_iter {
+                    return (pt.f, Status::Inaccurate, iters);
+                }
+                self.derivatives(&pt, rho, mu);
+                if !self.newton_step() {
+                    return (pt.f, Status::Inaccurate, iters);
+                }
+                iters += 1;
+                let ws = &mut self.ws;
+                let dec2: f64 = -(0..n).map(|k| ws.grad[k] * ws.dx[k]).sum::<f64>();
+                let inner_tol = if last { 1e-15 * (1.0 + pt.objective.abs()) } else { 0.1 * nu * mu };
+                if dec2 <= 1e-3 * inner_tol || nf == 0 {
+                    centred = true;
+                    break;
+                }
+                // Fraction to the box boundary.
+                let mut alpha: f64 = 1.0;
+                for k in 0..nf {
+                    let d = ws.dx[k];
+                    if d < 0.0 {
+                        alpha = alpha.min(0.99 * (ws.x[k] - ws.lo[k]) / -d);
+                    } else if d > 0.0 {
+                        alpha = alpha.min(0.99 * (ws.hi[k] - ws.x[k]) / d);
+                    }
+                }
+                let phi0 = pt.objective + mu * pt.barrier;
+                let mut accepted = None;
+                for _ in 0..40 {
+                    let ws = &mut self.ws;
+                    for k in 0..nf {
+                        ws.xt[k] = ws.x[k] + alpha * ws.dx[k];
+                    }
+                    if let Some(p) = self.evaluate(rho, Some(mu), true) {
+                        let phi = p.objective + mu * p.barrier;
+                        let slack = 1e-14 * (phi0.abs() + mu);
+                        if phi <= phi0 - 0.25 * alpha * dec2 + slack {
+                            accepted = Some(p);
+                            break;
+                        }
+                    }
+                    alpha *= 0.5;
+                }
+                let Some(p) = accepted else {
+                    // No decrease at working precision: as centred as it gets.
+                    centred = true;
+                    break;
+                };
+                std::mem::swap(&mut self.ws.x, &mut self.ws.xt);
+                self.ws.t_gap = p.t;
+                pt = p;
+                if dec2 <= inner_tol && alpha == 1.0 {
+                    centred = true;
+                    break;
+                }
+            }
+            if !centred {
+                return (pt.f, Status::Inaccurate, iters);
+            }
+            if last {
+                // ρM = 0 at the answer: the LMI holds with τ → 0, λ = ‖N‖² exactly.
+                let no_m = rho == 0.0 || self.ws.m.iter().all(|c| *c == Vector3::zeros());
+                let lambda = if no_m { pt.n.norm_squared() } else { pt.f };
+                return (lambda, Status::Optimal, iters);
+            }
+            mu = (mu * MU_FACTOR).max(tol / nu);
+        }
+    }
+}
+
+/// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
+///
+/// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
+/// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
+/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton from `guess`,
+/// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
+fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
+    let eval = |t: f64| -> (f64, f64) {
+        let mut phi = 1.0;
+        let mut dphi = 0.0;
+        for k in 0..3 {
+            let w = 1.0 / (t + d[k]);
+            let ak = a[k].max(0.0);
+            phi -= n2[k] * ak * w * w + mu * w;
+            dphi += 2.0 * n2[k] * ak * w * w * w + mu * w * w;
+        }
+        (phi, dphi)
+    };
+    let mut lo: f64 = 0.0;
+    for k in 0..3 {
+        lo = lo.max((n2[k] * a[k].max(0.0)).sqrt() - d[k]).max(mu - d[k]);
+    }
+    let mut hi = f64::INFINITY;
+    let mut t = if guess > lo && guess.is_finite() { guess } else { lo.max(1e-300) * 2.0 + 1e-300 };
+    for _ in 0..100 {
+        let (phi, dphi) = eval(t);
+        if phi == 0.0 {
+            return t;
+        }
+        if phi < 0.0 {
+            lo = lo.max(t);
+        } else {
+            hi = hi.min(t);
+        }
+        let mut next = t - phi / dphi;
+        if !(next > lo && next < hi && next.is_finite()) {
+            next = if hi.is_finite() { if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi } } else { 2.0 * t };
+        }
+        if (next - t).abs() <= 1e-15 * t {
+            return next;
+        }
+        t = next;
+    }
+    t
+}
+
+/// In-place Cholesky of the n×n row-major symmetric `a` (lower factor); false if not ≻ 0.
+fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`].
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i * n + k] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[k * n + i] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+}
+
+impl Allocator for RftcaFast {
+    fn method(&self) -> Method {
+        Method::Rftca
+    }
+
+    fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation {
+        let (lambda, status, iterations) = self.run(req, bounds);
+        let mut u = bounds.hold.clone();
+        if status == Status::Fallback {
+            let lambda = super::worst_case::Effectiveness { b: self.b.clone(), b_unc: self.b_unc.clone() }
+                .squared_residual(&req.eff, req.rho, &u, &req.d_des);
+            return Allocation { u, lambda, status, iterations, solve_us: 0.0 };
+        }
+        for (k, &i) in self.ws.free.iter().enumerate() {
+            u[i] = self.ws.x[k];
+        }
+        bounds.clamp(&mut u);
+        Allocation { u, lambda, status, iterations, solve_us: 0.0 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::airframe::Airframe;
+
+    /// Gradient and Hessian of objective + μ·barrier against central differences of the value.
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let af = Airframe::admire();
+        let mut s = RftcaFast::new(&af);
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[0] = 0.2;
+        eff[3] = 0.0;
+        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.2, u_prev: None };
+        let bounds = Bounds::new(&af, &req);
+        s.setup(&req, &bounds);
+        let nf = s.ws.free.len();
+        let n = nf + 1;
+        let x0: Vec<f64> = (0..nf).map(|k| 3.0 - k as f64).chain([0.0]).collect();
+        s.ws.x[..n].copy_from_slice(&x0);
+        // τ comfortably inside the domain.
+        s.ws.x[nf] = 2.0;
+        let mut x0 = s.ws.x[..n].to_vec();
+        let pt = s.evaluate(req.rho, None, false).unwrap();
+        x0[nf] = s.ws.x[nf];
+        let mu = 0.3;
+        s.derivatives(&pt, req.rho, mu);
+        let grad = s.ws.grad[..n].to_vec();
+        let hess = s.ws.hess[..n * n].to_vec();
+        let phi = |s: &mut RftcaFast, x: &[f64]| -> f64 {
+            s.ws.xt[..n].copy_from_slice(x);
+            let p = s.evaluate(req.rho, None, true).unwrap();
+            p.objective + mu * p.barrier
+        };
+        for k in 0..n {
+            let h = 1e-5;
+            let mut xp = x0.clone();
+            let mut xm = x0.clone();
+            xp[k] += h;
+            xm[k] -= h;
+            let fd = (phi(&mut s, &xp) - phi(&mut s, &xm)) / (2.0 * h);
+            assert!((fd - grad[k]).abs() <= 1e-6 * (1.0 + fd.abs()), "grad[{k}] {} vs fd {fd}", grad[k]);
+            // Second differences: a larger step, roundoff ~ 1e-16·φ/h².
+            let h = 2.5e-4;
+            for l in 0..n {
+                let mut xpp = x0.clone();
+                let mut xpm = x0.clone();
+                let mut xmp = x0.clone();
+                let mut xmm = x0.clone();
+                xpp[k] += h;
+                xpp[l] += h;
+                xpm[k] += h;
+                xpm[l] -= h;
+                xmp[k] -= h;
+                xmp[l] += h;
+                xmm[k] -= h;
+                xmm[l] -= h;
+                let fd =
+                    (phi(&mut s, &xpp) - phi(&mut s, &xpm) - phi(&mut s, &xmp) + phi(&mut s, &xmm)) / (4.0 * h * h);
+                let an = hess[k * n + l];
+                assert!((fd - an).abs() <= 1e-4 * (1.0 + fd.abs()), "hess[{k},{l}] {an} vs fd {fd}");
+            }
+        }
+    }
+}
