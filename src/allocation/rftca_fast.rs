@@ -54,10 +54,10 @@ pub use super::rftca::DEFAULT_EPSILON;
 pub const DEFAULT_MAX_ITER: u32 = 150;
 
 /// Relative and absolute tolerance on the gap bound ν μ of the final central point.
-const GAP_REL: f64 = 1e-10;
-const GAP_ABS: f64 = 1e-12;
+const GAP_REL: f64 = 1e-9;
+const GAP_ABS: f64 = 1e-11;
 /// Barrier reduction per outer step.
-const MU_FACTOR: f64 = 0.1;
+const MU_FACTOR: f64 = 0.05;
 
 /// Work arrays, sized for m surfaces and q uncertainty directions at construction.
 struct Workspace {
@@ -67,6 +67,11 @@ struct Workspace {
     c: Vec<Vector3<f64>>,
     /// A_{i,j} = Bⱼ W ξᵢ, flat [k·q + j] for the k-th free surface.
     a: Vec<Vector3<f64>>,
+    /// Sparsity of A: which A_{k,j} ≠ 0, and the j's of each k (nz[nz_off[k]..nz_off[k+1]]);
+    /// for the per-surface structure only j = i.
+    a_nz: Vec<bool>,
+    nz: Vec<usize>,
+    nz_off: Vec<usize>,
     /// Constant parts M₀ (q columns) and N₀ from the held surfaces and d_des.
     m0: Vec<Vector3<f64>>,
     n0: Vector3<f64>,
@@ -78,6 +83,8 @@ struct Workspace {
     dx: Vec<f64>,
     xt: Vec<f64>,
     grad: Vec<f64>,
+    /// ∂h/∂x_k.
+    hk: Vec<f64>,
     /// Hessian and its Cholesky factor (n×n, row-major).
     hess: Vec<f64>,
     chol: Vec<f64>,
@@ -102,6 +109,9 @@ impl Workspace {
             free: Vec::with_capacity(m),
             c: vec![Vector3::zeros(); m],
             a: vec![Vector3::zeros(); m * q],
+            a_nz: vec![false; m * q],
+            nz: Vec::with_capacity(m * q),
+            nz_off: Vec::with_capacity(m + 1),
             m0: vec![Vector3::zeros(); q],
             n0: Vector3::zeros(),
             lo: vec![0.0; m],
@@ -111,6 +121,7 @@ impl Workspace {
             dx: vec![0.0; n],
             xt: vec![0.0; n],
             grad: vec![0.0; n],
+            hk: vec![0.0; n],
             hess: vec![0.0; n * n],
             chol: vec![0.0; n * n],
             m: vec![Vector3::zeros(); q],
@@ -189,6 +200,9 @@ impl RftcaFast {
         ws.free.extend((0..m).filter(|&i| bounds.free[i]));
         ws.n0 = -Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
+        ws.nz.clear();
+        ws.nz_off.clear();
+        ws.nz_off.push(0);
         for i in 0..m {
             let w = req.eff[i];
             let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * w;
@@ -196,8 +210,14 @@ impl RftcaFast {
                 let k = ws.free.iter().position(|&f| f == i).expect("free index");
                 ws.c[k] = col(&self.b);
                 for (j, bj) in self.b_unc.iter().enumerate() {
-                    ws.a[k * q + j] = col(bj);
+                    let a = col(bj);
+                    ws.a[k * q + j] = a;
+                    ws.a_nz[k * q + j] = a != Vector3::zeros();
+                    if ws.a_nz[k * q + j] {
+                        ws.nz.push(j);
+                    }
                 }
+                ws.nz_off.push(ws.nz.len());
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
                 ws.u0[k] = self.neutral[i];
@@ -237,13 +257,14 @@ impl RftcaFast {
             reg += (u - ws.u0[k]).powi(2);
             n += ws.c[k] * u;
         }
-        let mut g = Matrix3::zeros();
-        for j in 0..q {
-            let mut mj = ws.m0[j];
-            for k in 0..nf {
-                mj += ws.a[k * q + j] * x[k];
+        ws.m.copy_from_slice(&ws.m0);
+        for k in 0..nf {
+            for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
+                ws.m[j] += ws.a[k * q + j] * x[k];
             }
-            ws.m[j] = mj;
+        }
+        let mut g = Matrix3::zeros();
+        for mj in &ws.m {
             g += mj * mj.transpose();
         }
         let eig = SymmetricEigen::new(g * (rho * rho));
@@ -299,7 +320,7 @@ impl RftcaFast {
         for k in 0..nf {
             let mut sky = Vector3::zeros();
             let mut sk = Matrix3::zeros();
-            for j in 0..q {
+            for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
                 let a = ws.a[k * q + j];
                 let aty = a.dot(&y);
                 ws.aty[k * q + j] = aty;
@@ -318,12 +339,12 @@ impl RftcaFast {
         ws.sv[nf] = pt.s_inv * ws.v[nf];
         ws.t[nf] = pt.s_inv;
         // h_k, then gradient.
-        let hk = |k: usize, ws: &Workspace| -> f64 {
-            let nk = if k < nf { ws.c[k] } else { Vector3::zeros() };
-            (ws.v[k] + nk).dot(&y)
-        };
         for k in 0..n {
-            let hkv = hk(k, ws);
+            let nk = if k < nf { ws.c[k] } else { Vector3::zeros() };
+            ws.hk[k] = (ws.v[k] + nk).dot(&y);
+        }
+        for k in 0..n {
+            let hkv = ws.hk[k];
             let mut g = tau * hkv - mu * ws.t[k].trace();
             if k == nf {
                 g += 1.0 + h;
@@ -341,21 +362,23 @@ impl RftcaFast {
                 if k < nf && l < nf {
                     let mut ya = 0.0;
                     let mut asa = 0.0;
-                    for j in 0..q {
-                        ya += ws.aty[k * q + j] * ws.aty[l * q + j];
-                        asa += ws.a[l * q + j].dot(&ws.sa[k * q + j]);
+                    for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
+                        if ws.a_nz[l * q + j] {
+                            ya += ws.aty[k * q + j] * ws.aty[l * q + j];
+                            asa += ws.a[l * q + j].dot(&ws.sa[k * q + j]);
+                        }
                     }
                     hkl += 2.0 * r2 * ya;
                     tr_skl = -2.0 * r2 * asa;
                 }
                 let mut fkl = tau * hkl;
                 if k == nf {
-                    fkl += hk(l, ws);
+                    fkl += ws.hk[l];
                 }
                 if l == nf {
-                    fkl += hk(k, ws);
+                    fkl += ws.hk[k];
                 }
-                let tt = (ws.t[k] * ws.t[l]).trace();
+                let tt = ws.t[k].component_mul(&ws.t[l].transpose()).sum();
                 let mut val = fkl - mu * (tr_skl - tt);
                 if k == l && k < nf {
                     let u = ws.x[k];
@@ -394,12 +417,22 @@ impl RftcaFast {
         let rho = req.rho;
         let nf = self.ws.free.len();
         let n = nf + 1;
-        // Start: the neutral position pulled into the box interior.
+        // Start: the nominal minimum-norm solution u₀ + Cᵀ(CCᵀ)⁻¹(d_des − BWu₀) (C = BW on
+        // the free surfaces), pulled into the box interior.
         {
             let ws = &mut self.ws;
+            let mut r = -ws.n0;
+            let mut cct = Matrix3::zeros();
+            for k in 0..nf {
+                r -= ws.c[k] * ws.u0[k];
+                cct += ws.c[k] * ws.c[k].transpose();
+            }
+            let ridge = 1e-6 * cct.trace() + 1e-300;
+            let z = (cct + Matrix3::identity() * ridge).cholesky().map_or(Vector3::zeros(), |ch| ch.solve(&r));
             for k in 0..nf {
                 let (lo, hi) = (ws.lo[k], ws.hi[k]);
-                let frac = ((ws.u0[k] - lo) / (hi - lo)).clamp(0.25, 0.75);
+                let u = ws.u0[k] + ws.c[k].dot(&z);
+                let frac = ((u - lo) / (hi - lo)).clamp(0.1, 0.9);
                 ws.x[k] = lo + frac * (hi - lo);
             }
             ws.t_gap = 1.0;
@@ -432,7 +465,7 @@ impl RftcaFast {
                 iters += 1;
                 let ws = &mut self.ws;
                 let dec2: f64 = -(0..n).map(|k| ws.grad[k] * ws.dx[k]).sum::<f64>();
-                let inner_tol = if last { 1e-15 * (1.0 + pt.objective.abs()) } else { 0.1 * nu * mu };
+                let inner_tol = if last { 1e-11 * (1.0 + pt.objective.abs()) } else { 0.1 * nu * mu };
                 if dec2 <= 1e-3 * inner_tol || nf == 0 {
                     centred = true;
                     break;
