@@ -73,3 +73,57 @@ pub fn run(af: &Airframe, methods: &[Method], problems: &[Request], repeats: usi
         })
         .collect()
 }
+
+/// One benchmark problem as solved (SPEC §3): the data a second implementation
+/// needs to pose the identical SDP (bounds already intersected, lost surfaces held).
+#[derive(Debug, Clone, Serialize)]
+pub struct ExportedProblem {
+    pub d_des: Vec<f64>,
+    pub eff: Vec<f64>,
+    pub rho: f64,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub hold: Vec<f64>,
+    pub free: Vec<bool>,
+    /// λ of the default (fast) RFTCA solver, for a cross-check.
+    pub lambda: f64,
+}
+
+/// The benchmark set with the airframe's B, Bⱼ, u₀ and the SDP's ε.
+#[derive(Debug, Clone, Serialize)]
+pub struct Export {
+    pub b: Vec<Vec<f64>>,
+    pub b_unc: Vec<Vec<Vec<f64>>>,
+    pub u_neutral: Vec<f64>,
+    pub epsilon: f64,
+    pub problems: Vec<ExportedProblem>,
+}
+
+/// Export `problems` for an external solver (the CVXPY comparison of `scripts/bench-allocation`).
+pub fn export(af: &Airframe, problems: &[Request]) -> Export {
+    let rows = |m: &nalgebra::DMatrix<f64>| (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
+    let mut alloc = Method::Rftca.build(af);
+    Export {
+        b: rows(&af.b),
+        b_unc: af.b_unc.iter().map(rows).collect(),
+        u_neutral: af.u_neutral().iter().copied().collect(),
+        epsilon: crate::allocation::rftca::DEFAULT_EPSILON,
+        problems: problems
+            .iter()
+            .map(|req| {
+                let b = crate::allocation::Bounds::new(af, req);
+                let v = |x: &DVector<f64>| x.iter().copied().collect::<Vec<f64>>();
+                ExportedProblem {
+                    d_des: v(&req.d_des),
+                    eff: v(&req.eff),
+                    rho: req.rho,
+                    lo: v(&b.lo),
+                    hi: v(&b.hi),
+                    hold: v(&b.hold),
+                    free: b.free.clone(),
+                    lambda: alloc.allocate(af, req).map_or(f64::NAN, |a| a.lambda),
+                }
+            })
+            .collect(),
+    }
+}

@@ -18,6 +18,9 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also write the problem set (B, Bⱼ, bounds, d_des, W, ρ, ε) as JSON to this file.
+    #[arg(long)]
+    export: Option<std::path::PathBuf>,
 }
 
 pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
@@ -26,6 +29,10 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     }
     let methods = a.methods.unwrap_or_else(|| Method::ALL.to_vec());
     let problems = rftca::bench::problems(af, a.problems, a.seed);
+    if let Some(path) = &a.export {
+        let json = serde_json::to_string(&rftca::bench::export(af, &problems)).map_err(|e| e.to_string())?;
+        std::fs::write(path, json).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     let timings = rftca::bench::run(af, &methods, &problems, a.repeats);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&timings).map_err(|e| e.to_string())?);
