@@ -138,7 +138,7 @@
       <Integer/>
     </ScalarVariable>
     <!-- index 30 -->
-    <ScalarVariable name="allocator" valueReference="1" causality="parameter" variability="tunable" initial="exact" description="allocation method: 0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca">
+    <ScalarVariable name="allocator" valueReference="1" causality="parameter" variability="tunable" initial="exact" description="allocation method: 0 rftca (fast exact solver), 1 pinv, 2 cgi, 3 wls, 4 rlsca, 5 rftca-sdp (the clarabel SDP reference)">
       <Integer start="0"/>
     </ScalarVariable>
   </ModelVariables>

@@ -4,36 +4,47 @@
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::rftca::RftcaSdp;
+use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::{Allocator, Bounds, Request, Status, worst_case};
 
-fn solve(eff: &[f64]) -> (DVector<f64>, f64) {
+/// Both RFTCA solvers, without the ε term.
+fn solvers(af: &Airframe) -> [Box<dyn Allocator>; 2] {
+    [Box::new(RftcaSdp::new(af).with_epsilon(0.0)), Box::new(RftcaFast::new(af).with_epsilon(0.0))]
+}
+
+fn solve(eff: &[f64]) -> Vec<(DVector<f64>, f64)> {
     let af = Airframe::admire();
-    let mut alloc = RftcaSdp::new(&af).with_epsilon(0.0);
+    solvers(&af).into_iter().map(|a| solve_with(&af, a, eff)).collect()
+}
+
+fn solve_with(af: &Airframe, mut alloc: Box<dyn Allocator>, eff: &[f64]) -> (DVector<f64>, f64) {
     let req = Request {
         d_des: DVector::from_vec(vec![10.0, 5.0, -2.0]),
         eff: DVector::from_vec(eff.to_vec()),
         rho: 0.1,
         u_prev: None,
     };
-    let out = alloc.allocate(&af, &req).unwrap();
+    let out = alloc.allocate(af, &req).unwrap();
     assert_eq!(out.status, Status::Optimal);
-    let bounds = Bounds::new(&af, &req);
+    let bounds = Bounds::new(af, &req);
     assert!(bounds.contains(&out.u, 1e-9), "u = {} outside the limits", out.u);
     // The certificate λ must equal the worst case of u computed by the trust-region route.
-    let r2 = worst_case::squared_residual(&af, &req.eff, req.rho, &out.u, &req.d_des);
+    let r2 = worst_case::squared_residual(af, &req.eff, req.rho, &out.u, &req.d_des);
     assert!((r2 - out.lambda).abs() < 1e-6, "λ = {} but r²(u) = {r2}", out.lambda);
     (out.u, out.lambda)
 }
 
 #[test]
 fn healthy_reference_lambda() {
-    let (_, lambda) = solve(&[1.0; 7]);
-    assert!((lambda - 0.299106).abs() < 1e-5, "λ = {lambda}");
+    for (_, lambda) in solve(&[1.0; 7]) {
+        assert!((lambda - 0.299106).abs() < 1e-5, "λ = {lambda}");
+    }
 }
 
 #[test]
 fn case1_reference_lambda() {
-    let (u, lambda) = solve(&[1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.8]);
-    assert!((lambda - 0.347602).abs() < 1e-5, "λ = {lambda}");
-    assert_eq!(u[3], 0.0, "the lost surface is held at neutral");
+    for (u, lambda) in solve(&[1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.8]) {
+        assert!((lambda - 0.347602).abs() < 1e-5, "λ = {lambda}");
+        assert_eq!(u[3], 0.0, "the lost surface is held at neutral");
+    }
 }

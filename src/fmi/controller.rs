@@ -76,7 +76,7 @@ impl Model for ControllerModel {
     fn check_integer(&self, vr: u32, value: i32) -> Check<i32> {
         if vr == v::ALLOCATOR && Method::from_code(value.into()).is_none() {
             return Check::Reject(format!(
-                "allocator = {value} is not a method (0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca)"
+                "allocator = {value} is not a method (0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca, 5 rftca-sdp)"
             ));
         }
         Check::Accept

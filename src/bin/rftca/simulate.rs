@@ -11,7 +11,7 @@ pub struct Args {
     /// Fault case: none, 1 or 2.
     #[arg(long, default_value = "none")]
     case: FaultCase,
-    /// Allocation method: rftca, pinv, cgi, wls, rlsca.
+    /// Allocation method: rftca (fast exact), rftca-sdp (clarabel), pinv, cgi, wls, rlsca.
     #[arg(long, default_value = "rftca")]
     allocator: Method,
     /// Keep the allocator on W = I while the plant is faulty.
