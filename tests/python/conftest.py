@@ -60,3 +60,12 @@ def native_runs(tmp_path_factory):
     }
 
 
+
+
+@pytest.fixture(scope="session")
+def native_sdp_case1(tmp_path_factory):
+    """`rftca simulate --case 1 --allocator rftca-sdp`: the clarabel reference route."""
+    out = tmp_path_factory.mktemp("native-sdp")
+    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--allocator", "rftca-sdp", "--out", str(out)],
+                   check=True, capture_output=True)
+    return read_csv(out / "case1_rftca-sdp.csv")

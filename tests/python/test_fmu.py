@@ -84,6 +84,17 @@ def test_cosimulation_equals_native_simulation(case, controller_fmu, plant_fmu, 
     assert np.count_nonzero(status == 2) == 0  # no fallback
 
 
+def test_cosimulation_with_the_sdp_solver(controller_fmu, plant_fmu, native_runs, native_sdp_case1):
+    """allocator = 5 (the clarabel SDP) through the FMUs equals the native SDP run, and stays
+    within 1e-6 of each state's peak of the default fast solver's trajectory (issue 5)."""
+    x, u, _ = cosimulate(controller_fmu, plant_fmu, 1, native_runs[1], allocator=5)
+    nx = np.column_stack([native_sdp_case1[s] for s in STATES])
+    assert np.max(np.abs(x - nx)) <= 1e-9
+    fast = np.column_stack([native_runs[1][s] for s in STATES])
+    peak = np.maximum(1.0, np.max(np.abs(fast), axis=0))
+    assert np.all(np.max(np.abs(x - fast), axis=0) <= 1e-6 * peak)
+
+
 def test_cosimulation_tracks_faults_as_well_as_fault_free(controller_fmu, plant_fmu, native_runs):
     refs = native_runs[0]
     r = np.column_stack([refs["alpha_ref"], refs["beta_ref"], refs["p_ref"]])
