@@ -1,4 +1,137 @@
-fn main() {
-    eprintln!("gateway: not yet implemented (issue 4)");
-    std::process::exit(2);
+//! `gateway`: RFTCA against a PX4-style flight simulator over MAVLink 2.
+
+use clap::Parser;
+use gateway::connection::Endpoint;
+use gateway::core::{Config, Gateway};
+use gateway::mapping::{RefScales, StateLimits};
+use gateway::params::Params;
+use gateway::runner::Runner;
+use rftca::airframe::Airframe;
+use rftca::allocation::Method;
+use rftca::controller::VirtualController;
+use rftca::flight_control::FlightControl;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// Plays the autopilot's side of the PX4 simulator interface: every
+/// HIL_STATE_QUATERNION is answered with one HIL_ACTUATOR_CONTROLS from the
+/// robust virtual controller and the control allocator (lockstep).
+#[derive(Parser, Debug)]
+#[command(name = "gateway", version)]
+struct Cli {
+    /// Simulator connection: tcpout:HOST:PORT (simulator listens), udpin:HOST:PORT, udpout:HOST:PORT
+    #[arg(long, default_value = "tcpout:127.0.0.1:4560")]
+    sim: Endpoint,
+    /// Airframe file (default: the built-in ADMIRE airframe)
+    #[arg(long)]
+    airframe: Option<PathBuf>,
+    /// Allocation method at start (parameter CA_METHOD): rftca, pinv, cgi, wls, rlsca
+    #[arg(long, default_value = "rftca")]
+    method: Method,
+    /// Uncertainty bound ρ at start (parameter RFTCA_RHO; default: the airframe's)
+    #[arg(long)]
+    rho: Option<f64>,
+    /// Full-scale α reference for MANUAL_CONTROL x = ±1000, deg (REF_ALPHA_MAX)
+    #[arg(long, default_value_t = 10.0)]
+    ref_alpha_max: f64,
+    /// Full-scale roll-rate reference for MANUAL_CONTROL y = ±1000, deg/s (REF_P_MAX)
+    #[arg(long, default_value_t = 30.0)]
+    ref_p_max: f64,
+    /// Full-scale β reference for MANUAL_CONTROL r = ±1000, deg (REF_BETA_MAX)
+    #[arg(long, default_value_t = 5.0)]
+    ref_beta_max: f64,
+    /// Trim angle of attack subtracted from the measured α, deg
+    #[arg(long, default_value_t = 0.0)]
+    trim_alpha: f64,
+    /// No state for longer than this (seconds): surfaces to neutral
+    #[arg(long, default_value_t = 0.5)]
+    state_timeout: f64,
+    /// Apply the surfaces' rate limits in the allocation
+    #[arg(long)]
+    rate_limits: bool,
+    /// MAVLink system id of the gateway
+    #[arg(long, default_value_t = 1)]
+    system_id: u8,
+    /// MAVLink component id of the gateway
+    #[arg(long, default_value_t = 1)]
+    component_id: u8,
+    /// Log level: error, warn, info, debug, trace (or a tracing filter)
+    #[arg(long, default_value = "info")]
+    log_level: String,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log_level);
+    let filter = match filter {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("gateway: bad --log-level {:?}: {e}", cli.log_level);
+            return ExitCode::from(2);
+        }
+    };
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("gateway: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    let af = Airframe::load_or_default(cli.airframe.as_deref()).map_err(|e| e.to_string())?;
+    if af.n_surfaces() != gateway::mapping::N_SURFACES || af.c.nrows() != 3 || af.n_states() != 5 {
+        return Err(format!(
+            "the gateway drives 5 states, 3 outputs and 7 surfaces; {} has {}, {}, {}",
+            af.name,
+            af.n_states(),
+            af.c.nrows(),
+            af.n_surfaces()
+        ));
+    }
+    let ctrl = VirtualController::from_airframe(&af).map_err(|e| e.to_string())?;
+    let mut params = Params::new(af.rho, cli.method, RefScales::default());
+    let sets = [
+        ("RFTCA_RHO", cli.rho.unwrap_or(af.rho)),
+        ("REF_ALPHA_MAX", cli.ref_alpha_max),
+        ("REF_P_MAX", cli.ref_p_max),
+        ("REF_BETA_MAX", cli.ref_beta_max),
+    ];
+    for (name, v) in sets {
+        params.set(name, v).map_err(|e| e.to_string())?;
+    }
+    if !(cli.state_timeout.is_finite() && cli.state_timeout > 0.0 && cli.state_timeout <= 3600.0) {
+        return Err(format!("--state-timeout {} must be in (0, 3600] s", cli.state_timeout));
+    }
+    if !(cli.trim_alpha.is_finite() && cli.trim_alpha.abs() <= 45.0) {
+        return Err(format!("--trim-alpha {} must be within ±45 deg", cli.trim_alpha));
+    }
+    let mut fc = FlightControl::new(&af, ctrl, cli.method);
+    fc.rate_limits = cli.rate_limits;
+    let cfg = Config {
+        system_id: cli.system_id,
+        component_id: cli.component_id,
+        trim_alpha: cli.trim_alpha,
+        state_timeout: Duration::from_secs_f64(cli.state_timeout),
+        limits: StateLimits::default(),
+    };
+    tracing::info!(
+        "gateway {} (sys {}, comp {}), allocator {}, ρ = {}, airframe {}",
+        cli.sim,
+        cli.system_id,
+        cli.component_id,
+        params.method,
+        params.rho,
+        af.name
+    );
+    let mut gw = Gateway::new(&af, fc, params, cfg);
+    let stop = Arc::new(AtomicBool::new(false));
+    Runner::new(cli.sim, cli.system_id, cli.component_id).run(&mut gw, &stop);
+    Ok(())
 }

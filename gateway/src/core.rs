@@ -1,0 +1,521 @@
+//! The gateway's state machine: one decoded message in, the messages to send
+//! out, no I/O (the runner does that). Lockstep: every HIL_STATE_QUATERNION
+//! yields exactly one HIL_ACTUATOR_CONTROLS (plus an ACTUATOR_OUTPUT_STATUS),
+//! including a state that is refused, which gets the last good command.
+
+use crate::faults::{Faults, Reply};
+use crate::framing::Frame;
+use crate::mapping::{self, N_SURFACES, StateLimits};
+use crate::params::{self, ParamError, Params};
+use mavlink::dialects::common::*;
+use nalgebra::DVector;
+use rftca::airframe::Airframe;
+use rftca::allocation::Status;
+use rftca::flight_control::FlightControl;
+use std::time::{Duration, Instant};
+use tracing::{debug, info, warn};
+
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub system_id: u8,
+    pub component_id: u8,
+    /// Trim angle of attack subtracted from the measured α (deg).
+    pub trim_alpha: f64,
+    /// No state for longer than this: surfaces to neutral.
+    pub state_timeout: Duration,
+    pub limits: StateLimits,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            system_id: 1,
+            component_id: 1,
+            trim_alpha: 0.0,
+            state_timeout: Duration::from_millis(500),
+            limits: StateLimits::default(),
+        }
+    }
+}
+
+/// Counters, reported in the log when a connection ends.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    pub states: u64,
+    pub ignored_states: u64,
+    pub allocation_errors: u64,
+    pub fallbacks: u64,
+    pub timeouts: u64,
+    pub manual: u64,
+    pub commands: u64,
+    pub params_refused: u64,
+    pub other: u64,
+}
+
+pub struct Gateway {
+    cfg: Config,
+    af: Airframe,
+    fc: FlightControl,
+    pub params: Params,
+    pub faults: Faults,
+    /// Last MANUAL_CONTROL axes (x, y, r), scaled at use so REF_* changes apply.
+    manual: Option<(i16, i16, i16)>,
+    neutral: Vec<f64>,
+    /// Last command sent (deg), after failure emulation.
+    last_u: Vec<f64>,
+    last_time_usec: u64,
+    last_state: Option<Instant>,
+    last_heartbeat: Option<Instant>,
+    timed_out: bool,
+    pub stats: Stats,
+}
+
+const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+
+impl Gateway {
+    pub fn new(af: &Airframe, fc: FlightControl, params: Params, cfg: Config) -> Self {
+        let neutral: Vec<f64> = af.u_neutral().iter().copied().collect();
+        Self {
+            cfg,
+            af: af.clone(),
+            fc,
+            params,
+            faults: Faults::default(),
+            manual: None,
+            last_u: neutral.clone(),
+            neutral,
+            last_time_usec: 0,
+            last_state: None,
+            last_heartbeat: None,
+            timed_out: false,
+            stats: Stats::default(),
+        }
+    }
+
+    pub fn last_command(&self) -> &[f64] {
+        &self.last_u
+    }
+
+    pub fn timed_out(&self) -> bool {
+        self.timed_out
+    }
+
+    /// References r = [α_ref, β_ref, p_ref] now (zero until MANUAL_CONTROL arrives).
+    pub fn references(&self) -> [f64; 3] {
+        match self.manual {
+            None => [0.0; 3],
+            Some((x, y, r)) => {
+                mapping::refs_from_manual(&MANUAL_CONTROL_DATA { x, y, r, ..Default::default() }, &self.params.scales)
+            }
+        }
+    }
+
+    /// A (re)connection: the state timer starts now, heartbeat at once.
+    pub fn connected(&mut self, now: Instant) {
+        self.last_state = Some(now);
+        self.last_heartbeat = None;
+        self.timed_out = false;
+        self.fc.reset();
+    }
+
+    fn for_us(&self, target_system: u8) -> bool {
+        target_system == 0 || target_system == self.cfg.system_id
+    }
+
+    fn controls(&self, time_usec: u64, out: &mut Vec<MavMessage>) {
+        let c: Vec<f32> =
+            self.last_u.iter().zip(&self.af.surfaces).map(|(u, s)| mapping::normalize(*u, s.min, s.max)).collect();
+        out.push(mapping::actuator_controls(time_usec, &c));
+        out.push(mapping::actuator_output_status(time_usec, &self.last_u));
+    }
+
+    pub fn handle(&mut self, frame: &Frame, now: Instant, out: &mut Vec<MavMessage>) {
+        match &frame.msg {
+            MavMessage::HIL_STATE_QUATERNION(m) => self.on_state(m, now, out),
+            MavMessage::MANUAL_CONTROL(m) => {
+                if self.for_us(m.target) {
+                    self.stats.manual += 1;
+                    self.manual = Some((m.x, m.y, m.r));
+                }
+            }
+            MavMessage::COMMAND_LONG(c) => {
+                if self.for_us(c.target_system) {
+                    self.on_command(c, frame, out);
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(p) => {
+                if self.for_us(p.target_system) {
+                    for i in 0..self.params.count() {
+                        out.push(self.param_value(i));
+                    }
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(p) => {
+                if self.for_us(p.target_system) {
+                    let index = if p.param_index >= 0 {
+                        Some(p.param_index as usize).filter(|i| *i < self.params.count())
+                    } else {
+                        Params::index_of(&mapping::param_name(&p.param_id[..]))
+                    };
+                    match index {
+                        Some(i) => out.push(self.param_value(i)),
+                        None => debug!("PARAM_REQUEST_READ for an unknown parameter"),
+                    }
+                }
+            }
+            MavMessage::PARAM_SET(p) => {
+                if self.for_us(p.target_system) {
+                    self.on_param_set(p, out);
+                }
+            }
+            MavMessage::HEARTBEAT(_) => {}
+            _ => self.stats.other += 1,
+        }
+    }
+
+    fn param_value(&self, i: usize) -> MavMessage {
+        let v = self.params.get(i).unwrap_or(0.0) as f32;
+        mapping::param_value(params::NAMES[i.min(params::NAMES.len() - 1)], v, i as u16, self.params.count() as u16)
+    }
+
+    fn on_param_set(&mut self, p: &PARAM_SET_DATA, out: &mut Vec<MavMessage>) {
+        let name = mapping::param_name(&p.param_id[..]);
+        let int_type =
+            !matches!(p.param_type, MavParamType::MAV_PARAM_TYPE_REAL32 | MavParamType::MAV_PARAM_TYPE_REAL64);
+        let value = params::decode_value(p.param_value, int_type);
+        match self.params.set(&name, value) {
+            Ok(i) => {
+                info!("parameter {name} = {value}");
+                out.push(self.param_value(i));
+            }
+            Err(e) => {
+                self.stats.params_refused += 1;
+                warn!("PARAM_SET: {e}");
+                out.push(mapping::statustext(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()));
+                if let ParamError::OutOfRange { name, .. } = e {
+                    // The protocol answers with the value that stands.
+                    if let Some(i) = Params::index_of(name) {
+                        out.push(self.param_value(i));
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_command(&mut self, c: &COMMAND_LONG_DATA, frame: &Frame, out: &mut Vec<MavMessage>) {
+        self.stats.commands += 1;
+        let (sys, comp) = (frame.header.system_id.min(255) as u8, frame.header.component_id);
+        if c.command != MavCmd::MAV_CMD_INJECT_FAILURE {
+            debug!("command {:?} unsupported", c.command);
+            out.push(mapping::command_ack(c.command, MavResult::MAV_RESULT_UNSUPPORTED, 0, sys, comp));
+            return;
+        }
+        let reply = self.faults.inject(c.param1, c.param2, c.param3, &self.last_u);
+        let (result, code, text, sev) = match reply {
+            Reply::Accepted(t) => {
+                info!("failure injected: {t}");
+                (MavResult::MAV_RESULT_ACCEPTED, 0, format!("failure injected: {t}"), MavSeverity::MAV_SEVERITY_WARNING)
+            }
+            Reply::Denied(code, t) => {
+                warn!("failure injection denied: {t}");
+                (MavResult::MAV_RESULT_DENIED, code, t, MavSeverity::MAV_SEVERITY_ERROR)
+            }
+            Reply::Unsupported(code, t) => {
+                warn!("failure injection unsupported: {t}");
+                (MavResult::MAV_RESULT_UNSUPPORTED, code, t, MavSeverity::MAV_SEVERITY_ERROR)
+            }
+        };
+        out.push(mapping::command_ack(c.command, result, code, sys, comp));
+        out.push(mapping::statustext(sev, &text));
+    }
+
+    fn on_state(&mut self, m: &HIL_STATE_QUATERNION_DATA, now: Instant, out: &mut Vec<MavMessage>) {
+        let x = match mapping::state_from_hil(m, self.cfg.trim_alpha, &self.cfg.limits) {
+            Ok(x) => x,
+            Err(e) => {
+                self.stats.ignored_states += 1;
+                let n = self.stats.ignored_states;
+                if n <= 5 || n.is_multiple_of(1000) {
+                    warn!("state at t={} us ignored ({e}); {n} ignored so far, last good command stands", m.time_usec);
+                }
+                self.controls(m.time_usec, out);
+                return;
+            }
+        };
+        self.stats.states += 1;
+        self.last_state = Some(now);
+        self.last_time_usec = m.time_usec;
+        if self.timed_out {
+            self.timed_out = false;
+            info!("state resumed");
+            out.push(mapping::statustext(MavSeverity::MAV_SEVERITY_INFO, "RFTCA: state resumed"));
+        }
+        self.fc.rho = self.params.rho;
+        self.fc.set_method(self.params.method);
+        let (eff, offset) = self.faults.allocation_inputs(&self.params.eff, &self.af.b);
+        let xv = DVector::from_column_slice(&x);
+        let rv = DVector::from_column_slice(&self.references());
+        match self.fc.step_with_offset(&xv, &rv, &eff, offset.as_ref()) {
+            Ok(o) if o.allocation.u.len() == N_SURFACES && o.allocation.u.iter().all(|v| v.is_finite()) => {
+                if o.allocation.status == Status::Fallback {
+                    self.stats.fallbacks += 1;
+                }
+                let mut u: Vec<f64> = o.allocation.u.iter().copied().collect();
+                self.faults.apply(&mut u, &self.neutral);
+                self.last_u = u;
+            }
+            Ok(_) => {
+                self.stats.allocation_errors += 1;
+                warn!("allocation returned an unusable command; last good command stands");
+            }
+            Err(e) => {
+                self.stats.allocation_errors += 1;
+                warn!("allocation refused: {e}; last good command stands");
+            }
+        }
+        self.controls(m.time_usec, out);
+    }
+
+    /// Time-driven duties: HEARTBEAT at 1 Hz, the state timeout.
+    pub fn tick(&mut self, now: Instant, out: &mut Vec<MavMessage>) {
+        if self.last_heartbeat.is_none_or(|t| now.duration_since(t) >= HEARTBEAT_PERIOD) {
+            self.last_heartbeat = Some(now);
+            out.push(mapping::heartbeat(self.timed_out));
+        }
+        let Some(last) = self.last_state else { return };
+        if !self.timed_out && now.duration_since(last) > self.cfg.state_timeout {
+            self.timed_out = true;
+            self.stats.timeouts += 1;
+            let secs = self.cfg.state_timeout.as_secs_f64();
+            warn!("no state for {secs:.2} s: surfaces to neutral");
+            let mut u = self.neutral.clone();
+            self.faults.apply(&mut u, &self.neutral);
+            self.last_u = u;
+            self.fc.reset();
+            self.controls(self.last_time_usec, out);
+            out.push(mapping::statustext(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                &format!("RFTCA: no state for {secs:.2} s, surfaces neutral"),
+            ));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::RefScales;
+    use mavlink::{MavHeader, MavlinkVersion};
+    use rftca::allocation::Method;
+    use rftca::controller::VirtualController;
+
+    fn gw(method: Method) -> Gateway {
+        let af = Airframe::admire();
+        let fc = FlightControl::new(&af, VirtualController::from_airframe(&af).unwrap(), method);
+        let params = Params::new(af.rho, method, RefScales::default());
+        Gateway::new(&af, fc, params, Config::default())
+    }
+
+    fn frame(msg: MavMessage) -> Frame {
+        Frame { header: MavHeader { system_id: 200, component_id: 3, sequence: 0 }, version: MavlinkVersion::V2, msg }
+    }
+
+    fn state(t: u64, alpha_deg: f64, p: f32) -> MavMessage {
+        let a = alpha_deg.to_radians();
+        MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
+            time_usec: t,
+            attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
+            rollspeed: p,
+            vx: (30000.0 * a.cos()) as i16,
+            vz: (30000.0 * a.sin()) as i16,
+            ..Default::default()
+        })
+    }
+
+    fn controls_of(out: &[MavMessage]) -> Vec<&HIL_ACTUATOR_CONTROLS_DATA> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::HIL_ACTUATOR_CONTROLS(c) => Some(c),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_state_one_command_time_echoed() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        for k in 0..20u64 {
+            let mut out = vec![];
+            g.handle(&frame(state(1000 + k * 10_000, 1.0, 0.01)), t0, &mut out);
+            let c = controls_of(&out);
+            assert_eq!(c.len(), 1);
+            assert_eq!(c[0].time_usec, 1000 + k * 10_000);
+            assert!(c[0].controls[..7].iter().all(|v| v.abs() <= 1.0));
+            assert!(c[0].controls[..7].iter().any(|v| *v != 0.0));
+        }
+        assert_eq!(g.stats.states, 20);
+    }
+
+    #[test]
+    fn nan_state_keeps_the_last_good_command() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut out = vec![];
+        g.handle(&frame(state(1, 2.0, 0.05)), t0, &mut out);
+        let good = controls_of(&out)[0].controls;
+        let mut out = vec![];
+        g.handle(&frame(state(2, 2.0, f32::NAN)), t0, &mut out);
+        let c = controls_of(&out);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].time_usec, 2);
+        assert_eq!(c[0].controls, good);
+        assert_eq!(g.stats.ignored_states, 1);
+    }
+
+    #[test]
+    fn timeout_sends_neutral_and_statustext_once() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut out = vec![];
+        g.handle(&frame(state(5, 3.0, 0.1)), t0, &mut out);
+        assert!(g.last_command().iter().any(|u| *u != 0.0));
+        let mut out = vec![];
+        g.tick(t0 + Duration::from_millis(100), &mut out);
+        assert!(controls_of(&out).is_empty());
+        let mut out = vec![];
+        g.tick(t0 + Duration::from_millis(600), &mut out);
+        let c = controls_of(&out);
+        assert_eq!(c.len(), 1);
+        assert!(c[0].controls.iter().all(|v| *v == 0.0));
+        assert!(out.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(_))));
+        assert!(g.timed_out());
+        let mut out = vec![];
+        g.tick(t0 + Duration::from_millis(900), &mut out);
+        assert!(controls_of(&out).is_empty(), "only once");
+        // A state ends the timeout.
+        let mut out = vec![];
+        g.handle(&frame(state(6, 3.0, 0.1)), t0 + Duration::from_secs(1), &mut out);
+        assert!(!g.timed_out());
+        assert_eq!(controls_of(&out).len(), 1);
+    }
+
+    #[test]
+    fn heartbeat_once_per_second() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut n = 0;
+        for ms in (0..3000).step_by(10) {
+            let mut out = vec![];
+            g.tick(t0 + Duration::from_millis(ms), &mut out);
+            n += out.iter().filter(|m| matches!(m, MavMessage::HEARTBEAT(_))).count();
+        }
+        assert_eq!(n, 3);
+    }
+
+    fn inject(kind: f32, instance: f32) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_INJECT_FAILURE,
+            param1: 102.0,
+            param2: kind,
+            param3: instance,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    }
+
+    fn ack_of(out: &[MavMessage]) -> &COMMAND_ACK_DATA {
+        out.iter()
+            .find_map(|m| match m {
+                MavMessage::COMMAND_ACK(a) => Some(a),
+                _ => None,
+            })
+            .expect("an ack")
+    }
+
+    #[test]
+    fn stuck_servo_holds_and_others_compensate() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut out = vec![];
+        g.handle(&frame(state(1, 2.0, 0.2)), t0, &mut out);
+        let before = g.last_command()[6];
+        let mut out = vec![];
+        g.handle(&frame(inject(2.0, 7.0)), t0, &mut out);
+        let a = ack_of(&out);
+        assert_eq!((a.result, a.target_system, a.target_component), (MavResult::MAV_RESULT_ACCEPTED, 200, 3));
+        for k in 0..10 {
+            let mut out = vec![];
+            g.handle(&frame(state(2 + k, 1.0 + k as f64 * 0.1, -0.3)), t0, &mut out);
+            assert_eq!(g.last_command()[6], before);
+        }
+        let mut out = vec![];
+        g.handle(&frame(inject(7.0, 7.0)), t0, &mut out);
+        assert_eq!(ack_of(&out).result, MavResult::MAV_RESULT_UNSUPPORTED);
+        let mut out = vec![];
+        g.handle(&frame(inject(1.0, 9.0)), t0, &mut out);
+        assert_eq!(ack_of(&out).result, MavResult::MAV_RESULT_DENIED);
+    }
+
+    fn param_set(name: &str, value: f32) -> MavMessage {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    }
+
+    fn values_of(out: &[MavMessage]) -> Vec<(String, f32)> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::PARAM_VALUE(p) => Some((mapping::param_name(&p.param_id[..]), p.param_value)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn parameter_protocol() {
+        let mut g = gw(Method::Pinv);
+        let mut out = vec![];
+        g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default())), Instant::now(), &mut out);
+        assert_eq!(values_of(&out).len(), 12);
+        let mut out = vec![];
+        g.handle(&frame(param_set("EFF_4", 0.5)), Instant::now(), &mut out);
+        assert_eq!(values_of(&out), vec![("EFF_4".to_string(), 0.5)]);
+        let mut out = vec![];
+        g.handle(&frame(param_set("EFF_4", 2.0)), Instant::now(), &mut out);
+        assert_eq!(values_of(&out), vec![("EFF_4".to_string(), 0.5)], "refused, old value answered");
+        let mut out = vec![];
+        g.handle(&frame(param_set("CA_METHOD", 3.0)), Instant::now(), &mut out);
+        assert_eq!(g.params.method, Method::Wls);
+        let mut out = vec![];
+        let read = PARAM_REQUEST_READ_DATA { param_index: -1, param_id: "CA_METHOD".into(), ..Default::default() };
+        g.handle(&frame(MavMessage::PARAM_REQUEST_READ(read)), Instant::now(), &mut out);
+        assert_eq!(values_of(&out), vec![("CA_METHOD".to_string(), 3.0)]);
+        // Addressed to another system: ignored.
+        let mut out = vec![];
+        let other = PARAM_REQUEST_LIST_DATA { target_system: 9, target_component: 1 };
+        g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(other)), Instant::now(), &mut out);
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn manual_control_sets_references_with_current_scales() {
+        let mut g = gw(Method::Pinv);
+        assert_eq!(g.references(), [0.0; 3]);
+        let mc = MANUAL_CONTROL_DATA { x: 500, y: 100, r: -200, target: 1, ..Default::default() };
+        g.handle(&frame(MavMessage::MANUAL_CONTROL(mc)), Instant::now(), &mut vec![]);
+        assert_eq!(g.references(), [5.0, -1.0, 3.0]);
+        g.handle(&frame(param_set("REF_ALPHA_MAX", 20.0)), Instant::now(), &mut vec![]);
+        assert_eq!(g.references()[0], 10.0);
+    }
+}
