@@ -129,6 +129,11 @@ impl Gateway {
         out.push(mapping::actuator_output_status(time_usec, &self.last_u));
     }
 
+    /// Answer a state with the last good command (lockstep is kept whatever happens).
+    pub fn last_command_reply(&self, time_usec: u64, out: &mut Vec<MavMessage>) {
+        self.controls(time_usec, out);
+    }
+
     pub fn handle(&mut self, frame: &Frame, now: Instant, out: &mut Vec<MavMessage>) {
         match &frame.msg {
             MavMessage::HIL_STATE_QUATERNION(m) => self.on_state(m, now, out),
@@ -506,6 +511,54 @@ mod tests {
         let other = PARAM_REQUEST_LIST_DATA { target_system: 9, target_component: 1 };
         g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(other)), Instant::now(), &mut out);
         assert!(out.is_empty());
+    }
+
+    /// Frames with a valid CRC and random payloads, for every message id of the
+    /// dialect, through the framer and the gateway: nothing panics, and every
+    /// state that decodes is answered exactly once.
+    #[test]
+    fn random_payloads_of_every_message_id_never_panic() {
+        use crate::framing::Framer;
+        use mavlink::Message;
+        let mut g = gw(Method::Rftca);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut framer = Framer::new();
+        let mut seed = 0x9E37_79B9u32;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let ids: Vec<u32> = (0..20_000).filter(|id| MavMessage::default_message_from_id(*id).is_some()).collect();
+        assert!(ids.len() > 100);
+        let (mut states, mut answers) = (0, 0);
+        for round in 0..4 {
+            for &id in &ids {
+                let len = (rnd() % 256) as usize;
+                let mut f = vec![0xFD, len as u8, 0, 0, round as u8, 200, 1];
+                f.extend_from_slice(&id.to_le_bytes()[..3]);
+                f.extend((0..len).map(|_| rnd() as u8));
+                let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(id));
+                f.extend(crc.to_le_bytes());
+                framer.push(&f);
+                while let Some(item) = framer.next_frame() {
+                    if let Ok(fr) = item {
+                        let mut out = vec![];
+                        let is_state = matches!(fr.msg, MavMessage::HIL_STATE_QUATERNION(_));
+                        g.handle(&fr, t0, &mut out);
+                        g.tick(t0, &mut out);
+                        if is_state {
+                            states += 1;
+                            answers += controls_of(&out).len();
+                        }
+                    }
+                }
+            }
+        }
+        assert!(states > 0);
+        assert_eq!(states, answers);
     }
 
     #[test]

@@ -6,11 +6,13 @@ use crate::connection::{Endpoint, Link};
 use crate::core::Gateway;
 use crate::framing::{self, Framer};
 use mavlink::MavHeader;
+use mavlink::Message;
 use mavlink::dialects::common::MavMessage;
+use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-use tracing::{debug, info, warn};
+use tracing::{debug, error, info, warn};
 
 const RETRY: Duration = Duration::from_millis(200);
 
@@ -89,7 +91,16 @@ impl Runner {
             let now = Instant::now();
             while let Some(item) = framer.next_frame() {
                 match item {
-                    Ok(frame) => gw.handle(&frame, now, &mut out),
+                    Ok(frame) => {
+                        // Last line of defence: no input may take the gateway down.
+                        let r = std::panic::catch_unwind(AssertUnwindSafe(|| gw.handle(&frame, now, &mut out)));
+                        if r.is_err() {
+                            error!("internal error while handling {}; message dropped", frame.msg.message_name());
+                            if let MavMessage::HIL_STATE_QUATERNION(m) = &frame.msg {
+                                gw.last_command_reply(m.time_usec, &mut out);
+                            }
+                        }
+                    }
                     Err(d) => debug!("dropped input: {d:?}"),
                 }
                 if out.len() >= 32 {
