@@ -416,9 +416,10 @@ def test_heartbeat_parameters_and_command_answers(patient_rig):
     hb = peer.wait_type("HEARTBEAT", 3.0)
     assert hb is not None and hb.type == mav2.MAV_TYPE_FIXED_WING
     assert hb.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED
-    t0 = time.monotonic()
-    hb2 = peer.wait_type("HEARTBEAT", 3.0)
-    assert hb2 is not None and 0.5 < time.monotonic() - t0 < 1.6
+    peer.drain(3.0)  # 1 Hz: three more in three seconds (give or take one for scheduling)
+    beats = [m for m in peer.inbox if m.get_type() == "HEARTBEAT"]
+    assert 2 <= len(beats) <= 4, f"{len(beats)} heartbeats in 3 s"
+    peer.inbox.clear()
     peer.send(peer.mav.param_request_list_encode(1, 1))
     names = set()
     for _ in range(12):
@@ -569,3 +570,40 @@ def test_silent_simulator_neutral_statustext_then_serving_again(tmp_path):
     finally:
         gw.stop()
         peer.close()
+
+
+def test_udpout_link_serves_in_lockstep(tmp_path):
+    """--sim udpout: the gateway sends to the simulator's UDP port and answers from its own."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    log = open(tmp_path / "gateway-udp.log", "wb")
+    proc = subprocess.Popen(
+        [str(BINARY), "--sim", f"udpout:127.0.0.1:{port}", "--state-timeout", "60"], stdout=log, stderr=subprocess.STDOUT
+    )
+    mav = mav2.MAVLink(None, srcSystem=200, srcComponent=1)
+    mav.robust_parsing = True
+    try:
+        sock.settimeout(5.0)
+        data, gateway_addr = sock.recvfrom(65536)  # the first heartbeat tells where the gateway is
+        assert any(m.get_type() == "HEARTBEAT" for m in mav.parse_buffer(data) or [])
+        for k in range(20):
+            sock.sendto(state_message(mav, 100 + k, [1.0, 0, 1.0, 0, 0]).pack(mav), gateway_addr)
+            deadline = time.monotonic() + 5.0
+            got = None
+            while got is None and time.monotonic() < deadline:
+                data, _ = sock.recvfrom(65536)
+                for m in mav.parse_buffer(data) or []:
+                    if m.get_type() == "HIL_ACTUATOR_CONTROLS":
+                        got = m
+            assert got is not None and got.time_usec == 100 + k
+        assert proc.poll() is None
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+        log.close()
+        sock.close()
