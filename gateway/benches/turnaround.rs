@@ -43,7 +43,7 @@ fn run(method: &str, steps: usize) -> Result<Vec<f64>, String> {
     let listener = TcpListener::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
     let port = listener.local_addr().map_err(|e| e.to_string())?.port();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gateway"))
-        .args(["--sim", &format!("tcpout:127.0.0.1:{port}"), "--method", method, "--log-level", "warn"])
+        .args(["--sim", &format!("tcpout:127.0.0.1:{port}"), "--method", method, "--log-level", "error"])
         .args(["--state-timeout", "60"])
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
@@ -131,6 +131,12 @@ fn main() {
     }
     println!(
         "gateway turnaround, loopback TCP, state written → actuator controls decoded, {steps} steps after {WARMUP} warm-up"
+    );
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    println!(
+        "{cpus} CPUs, load average (1, 5, 15 min) {}",
+        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
     );
     println!("| allocator | median (µs) | p99 (µs) | max (µs) |");
     println!("|---|---:|---:|---:|");
