@@ -123,11 +123,6 @@ impl Link {
             }
         }
     }
-
-    /// UDP links never break; TCP ones do.
-    pub fn is_stream(&self) -> bool {
-        matches!(self, Link::Tcp(_))
-    }
 }
 
 #[cfg(test)]

@@ -444,12 +444,14 @@ def test_heartbeat_parameters_and_command_answers(patient_rig):
     pv = set_param(peer, "RFTCA_RHO", 0.2)
     assert pv is not None and abs(pv.param_value - 0.2) < 1e-6
     # Failure injection: unsupported unit, unsupported type, bad instance.
+    # The reason code is in result_param2 (1 unit, 2 type, 3 instance), the words in a STATUSTEXT.
     ack = inject(peer, 1, 1, unit=101)
-    assert ack is not None and ack.result == mav2.MAV_RESULT_UNSUPPORTED
+    assert ack is not None and (ack.result, ack.result_param2) == (mav2.MAV_RESULT_UNSUPPORTED, 1)
     ack = inject(peer, 5, 1)
-    assert ack is not None and ack.result == mav2.MAV_RESULT_UNSUPPORTED
+    assert ack is not None and (ack.result, ack.result_param2) == (mav2.MAV_RESULT_UNSUPPORTED, 2)
     ack = inject(peer, 1, 9)
-    assert ack is not None and ack.result == mav2.MAV_RESULT_DENIED
+    assert ack is not None and (ack.result, ack.result_param2) == (mav2.MAV_RESULT_DENIED, 3)
+    assert (ack.target_system, ack.target_component) == (200, 1), "the ACK is addressed to the sender"
     txt = peer.wait_type("STATUSTEXT", 3.0, lambda m: "instance" in m.text)
     assert txt is not None, "the refusal says why"
     # OFF for all, then OK for all: the surfaces go to neutral, then move again.
