@@ -53,29 +53,34 @@ pub struct FramerStats {
 #[derive(Debug, Default)]
 pub struct Framer {
     buf: Vec<u8>,
+    /// Bytes before `pos` are consumed; compacted on the next push.
+    pos: usize,
     pub stats: FramerStats,
 }
 
 impl Framer {
     pub fn new() -> Self {
-        Self { buf: Vec::with_capacity(4096), stats: FramerStats::default() }
+        Self { buf: Vec::with_capacity(4096), pos: 0, stats: FramerStats::default() }
     }
 
     /// Bytes currently buffered (a partial frame at most, between calls to
     /// [`next_frame`](Self::next_frame) that returned `None`).
     pub fn buffered(&self) -> usize {
-        self.buf.len()
+        self.buf.len() - self.pos
     }
 
     /// Forget buffered bytes (after a reconnect).
     pub fn clear(&mut self) {
         self.buf.clear();
+        self.pos = 0;
     }
 
     /// Append received bytes. Callers drain with `next_frame` until `None`
     /// after each push; if they do not, the oldest bytes are discarded so the
     /// buffer stays within [`MAX_BUFFER`].
     pub fn push(&mut self, data: &[u8]) {
+        self.buf.drain(..self.pos);
+        self.pos = 0;
         let data = if data.len() > MAX_BUFFER { &data[data.len() - MAX_BUFFER..] } else { data };
         let excess = (self.buf.len() + data.len()).saturating_sub(MAX_BUFFER);
         if excess > 0 {
@@ -85,39 +90,40 @@ impl Framer {
         self.buf.extend_from_slice(data);
     }
 
+    /// Consume n bytes (O(1): no shifting until the next push).
     fn skip(&mut self, n: usize) {
-        let n = n.min(self.buf.len());
-        self.buf.drain(..n);
+        self.pos = (self.pos + n).min(self.buf.len());
     }
 
     /// The next complete item: `Some(Ok(frame))`, `Some(Err(dropped))` for a
     /// rejected frame (call again), or `None` when more bytes are needed.
     pub fn next_frame(&mut self) -> Option<Result<Frame, Dropped>> {
         loop {
-            let start = self.buf.iter().position(|&b| b == STX_V1 || b == STX_V2);
-            match start {
+            let b = &self.buf[self.pos..];
+            match b.iter().position(|&c| c == STX_V1 || c == STX_V2) {
                 None => {
-                    self.stats.garbage_bytes += self.buf.len() as u64;
-                    self.buf.clear();
+                    self.stats.garbage_bytes += b.len() as u64;
+                    self.clear();
                     return None;
                 }
                 Some(i) if i > 0 => {
                     self.stats.garbage_bytes += i as u64;
                     self.skip(i);
+                    continue;
                 }
                 Some(_) => {}
             }
-            if self.buf.len() < 2 {
+            if b.len() < 2 {
                 return None;
             }
-            let len = self.buf[1] as usize;
-            let (version, header_len, total) = if self.buf[0] == STX_V1 {
+            let len = b[1] as usize;
+            let (version, header_len, total) = if b[0] == STX_V1 {
                 (MavlinkVersion::V1, 6, len + 8)
             } else {
-                if self.buf.len() < 3 {
+                if b.len() < 3 {
                     return None;
                 }
-                let incompat = self.buf[2];
+                let incompat = b[2];
                 if incompat & !IFLAG_SIGNED != 0 {
                     self.stats.incompatible += 1;
                     self.skip(1);
@@ -126,10 +132,10 @@ impl Framer {
                 let sig = if incompat & IFLAG_SIGNED != 0 { 13 } else { 0 };
                 (MavlinkVersion::V2, 10, len + 12 + sig)
             };
-            if self.buf.len() < total {
+            if b.len() < total {
                 // A false start byte announcing a long frame must not hold back a
                 // complete frame behind it (a lockstep peer would wait forever).
-                match (1..self.buf.len()).find(|&j| complete_valid_frame(&self.buf[j..])) {
+                match (1..b.len()).find(|&j| complete_valid_frame(&b[j..])) {
                     Some(j) => {
                         self.stats.garbage_bytes += j as u64;
                         self.skip(j);
@@ -138,7 +144,7 @@ impl Framer {
                     None => return None,
                 }
             }
-            let f = &self.buf[..total];
+            let f = &b[..total];
             let (msgid, header) = match version {
                 MavlinkVersion::V1 => {
                     (f[5] as u32, MavHeader { sequence: f[2], system_id: f[3] as u32, component_id: f[4] })
