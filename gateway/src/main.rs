@@ -28,7 +28,7 @@ struct Cli {
     /// Airframe file (default: the built-in ADMIRE airframe)
     #[arg(long)]
     airframe: Option<PathBuf>,
-    /// Allocation method at start (parameter CA_METHOD): rftca, pinv, cgi, wls, rlsca
+    /// Allocation method at start (parameter CA_METHOD): rftca, pinv, cgi, wls, rlsca, rftca-sdp
     #[arg(long, default_value = "rftca")]
     method: Method,
     /// Uncertainty bound ρ at start (parameter RFTCA_RHO; default: the airframe's)

@@ -169,7 +169,7 @@ mod tests {
             ("EFF_1", f64::NAN),
             ("RFTCA_RHO", -0.01),
             ("RFTCA_RHO", f64::INFINITY),
-            ("CA_METHOD", 5.0),
+            ("CA_METHOD", 6.0),
             ("CA_METHOD", 1.5),
             ("CA_METHOD", -1.0),
             ("REF_ALPHA_MAX", 0.0),
