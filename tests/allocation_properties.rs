@@ -1,7 +1,8 @@
-//! RFTCA checked independently on random demands and fault patterns (issue 2):
-//! u inside the bounds; the SDP's λ equals the worst case of the returned u
-//! computed by the trust-region route; no feasible point nearby does better;
-//! and no baseline's worst case beats it.
+//! RFTCA (the default solver, `Method::Rftca`) checked independently on random
+//! demands and fault patterns (issue 2): u inside the bounds; its certificate λ
+//! equals the worst case of the returned u computed by the trust-region route
+//! and by ascent over θ; no feasible point nearby does better; and no other
+//! method's worst case beats it — the baselines, and the clarabel SDP route.
 
 mod common;
 
@@ -58,7 +59,7 @@ fn rftca_is_certified_and_never_beaten() {
         let outs: Vec<_> = allocators.iter_mut().map(|a| a.allocate(&af, &req).unwrap()).collect();
         let rftca = &outs[0];
         assert!(bounds.contains(&rftca.u, 1e-9), "case {case}: u outside the bounds");
-        assert_ne!(rftca.status, Status::Fallback, "case {case}: the SDP failed");
+        assert_ne!(rftca.status, Status::Fallback, "case {case}: the RFTCA solver failed");
         if rftca.status == Status::Inaccurate {
             inaccurate += 1;
         }

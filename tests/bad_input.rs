@@ -111,12 +111,18 @@ fn all_surfaces_lost_gives_the_neutral_fallback() {
     }
 }
 
+/// A value of magnitude 10^e with a random sign, e uniform: spans every scale.
+fn log_uniform(max_exp: f64) -> impl Strategy<Value = f64> {
+    (-3.0f64..max_exp, any::<bool>()).prop_map(|(e, neg)| if neg { -(10f64.powf(e)) } else { 10f64.powf(e) })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
-    /// Extreme but finite requests: every method answers inside the bounds.
+    /// Extreme but finite requests: every method answers inside the bounds with a
+    /// finite certificate, and a fallback is the bounded pseudo-inverse itself.
     #[test]
     fn extreme_requests_never_panic(
-        d in proptest::collection::vec(-1e6f64..1e6, 3),
+        d in proptest::collection::vec(log_uniform(100.0), 3),
         eff in proptest::collection::vec(prop_oneof![Just(0.0), Just(1.0), 0.0f64..1.0], 7),
         rho in prop_oneof![Just(0.0), 0.0f64..5.0],
         u_prev in proptest::option::of(proptest::collection::vec(-100.0f64..100.0, 7)),
@@ -124,11 +130,26 @@ proptest! {
         let af = Airframe::admire();
         let req = Request { d_des: DVector::from_vec(d), eff: DVector::from_vec(eff), rho, u_prev: u_prev.map(DVector::from_vec) };
         let bounds = rftca::allocation::Bounds::new(&af, &req);
+        let pinv = Method::Pinv.build(&af).allocate(&af, &req).unwrap();
         for m in Method::ALL {
             let out = m.build(&af).allocate(&af, &req).unwrap();
             prop_assert!(bounds.contains(&out.u, 1e-9), "{} left the bounds", m);
             prop_assert!(out.u.iter().all(|v| v.is_finite()));
+            prop_assert!(out.lambda.is_finite() && out.lambda >= 0.0, "{}: λ = {}", m, out.lambda);
+            if out.status == Status::Fallback && !bounds.all_lost() {
+                prop_assert_eq!(&out.u, &pinv.u, "{} fell back to something else than the pseudo-inverse", m);
+            }
         }
+    }
+}
+
+#[test]
+fn demands_beyond_the_representable_are_refused() {
+    let af = Airframe::admire();
+    let req = Request::healthy(&af, DVector::from_vec(vec![1e200, 5.0, -2.0]));
+    for m in Method::ALL {
+        let e = m.build(&af).allocate(&af, &req).unwrap_err();
+        assert!(matches!(e, RequestError::Magnitude { field: "d_des", index: 0, .. }), "{m}: {e}");
     }
 }
 

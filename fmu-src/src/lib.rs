@@ -305,7 +305,7 @@ pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Sta
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2Terminate(c: Fmi2Component) -> Fmi2Status {
     with_instance(c, "fmi2Terminate", |inst| {
-        if let Err(s) = inst.expect("fmi2Terminate", &[StepComplete, InitializationMode]) {
+        if let Err(s) = inst.expect("fmi2Terminate", &[StepComplete]) {
             return s;
         }
         inst.state = Terminated;
@@ -328,7 +328,8 @@ pub unsafe extern "C" fn fmi2Reset(c: Fmi2Component) -> Fmi2Status {
 
 // ---------------------------------------------------------------- get / set
 
-const READABLE: [State; 5] = [Instantiated, InitializationMode, StepComplete, Terminated, Error];
+/// States in which fmi2Get* may be called (FMI 2.0 CS: not before initialisation).
+const READABLE: [State; 4] = [InitializationMode, StepComplete, Terminated, Error];
 
 /// May `var` be set in the instance's current state? (FMI 2.0 §4.2.4, table of calls.)
 fn settable(inst: &Instance, func: &str, var: &rftca::fmi::Variable) -> Result<(), Fmi2Status> {
@@ -367,7 +368,9 @@ fn set_values<T: Copy + std::fmt::Debug>(
     if inst.state == Fatal {
         return FMI2_FATAL;
     }
-    let mut status = FMI2_OK;
+    // Check every entry before storing any, so that a refused array leaves the instance unchanged.
+    let mut accepted = Vec::with_capacity(vrs.len());
+    let mut warnings = Vec::new();
     for (&vr, &value) in vrs.iter().zip(values) {
         let Some(var) = inst.info.variable(ty, vr) else {
             return inst.error(&format!("{func}: no {ty:?} variable has value reference {vr}"));
@@ -376,16 +379,20 @@ fn set_values<T: Copy + std::fmt::Debug>(
             return s;
         }
         match check(inst.model.as_ref(), vr, value) {
-            Check::Accept => store(&mut inst.store, vr, value),
+            Check::Accept => accepted.push((vr, value)),
             Check::Adjust(v, why) => {
-                store(&mut inst.store, vr, v);
-                status = status.max(inst.warning(&format!("{func}: {}: {why}", var.name)));
+                accepted.push((vr, v));
+                warnings.push(format!("{func}: {}: {why}", var.name));
             }
             Check::Reject(why) => {
                 return inst.error(&format!("{func}: {} = {value:?} refused: {why}", var.name));
             }
         }
     }
+    for (vr, v) in accepted {
+        store(&mut inst.store, vr, v);
+    }
+    let status = warnings.iter().fold(FMI2_OK, |s, w| s.max(inst.warning(w)));
     if status == FMI2_OK && inst.state != Instantiated {
         inst.logger.log(FMI2_OK, &format!("{func}: {} value(s) set", vrs.len()));
     }
@@ -511,6 +518,11 @@ pub unsafe extern "C" fn fmi2DoStep(
             return inst
                 .error(&format!("fmi2DoStep: step size {h} s is not a whole multiple of the sample time Ts = {ts} s"));
         }
+        if n > MAX_SAMPLES_PER_STEP as f64 {
+            return inst.error(&format!(
+                "fmi2DoStep: step size {h} s is {n} samples; at most {MAX_SAMPLES_PER_STEP} per communication step"
+            ));
+        }
         let tol = 1e-9 * (1.0 + t.abs()) + 1e-6 * ts;
         if !t.is_finite() || (t - inst.time).abs() > tol {
             return inst
@@ -537,6 +549,9 @@ pub unsafe extern "C" fn fmi2CancelStep(c: Fmi2Component) -> Fmi2Status {
         inst.error("fmi2CancelStep: fmi2DoStep never returns fmi2Pending, so there is nothing to cancel")
     })
 }
+
+/// Largest number of model samples one fmi2DoStep runs (a bound on its duration).
+const MAX_SAMPLES_PER_STEP: u64 = 1_000_000;
 
 const FMI2_DO_STEP_STATUS: c_int = 0;
 const FMI2_LAST_SUCCESSFUL_TIME: c_int = 2;

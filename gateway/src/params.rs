@@ -113,7 +113,7 @@ impl Params {
                 let m = (value.is_finite() && value.fract() == 0.0).then(|| Method::from_code(value as i64)).flatten();
                 match m {
                     Some(m) => self.method = m,
-                    None => return Err(refuse("0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca")),
+                    None => return Err(refuse("0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca, 5 rftca-sdp")),
                 }
             }
             9 => {

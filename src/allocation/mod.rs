@@ -31,7 +31,8 @@ pub enum Status {
     Optimal = 0,
     /// The solver stopped at reduced accuracy; u is inside the bounds.
     Inaccurate = 1,
-    /// The method could not answer; u is the bounded pseudo-inverse (or neutral).
+    /// The method could not answer: u is the bounded pseudo-inverse, or neutral
+    /// when every surface is lost.
     Fallback = 2,
 }
 
@@ -136,7 +137,15 @@ pub enum RequestError {
     Effectiveness { index: usize, value: f64 },
     #[error("rho = {0} must be a finite number ≥ 0")]
     Rho(f64),
+    #[error(
+        "{field}[{index}] = {value:e} is beyond ±{MAX_MAGNITUDE:e}: its squared residual would not be representable"
+    )]
+    Magnitude { field: &'static str, index: usize, value: f64 },
 }
+
+/// Largest |d_des| component (and |u_prev| entry) accepted: far beyond any moment
+/// the surfaces produce, and small enough that λ ≈ ‖d_des‖² stays a finite f64.
+pub const MAX_MAGNITUDE: f64 = 1e100;
 
 impl Request {
     /// Healthy request with the airframe's ρ.
@@ -160,6 +169,14 @@ impl Request {
         check("eff", &self.eff, m)?;
         if let Some(up) = &self.u_prev {
             check("u_prev", up, m)?;
+        }
+        let huge = |field: &'static str, v: &DVector<f64>| match v.iter().position(|x| x.abs() > MAX_MAGNITUDE) {
+            Some(index) => Err(RequestError::Magnitude { field, index, value: v[index] }),
+            None => Ok(()),
+        };
+        huge("d_des", &self.d_des)?;
+        if let Some(up) = &self.u_prev {
+            huge("u_prev", up)?;
         }
         if let Some((index, &value)) = self.eff.iter().enumerate().find(|(_, f)| !(0.0..=1.0).contains(*f)) {
             return Err(RequestError::Effectiveness { index, value });

@@ -37,8 +37,10 @@
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
 //! certificate: an upper bound on r²(u), tight at the optimum.
 //!
-//! Per call the solver allocates nothing but the returned `Allocation`'s u: all
-//! work arrays are sized at construction ([`Workspace`]).
+//! The Newton iterations allocate nothing: all work arrays are sized at
+//! construction ([`Workspace`]). Per call, the returned `Allocation`'s u and the
+//! trait's [`Bounds`] still live on the heap (nalgebra `DVector`s), and the
+//! pseudo-inverse fallback allocates.
 
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
@@ -100,6 +102,8 @@ struct Workspace {
     p: Vec<f64>,
     /// τ − ρ²λ_max(M Mᵀ) at the current point: the guess for the next centring.
     t_gap: f64,
+    /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
+    sigma: f64,
 }
 
 impl Workspace {
@@ -130,6 +134,7 @@ impl Workspace {
             t: vec![Matrix3::zeros(); n],
             aty: vec![0.0; m * q],
             sa: vec![Vector3::zeros(); m * q],
+            sigma: 1.0,
             p: vec![0.0; q],
             t_gap: 1.0,
         }
@@ -159,6 +164,8 @@ pub struct RftcaFast {
     epsilon: f64,
     max_iter: u32,
     ws: Workspace,
+    /// The bounded pseudo-inverse, answering when the Newton method cannot.
+    fallback: super::pinv::Pinv,
 }
 
 impl RftcaFast {
@@ -172,6 +179,7 @@ impl RftcaFast {
             epsilon: DEFAULT_EPSILON,
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
+            fallback: super::pinv::Pinv::new(af),
         }
     }
 
@@ -192,20 +200,26 @@ impl RftcaFast {
     }
 
     /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
+    ///
+    /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
+    /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
+    /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
     fn setup(&mut self, req: &Request, bounds: &Bounds) {
         let q = self.q();
         let m = self.b.ncols();
         let ws = &mut self.ws;
+        ws.sigma = (req.d_des.norm() / 1e3).max(1.0);
+        let inv = 1.0 / ws.sigma;
         ws.free.clear();
         ws.free.extend((0..m).filter(|&i| bounds.free[i]));
-        ws.n0 = -Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        ws.n0 = -Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]) * inv;
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
         ws.nz.clear();
         ws.nz_off.clear();
         ws.nz_off.push(0);
         for i in 0..m {
             let w = req.eff[i];
-            let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * w;
+            let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * (w * inv);
             if bounds.free[i] {
                 let k = ws.free.iter().position(|&f| f == i).expect("free index");
                 ws.c[k] = col(&self.b);
@@ -239,7 +253,7 @@ impl RftcaFast {
     /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
     fn evaluate(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
         let q = self.q();
-        let eps = self.epsilon;
+        let eps = self.epsilon / (self.ws.sigma * self.ws.sigma);
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let t_guess = ws.t_gap;
@@ -305,7 +319,7 @@ impl RftcaFast {
     /// for τ, S_τ = I and N_τ = 0.
     fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
         let q = self.q();
-        let eps = self.epsilon;
+        let eps = self.epsilon / (self.ws.sigma * self.ws.sigma);
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -618,12 +632,13 @@ impl Allocator for RftcaFast {
 
     fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation {
         let (lambda, status, iterations) = self.run(req, bounds);
-        let mut u = bounds.hold.clone();
-        if status == Status::Fallback {
-            let lambda = super::worst_case::Effectiveness { b: self.b.clone(), b_unc: self.b_unc.clone() }
-                .squared_residual(&req.eff, req.rho, &u, &req.d_des);
-            return Allocation { u, lambda, status, iterations, solve_us: 0.0 };
+        let lambda = lambda * self.ws.sigma * self.ws.sigma;
+        if status == Status::Fallback || !lambda.is_finite() {
+            // As the SDP route does: the bounded pseudo-inverse answers, and says so.
+            let out = self.fallback.solve(req, bounds);
+            return Allocation { status: Status::Fallback, iterations, ..out };
         }
+        let mut u = bounds.hold.clone();
         for (k, &i) in self.ws.free.iter().enumerate() {
             u[i] = self.ws.x[k];
         }

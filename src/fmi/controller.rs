@@ -105,18 +105,24 @@ impl Model for ControllerModel {
         let r = store.reals_at(&REF);
         let eff = store.reals_at(&v::EFF);
         let mut notes = Notes::new();
+        let mut note = |text: String| {
+            // One line per kind of note per step, however many samples the step runs.
+            if !notes.contains(&text) {
+                notes.push(text);
+            }
+        };
         for _ in 0..n {
             match fc.step(&x, &r, &eff) {
                 Ok(out) => {
                     let a = &out.allocation;
                     if a.status == Status::Fallback {
-                        notes.push("allocation fell back to the bounded pseudo-inverse".into());
+                        note("allocation fell back to the bounded pseudo-inverse".into());
                     }
                     self.u_last = a.u.clone();
                     Self::write_outputs(store, &a.u, &out.d_des, a.lambda, a.status);
                 }
                 Err(e) => {
-                    notes.push(format!("{e}: holding the last command"));
+                    note(format!("{e}: holding the last command"));
                     let d = store.reals_at(&v::D_DES);
                     let lambda = store.real(v::LAMBDA);
                     Self::write_outputs(store, &self.u_last.clone(), &d, lambda, Status::Fallback);

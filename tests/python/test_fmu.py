@@ -66,9 +66,29 @@ def test_controller_alone_computes_the_control_law(controller_fmu):
     u = np.array([row[n] for n in names("u", 7)])
     assert np.all(u >= UMIN) and np.all(u <= UMAX)
     assert u[3] == 0.0  # the lost surface is held at neutral
-    # The nominal residual can be no larger than the certified worst case.
-    assert np.sum((B @ (np.array(eff) * u) - d) ** 2) <= row["lambda"] * (1 + 1e-9)
+    # λ is the worst case of u over ‖θ‖ ≤ ρ, found here by ascent over θ (per-surface Bᵢ).
+    assert abs(worst_case_by_ascent(u, np.array(eff), d, 0.1) - row["lambda"]) <= 1e-6 * (1 + row["lambda"])
     assert row["alloc_status"] == 0
+
+
+def worst_case_by_ascent(u, eff, d, rho, starts=8, iters=3000, seed=0):
+    """max over ‖θ‖ ≤ ρ of ‖(B + Σ θᵢ Bᵢ) W u − d‖², Bᵢ = column i of B: each step
+    θ̃ ← g/‖g‖, g = Pᵀ(n + Pθ̃), maximises the linearisation over the ball."""
+    wu = eff * u
+    n = B @ wu - d
+    p = rho * B * wu  # column i: ρ Bᵢ W u
+    rng = np.random.default_rng(seed)
+    best = float(n @ n)
+    for _ in range(starts):
+        th = rng.normal(size=7)
+        th /= np.linalg.norm(th)
+        for _ in range(iters):
+            g = p.T @ (n + p @ th)
+            if np.linalg.norm(g) == 0:
+                break
+            th = g / np.linalg.norm(g)
+        best = max(best, float(np.sum((n + p @ th) ** 2)))
+    return best
 
 
 @pytest.mark.parametrize("case", [0, 1, 2])
@@ -211,6 +231,21 @@ def test_step_size_must_be_a_multiple_of_ts(controller_fmu, plant_fmu):
     assert any("differs from the FMU's time" in m for m in p.messages())
     p.free()
     q.free()
+
+
+def test_bounded_steps_atomic_arrays_and_no_reads_before_initialisation(controller_fmu):
+    f = Fmu(controller_fmu, "bounds")
+    assert status_of(lambda: f.fmu.getReal([f.vr["u[1]"]])) == 3
+    assert any("fmi2GetReal: illegal call in state Instantiated" in m for m in f.messages())
+    f.start()
+    # A refused entry leaves the whole array unset.
+    assert status_of(lambda: f.fmu.setReal(f.vrs(["alpha", "rho"]), [3.0, -1.0])) == 3
+    assert f.real(["alpha", "rho"]).tolist() == [0.0, 0.1]
+    # A communication step of more than 10⁶ samples is refused, not run.
+    assert status_of(lambda: f.fmu.doStep(0.0, 1e9 * TS)) == 3
+    assert any("at most 1000000 per communication step" in m for m in f.messages())
+    assert status_of(lambda: f.fmu.doStep(0.0, TS)) == 0
+    f.free()
 
 
 def test_twenty_instances_side_by_side_from_threads(controller_fmu):
