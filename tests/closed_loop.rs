@@ -99,3 +99,24 @@ fn fault_free_paper_scenario_needs_no_saturation() {
         }
     }
 }
+
+#[test]
+fn uncertain_effectiveness_keeps_the_tracking_and_the_smaller_worst_case() {
+    // True θ of norm ρ: every surface 3.8 % less effective than the model says.
+    let (af, ctrl) = setup();
+    let theta = vec![-af.rho / 7f64.sqrt(); 7];
+    let run_with = |case, method| {
+        let mut cfg = SimConfig::paper(&af, case, method);
+        cfg.theta = theta.clone();
+        run(&af, &ctrl, &cfg).unwrap().summary(&af, "")
+    };
+    let free = run_with(FaultCase::None, Method::Rftca);
+    let faulty = run_with(FaultCase::Case1, Method::Rftca);
+    for j in 0..3 {
+        assert!(faulty.rms[j] / free.rms[j] <= 1.25, "output {j}: ratio {}", faulty.rms[j] / free.rms[j]);
+    }
+    // The certified worst case along the run is smaller than the pseudo-inverse's
+    // (whose λ is computed independently by the trust-region route).
+    let pinv = run_with(FaultCase::Case1, Method::Pinv);
+    assert!(faulty.worst_lambda < 0.5 * pinv.worst_lambda, "{} vs {}", faulty.worst_lambda, pinv.worst_lambda);
+}
