@@ -22,31 +22,37 @@ pub struct Bounds {
 impl Bounds {
     pub fn new(af: &Airframe, req: &Request) -> Self {
         let m = af.n_surfaces();
-        let mut lo = af.u_min();
-        let mut hi = af.u_max();
-        if let Some(up) = &req.u_prev {
-            for i in 0..m {
-                let step = af.surfaces[i].rate * af.ts;
+        let mut b = Self { lo: DVector::zeros(m), hi: DVector::zeros(m), hold: DVector::zeros(m), free: vec![true; m] };
+        b.update(af, req);
+        b
+    }
+
+    /// Recompute in place for a new request (no allocation when the sizes match).
+    pub fn update(&mut self, af: &Airframe, req: &Request) {
+        let m = af.n_surfaces();
+        if self.lo.len() != m {
+            *self = Self::new(af, req);
+            return;
+        }
+        for (i, s) in af.surfaces.iter().enumerate() {
+            let (mut lo, mut hi) = (s.min, s.max);
+            if let Some(up) = &req.u_prev {
+                let step = s.rate * af.ts;
                 // A previous command outside the limits still gets a non-empty window.
-                let (a, b) = (up[i] - step, up[i] + step);
-                lo[i] = lo[i].max(a).min(hi[i]);
-                hi[i] = hi[i].min(b).max(lo[i]);
+                lo = lo.max(up[i] - step).min(hi);
+                hi = hi.min(up[i] + step).max(lo);
             }
-        }
-        let mut hold = af.u_neutral();
-        let mut free = vec![true; m];
-        for i in 0..m {
-            hold[i] = hold[i].clamp(lo[i], hi[i]);
+            let mut hold = s.neutral.clamp(lo, hi);
             if req.eff[i] <= LOST {
-                lo[i] = hold[i];
-                hi[i] = hold[i];
+                lo = hold;
+                hi = hold;
             }
-            if hi[i] - lo[i] <= 1e-12 {
-                free[i] = false;
-                hold[i] = lo[i];
+            let free = hi - lo > 1e-12;
+            if !free {
+                hold = lo;
             }
+            (self.lo[i], self.hi[i], self.hold[i], self.free[i]) = (lo, hi, hold, free);
         }
-        Self { lo, hi, hold, free }
     }
 
     /// No surface can move a moment.

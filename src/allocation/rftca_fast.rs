@@ -38,9 +38,9 @@
 //! certificate: an upper bound on r²(u), tight at the optimum.
 //!
 //! The Newton iterations allocate nothing: all work arrays are sized at
-//! construction ([`Workspace`]). Per call, the returned `Allocation`'s u and the
-//! trait's [`Bounds`] still live on the heap (nalgebra `DVector`s), and the
-//! pseudo-inverse fallback allocates.
+//! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
+//! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
+//! `allocate` builds both afresh, and the pseudo-inverse fallback allocates.
 
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
@@ -625,25 +625,45 @@ fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+impl RftcaFast {
+    /// Solve into a caller-owned answer: with `out.u` of the right length and the
+    /// [`Bounds`] refreshed in place ([`Bounds::update`]), a call that the Newton
+    /// method answers makes no heap allocation (the steady state of a control loop;
+    /// `tests/allocation_free.rs` counts). Validation is the caller's, as for
+    /// [`Allocator::solve`].
+    pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
+        let (lambda, status, iterations) = self.run(req, bounds);
+        let lambda = lambda * self.ws.sigma * self.ws.sigma;
+        if status == Status::Fallback || !lambda.is_finite() {
+            // As the SDP route does: the bounded pseudo-inverse answers, and says so.
+            *out = Allocation { status: Status::Fallback, iterations, ..self.fallback.solve(req, bounds) };
+            return;
+        }
+        if out.u.len() != bounds.hold.len() {
+            out.u = bounds.hold.clone();
+        }
+        out.u.copy_from(&bounds.hold);
+        for (k, &i) in self.ws.free.iter().enumerate() {
+            out.u[i] = self.ws.x[k];
+        }
+        bounds.clamp(&mut out.u);
+        out.lambda = lambda;
+        out.status = status;
+        out.iterations = iterations;
+        out.solve_us = 0.0;
+    }
+}
+
 impl Allocator for RftcaFast {
     fn method(&self) -> Method {
         Method::Rftca
     }
 
     fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation {
-        let (lambda, status, iterations) = self.run(req, bounds);
-        let lambda = lambda * self.ws.sigma * self.ws.sigma;
-        if status == Status::Fallback || !lambda.is_finite() {
-            // As the SDP route does: the bounded pseudo-inverse answers, and says so.
-            let out = self.fallback.solve(req, bounds);
-            return Allocation { status: Status::Fallback, iterations, ..out };
-        }
-        let mut u = bounds.hold.clone();
-        for (k, &i) in self.ws.free.iter().enumerate() {
-            u[i] = self.ws.x[k];
-        }
-        bounds.clamp(&mut u);
-        Allocation { u, lambda, status, iterations, solve_us: 0.0 }
+        let mut out =
+            Allocation { u: bounds.hold.clone(), lambda: 0.0, status: Status::Optimal, iterations: 0, solve_us: 0.0 };
+        self.solve_into(req, bounds, &mut out);
+        out
     }
 }
 
