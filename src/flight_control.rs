@@ -2,7 +2,7 @@
 //! the FMU and the gateway each call once per sample (SPEC §2–§4).
 
 use crate::airframe::Airframe;
-use crate::allocation::{Allocation, Allocator, Method, Request, RequestError};
+use crate::allocation::{Allocation, Allocator, Method, Request, RequestError, check_vector};
 use crate::controller::VirtualController;
 use nalgebra::DVector;
 
@@ -69,17 +69,8 @@ impl FlightControl {
         eff: &DVector<f64>,
         offset: Option<&DVector<f64>>,
     ) -> Result<ControlOutput, RequestError> {
-        let check = |field: &'static str, v: &DVector<f64>, n: usize| {
-            if v.len() != n {
-                return Err(RequestError::Length { field, expected: n, found: v.len() });
-            }
-            match v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                Some((index, &value)) => Err(RequestError::NotFinite { field, index, value }),
-                None => Ok(()),
-            }
-        };
-        check("x", x, self.af.n_states())?;
-        check("r", r, self.af.c.nrows())?;
+        check_vector("x", x, self.af.n_states())?;
+        check_vector("r", r, self.af.c.nrows())?;
         let d_des = self.ctrl.d_des(x, r);
         let target = match offset {
             Some(o) => &d_des - o,

@@ -156,19 +156,10 @@ impl Request {
     /// Check lengths and values against the airframe.
     pub fn validate(&self, airframe: &Airframe) -> Result<(), RequestError> {
         let m = airframe.n_surfaces();
-        let check = |field: &'static str, v: &DVector<f64>, expected: usize| -> Result<(), RequestError> {
-            if v.len() != expected {
-                return Err(RequestError::Length { field, expected, found: v.len() });
-            }
-            if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                return Err(RequestError::NotFinite { field, index, value });
-            }
-            Ok(())
-        };
-        check("d_des", &self.d_des, 3)?;
-        check("eff", &self.eff, m)?;
+        check_vector("d_des", &self.d_des, 3)?;
+        check_vector("eff", &self.eff, m)?;
         if let Some(up) = &self.u_prev {
-            check("u_prev", up, m)?;
+            check_vector("u_prev", up, m)?;
         }
         let huge = |field: &'static str, v: &DVector<f64>| match v.iter().position(|x| x.abs() > MAX_MAGNITUDE) {
             Some(index) => Err(RequestError::Magnitude { field, index, value: v[index] }),
@@ -185,6 +176,17 @@ impl Request {
             return Err(RequestError::Rho(self.rho));
         }
         Ok(())
+    }
+}
+
+/// `v` has `expected` entries, all finite; otherwise the error naming `field`.
+pub fn check_vector(field: &'static str, v: &DVector<f64>, expected: usize) -> Result<(), RequestError> {
+    if v.len() != expected {
+        return Err(RequestError::Length { field, expected, found: v.len() });
+    }
+    match v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        Some((index, &value)) => Err(RequestError::NotFinite { field, index, value }),
+        None => Ok(()),
     }
 }
 
