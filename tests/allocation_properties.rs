@@ -64,6 +64,9 @@ fn rftca_is_certified_and_never_beaten() {
             inaccurate += 1;
         }
         let r2 = e.squared_residual(&req.eff, req.rho, &rftca.u, &req.d_des);
+        // The fast solver's λ is within 1e-9·λ + 1e-11 of the optimum, the secular route
+        // and the ascent are exact to ~1e-12, and the SDP baselines (rftca-sdp, rlsca) stop
+        // at clarabel's 1e-8·(1 + λ): 1e-6·(1 + r²) holds them all, 100× above the loosest.
         let tol = 1e-6 * (1.0 + r2);
         assert!((r2 - rftca.lambda).abs() <= tol, "case {case}: λ = {} but r²(u) = {r2}", rftca.lambda);
         let ascent = ascent_worst_case(&e, &req, &rftca.u, &mut rng);

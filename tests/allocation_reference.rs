@@ -28,23 +28,30 @@ fn solve_with(af: &Airframe, mut alloc: Box<dyn Allocator>, eff: &[f64]) -> (DVe
     assert_eq!(out.status, Status::Optimal);
     let bounds = Bounds::new(af, &req);
     assert!(bounds.contains(&out.u, 1e-9), "u = {} outside the limits", out.u);
-    // The certificate λ must equal the worst case of u computed by the trust-region route.
+    // The certificate λ must equal the worst case of u computed by the trust-region route
+    // (secular equation solved to ~1e-12): the solvers' λ is an upper bound on r²(u) within
+    // their gap tolerance (≤ 1e-8·(1 + λ) ≈ 1.3e-8 here), far inside 1e-6.
     let r2 = worst_case::squared_residual(af, &req.eff, req.rho, &out.u, &req.d_des);
     assert!((r2 - out.lambda).abs() < 1e-6, "λ = {} but r²(u) = {r2}", out.lambda);
     (out.u, out.lambda)
 }
 
+/// SPEC §3 prints λ* to 6 decimals (rounding ≤ 5e-7); clarabel stops within
+/// 1e-8·(1 + λ) and the fast solver within 1e-9·λ of it. 1e-6 holds both with margin,
+/// and a solver 1e-4 relative off (3e-5 in λ) fails it.
+const REFERENCE_TOL: f64 = 1e-6;
+
 #[test]
 fn healthy_reference_lambda() {
     for (_, lambda) in solve(&[1.0; 7]) {
-        assert!((lambda - 0.299106).abs() < 1e-5, "λ = {lambda}");
+        assert!((lambda - 0.299106).abs() < REFERENCE_TOL, "λ = {lambda}");
     }
 }
 
 #[test]
 fn case1_reference_lambda() {
     for (u, lambda) in solve(&[1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.8]) {
-        assert!((lambda - 0.347602).abs() < 1e-5, "λ = {lambda}");
+        assert!((lambda - 0.347602).abs() < REFERENCE_TOL, "λ = {lambda}");
         assert_eq!(u[3], 0.0, "the lost surface is held at neutral");
     }
 }

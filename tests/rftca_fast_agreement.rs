@@ -16,7 +16,10 @@ use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::Effectiveness;
 use rftca::allocation::{Allocator, Bounds, Request, Status};
 
-/// λ agreement: 1e-6 relative or 1e-9 absolute.
+/// λ agreement: 1e-6 relative or 1e-9 absolute. The fast solver stops within 1e-9·λ;
+/// the SDP (at 1e-10) within 1e-10·(σ² + λ), where σ² ≥ λ* is the clipped
+/// pseudo-inverse's worst case that scales it. 1e-6 relative covers σ²/λ* up to 1e4, and
+/// the absolute floor the near-attainable demands where λ* → 0.
 fn agree(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9_f64.max(1e-6 * a.abs().max(b.abs()))
 }

@@ -5,10 +5,44 @@
 use nalgebra::{DMatrix, DVector};
 use rftca::airframe::Airframe;
 use rftca::controller::{VirtualController, spectral_radius};
-use rftca::synthesis::{Design, h2_norm, synthesize};
+use rftca::synthesis::{Design, h2_norm, hinf_norm, synthesize};
+
+/// Clarabel's default gap tolerance on the synthesis SDP.
+const SDP_GAP_TOL: f64 = 1e-8;
+
+/// How far two solves of the same LMIs may put K apart. An interior-point method
+/// stopped at a duality gap ε is within O(ε) of the optimum in the cost, but its
+/// primal point only within O(√ε) when strict complementarity may fail (Sturm,
+/// "Error bounds for linear matrix inequalities", SIAM J. Optim. 10, 2000: first-order
+/// singularity degree). √1e-8 = 1e-4 relative to ‖K‖. Machines with other
+/// BLAS kernels land anywhere in that ball (1.5e-6 was seen against the shipped K).
+const K_REPRODUCTION_TOL: f64 = 1e-4;
 
 #[test]
-fn default_design_places_poles_and_reproduces_the_shipped_gains() {
+fn shipped_gains_meet_the_design() {
+    // What matters about the shipped K, checked on K itself with second methods:
+    // the poles, the exact H2 and H∞ figures, against the design's own bounds.
+    let af = Airframe::admire();
+    let design = Design::default();
+    assert_eq!(af.design, design.describe(), "the shipped gains name the default design");
+    let shipped = VirtualController::from_airframe(&af).expect("shipped gains");
+    let acl = shipped.closed_loop(&af);
+    let rho = spectral_radius(&acl);
+    assert!(rho < design.r_p, "shipped closed loop has spectral radius {rho} ≥ r_p = {}", design.r_p);
+    let hinf = hinf_norm(&acl, &af.bd, &af.c);
+    assert!(hinf <= design.gamma.unwrap(), "shipped H∞ {hinf} above γ");
+    // The exact H2 of the shipped K stays below the LMI's guaranteed cost (re-solved
+    // here), up to the cost's own accuracy: the gap tolerance, relative.
+    let res = synthesize(&af, &design).expect("the default design is feasible");
+    let mut cz = DMatrix::zeros(6, 5);
+    cz.rows_mut(0, 3).copy_from(&(&af.c * design.w_y));
+    cz.rows_mut(3, 3).copy_from(&(&shipped.k * design.w_u));
+    let h2 = h2_norm(&acl, &af.bd, &cz);
+    assert!(h2 <= res.h2_bound * (1.0 + SDP_GAP_TOL.sqrt()), "shipped H2 {h2} above the bound {}", res.h2_bound);
+}
+
+#[test]
+fn synthesize_reproduces_the_shipped_gains() {
     let af = Airframe::admire();
     let design = Design::default();
     let res = synthesize(&af, &design).expect("the default design is feasible");
@@ -18,14 +52,12 @@ fn default_design_places_poles_and_reproduces_the_shipped_gains() {
     // Closed-loop eigenvalues recomputed from K itself.
     let ctrl = VirtualController::with_feedforward(&af, res.k.clone()).unwrap();
     assert!(spectral_radius(&ctrl.closed_loop(&af)) < design.r_p);
-    // The shipped file carries exactly these gains (it was written by this design).
-    let shipped = VirtualController::from_airframe(&af).expect("shipped gains");
-    let rel = (&shipped.k - &res.k).amax() / res.k.amax();
-    assert!(rel < 1e-6, "shipped K differs from `rftca synthesize` by {rel:e}");
-    assert_eq!(af.design, design.describe());
-    // The H∞ bound holds on the result, and the exact H2 is below its LMI bound.
     assert!(res.hinf <= design.gamma.unwrap() + 1e-9, "H∞ {} above γ", res.hinf);
     assert!(res.h2 <= res.h2_bound * (1.0 + 1e-6), "H2 {} above its bound {}", res.h2, res.h2_bound);
+    let shipped = VirtualController::from_airframe(&af).expect("shipped gains");
+    let rel = (&shipped.k - &res.k).amax() / res.k.amax();
+    eprintln!("shipped K vs `rftca synthesize`: relative difference {rel:e}");
+    assert!(rel < K_REPRODUCTION_TOL, "shipped K differs from `rftca synthesize` by {rel:e}");
 }
 
 #[test]
@@ -52,7 +84,7 @@ fn h2_norm_matches_the_impulse_response_energy() {
 fn hinf_norm_is_the_peak_gain_on_the_unit_circle() {
     // A first-order system has the closed form ‖c/(z − a)‖∞ = |c| / (1 − |a|) at z = sign(a).
     for a in [0.5, -0.8, 0.95] {
-        let h = rftca::synthesis::hinf_norm(
+        let h = hinf_norm(
             &DMatrix::from_element(1, 1, a),
             &DMatrix::from_element(1, 1, 1.0),
             &DMatrix::from_element(1, 1, 2.0),

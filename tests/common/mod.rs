@@ -33,3 +33,32 @@ pub fn random_request(af: &Airframe, rng: &mut ChaCha8Rng) -> Request {
         .then(|| DVector::from_fn(m, |i, _| rng.random_range(af.surfaces[i].min..af.surfaces[i].max)));
     Request { d_des, eff, rho: rng.random_range(0.01..0.3), u_prev }
 }
+
+/// Gain from a moment error to each state of the closed loop x⁺ = (A + Bv K) x + Bv δd:
+/// for ‖δd(k)‖₂ ≤ δ at every k, |xᵢ(k)| ≤ gᵢ δ with gᵢ = Σⱼ ‖eᵢᵀ (A + Bv K)ʲ Bv‖₂
+/// (the ℓ∞-induced norm, by Cauchy–Schwarz term by term).
+pub fn moment_error_gain(af: &Airframe, k: &nalgebra::DMatrix<f64>) -> Vec<f64> {
+    let acl = &af.a + &af.bv * k;
+    let mut p = af.bv.clone();
+    let mut g = vec![0.0; af.n_states()];
+    for _ in 0..20_000 {
+        for (i, gi) in g.iter_mut().enumerate() {
+            *gi += p.row(i).norm();
+        }
+        p = &acl * p;
+    }
+    g
+}
+
+/// Clarabel's default stopping rule (tol_gap_abs = tol_gap_rel = 1e-8 on the
+/// scaled problem) bounds the SDP's excess in λ by 1e-8·(1 + λ); the fast
+/// solver stops at 1e-9 relative + 1e-11. Near the optimum λ(u) − λ* grows as
+/// ‖δv‖² in a change δv of the nominal moment (the robust residual is a
+/// quadratic in the moment whose curvature along δv is at least (1 − ρ)²: each
+/// per-surface Bᵢ scales column i of B by 1 + θᵢ, |θᵢ| ≤ ρ), so the two solvers'
+/// moments can differ by at most √(excess₁ + excess₂)/(1 − ρ).
+pub fn solver_moment_error(lambda_max: f64, rho: f64) -> f64 {
+    let excess_sdp = 1e-8 * (1.0 + lambda_max);
+    let excess_fast = 1e-9 * lambda_max + 1e-11;
+    (excess_sdp + excess_fast).sqrt() / (1.0 - rho)
+}

@@ -104,15 +104,53 @@ def test_cosimulation_equals_native_simulation(case, controller_fmu, plant_fmu, 
     assert np.count_nonzero(status == 2) == 0  # no fallback
 
 
+def moment_error_gain(k):
+    """gᵢ = Σⱼ ‖eᵢᵀ (A + Bv K)ʲ Bv‖₂: a moment error of norm ≤ δ at every sample moves
+    state i of the closed loop by at most gᵢ δ (ℓ∞-induced norm)."""
+    acl = A + BV @ k
+    p, g = BV.copy(), np.zeros(A.shape[0])
+    for _ in range(20000):
+        g += np.linalg.norm(p, axis=1)
+        p = acl @ p
+    return g
+
+
+def solver_trajectory_tolerance(lambda_max, rho=0.1):
+    """Per-state bound on |x_sdp − x_fast| (issue 8). Clarabel stops within 1e-8·(1 + λ)
+    of the optimal λ, the fast solver within 1e-9·λ + 1e-11; λ grows as ‖δv‖²(1 − ρ)² in a
+    change δv of the nominal moment, so the moments differ by δ ≤ √(sum)/(1 − ρ); the
+    loop carries it into the states by gᵢ, and a factor 2 covers the allocation's moment
+    gain (within 1 ± ρ of identity). Same derivation as tests/common/mod.rs."""
+    delta = np.sqrt(1e-8 * (1 + lambda_max) + 1e-9 * lambda_max + 1e-11) / (1 - rho)
+    return 2 * moment_error_gain(K) * delta
+
+
 def test_cosimulation_with_the_sdp_solver(controller_fmu, plant_fmu, native_runs, native_sdp_case1):
-    """allocator = 5 (the clarabel SDP) through the FMUs equals the native SDP run, and stays
-    within 1e-6 of each state's peak of the default fast solver's trajectory (issue 5)."""
+    """allocator = 5 (the clarabel SDP) through the FMUs equals the native SDP run (same
+    code, same machine), and stays within the solvers' derived tolerance of the default
+    fast solver's trajectory (issues 5, 8)."""
     x, u, _ = cosimulate(controller_fmu, plant_fmu, 1, native_runs[1], allocator=5)
     nx = np.column_stack([native_sdp_case1[s] for s in STATES])
     assert np.max(np.abs(x - nx)) <= 1e-9
     fast = np.column_stack([native_runs[1][s] for s in STATES])
-    peak = np.maximum(1.0, np.max(np.abs(fast), axis=0))
-    assert np.all(np.max(np.abs(x - fast), axis=0) <= 1e-6 * peak)
+    lam = max(np.max(native_runs[1]["lambda"]), np.max(native_sdp_case1["lambda"]))
+    tol = solver_trajectory_tolerance(lam)
+    assert np.all(np.max(np.abs(x - fast), axis=0) <= tol), (np.max(np.abs(x - fast), axis=0), tol)
+    # The check has teeth: a trajectory whose u was 1e-4 relative off would fail it.
+    off = perturbation_response(native_runs[1], 1e-4)
+    assert np.any(np.max(np.abs(off), axis=0) > tol)
+
+
+def perturbation_response(run, rel):
+    """How far the closed loop A + Bv K moves from the native run when every command is
+    off by `rel` relative: e(k+1) = (A + Bv K) e(k) + Bv B W u(k)·rel."""
+    u = np.column_stack([run[f"u_{s['name']}"] for s in AIRFRAME["surfaces"]])
+    eff = np.column_stack([run[f"eff_{s['name']}"] for s in AIRFRAME["surfaces"]])
+    acl = A + BV @ K
+    e = np.zeros((len(u), A.shape[0]))
+    for k in range(len(u) - 1):
+        e[k + 1] = acl @ e[k] + BV @ (B @ (eff[k] * u[k])) * rel
+    return e
 
 
 def test_cosimulation_tracks_faults_as_well_as_fault_free(controller_fmu, plant_fmu, native_runs):
