@@ -67,6 +67,10 @@ pub struct ControllerFile {
     /// The `rftca synthesize` arguments that produced K, free text.
     #[serde(default)]
     pub design: String,
+    /// Time constant τ (s) of the first-order reference prefilter r_f of each
+    /// tracked output (0 or absent: references pass raw). See `controller`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prefilter_tau: Vec<f64>,
 }
 
 /// The airframe file as written on disk (JSON; matrices as lists of rows).
@@ -115,6 +119,8 @@ pub struct Airframe {
     pub k: Option<DMatrix<f64>>,
     pub kref: Option<DMatrix<f64>>,
     pub design: String,
+    /// Reference prefilter time constants τ (s), one per tracked output (empty: none).
+    pub prefilter_tau: Vec<f64>,
 }
 
 struct Checker<'a> {
@@ -235,13 +241,25 @@ impl Airframe {
                     .collect::<Result<Vec<_>, _>>()?
             }
         };
-        let (k, kref, design) = match &raw.controller {
-            None => (None, None, String::new()),
-            Some(cf) => (
-                Some(ck.matrix("controller.k", &cf.k, 3, Some(n))?),
-                Some(ck.matrix("controller.kref", &cf.kref, 3, Some(p))?),
-                cf.design.clone(),
-            ),
+        let (k, kref, design, prefilter_tau) = match &raw.controller {
+            None => (None, None, String::new(), Vec::new()),
+            Some(cf) => {
+                if !(cf.prefilter_tau.is_empty() || cf.prefilter_tau.len() == p) {
+                    return Err(ck.err(
+                        "controller.prefilter_tau",
+                        &format!("has {} entries, expected {p} (one per tracked output)", cf.prefilter_tau.len()),
+                    ));
+                }
+                if let Some(t) = cf.prefilter_tau.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+                    return Err(ck.err("controller.prefilter_tau", &format!("{t} must be a finite time ≥ 0 s")));
+                }
+                (
+                    Some(ck.matrix("controller.k", &cf.k, 3, Some(n))?),
+                    Some(ck.matrix("controller.kref", &cf.kref, 3, Some(p))?),
+                    cf.design.clone(),
+                    cf.prefilter_tau.clone(),
+                )
+            }
         };
         Ok(Self {
             name: raw.name,
@@ -260,6 +278,7 @@ impl Airframe {
             k,
             kref,
             design,
+            prefilter_tau,
         })
     }
 
@@ -281,9 +300,12 @@ impl Airframe {
             surfaces: self.surfaces.clone(),
             uncertainty: UncertaintyFile { rho: self.rho, structure: self.structure.clone() },
             controller: match (&self.k, &self.kref) {
-                (Some(k), Some(kref)) => {
-                    Some(ControllerFile { k: rows(k), kref: rows(kref), design: self.design.clone() })
-                }
+                (Some(k), Some(kref)) => Some(ControllerFile {
+                    k: rows(k),
+                    kref: rows(kref),
+                    design: self.design.clone(),
+                    prefilter_tau: self.prefilter_tau.clone(),
+                }),
                 _ => None,
             },
         }

@@ -3,7 +3,7 @@
 
 use crate::airframe::Airframe;
 use crate::allocation::{Allocation, Allocator, Method, Request, RequestError, check_vector};
-use crate::controller::VirtualController;
+use crate::controller::{Prefilter, VirtualController};
 use nalgebra::DVector;
 
 /// One control update's outputs.
@@ -11,12 +11,15 @@ use nalgebra::DVector;
 pub struct ControlOutput {
     /// Desired moments d_des (3).
     pub d_des: DVector<f64>,
+    /// The prefiltered reference r_f that d_des tracks.
+    pub r_filtered: DVector<f64>,
     pub allocation: Allocation,
 }
 
 pub struct FlightControl {
     af: Airframe,
     ctrl: VirtualController,
+    prefilter: Prefilter,
     allocator: Box<dyn Allocator + Send>,
     /// Uncertainty bound ρ given to the allocator.
     pub rho: f64,
@@ -27,7 +30,15 @@ pub struct FlightControl {
 
 impl FlightControl {
     pub fn new(af: &Airframe, ctrl: VirtualController, method: Method) -> Self {
-        Self { allocator: method.build(af), rho: af.rho, af: af.clone(), ctrl, rate_limits: false, u_prev: None }
+        Self {
+            allocator: method.build(af),
+            rho: af.rho,
+            af: af.clone(),
+            prefilter: ctrl.prefilter(af.ts),
+            ctrl,
+            rate_limits: false,
+            u_prev: None,
+        }
     }
 
     pub fn airframe(&self) -> &Airframe {
@@ -45,12 +56,15 @@ impl FlightControl {
         }
     }
 
-    /// Forget the previous command (rate window restarts from the limits).
+    /// Forget the previous command (rate window restarts from the limits) and
+    /// return the reference prefilter to the trim.
     pub fn reset(&mut self) {
         self.u_prev = None;
+        self.prefilter.reset();
     }
 
-    /// d_des = K x + Kref r, then allocate with effectiveness estimate `eff`.
+    /// d_des = K x + Kref r_f (r_f: r after the prefilter), then allocate with
+    /// effectiveness estimate `eff`.
     pub fn step(
         &mut self,
         x: &DVector<f64>,
@@ -71,7 +85,8 @@ impl FlightControl {
     ) -> Result<ControlOutput, RequestError> {
         check_vector("x", x, self.af.n_states())?;
         check_vector("r", r, self.af.c.nrows())?;
-        let d_des = self.ctrl.d_des(x, r);
+        let r_filtered = self.prefilter.update(r).clone();
+        let d_des = self.ctrl.d_des(x, &r_filtered);
         let target = match offset {
             Some(o) => &d_des - o,
             None => d_des.clone(),
@@ -84,6 +99,6 @@ impl FlightControl {
         };
         let allocation = self.allocator.allocate(&self.af, &req)?;
         self.u_prev = Some(allocation.u.clone());
-        Ok(ControlOutput { d_des, allocation })
+        Ok(ControlOutput { d_des, r_filtered, allocation })
     }
 }

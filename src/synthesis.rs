@@ -24,12 +24,20 @@ use serde::Serialize;
 /// Design parameters of `rftca synthesize`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Design {
-    /// Pole-disk radius r_p, 0 < r_p < 1.
+    /// Pole-disk radius r_p: every closed-loop eigenvalue z has |z − c| < r_p.
     pub r_p: f64,
+    /// Pole-disk centre c on the real axis, |c| + r_p < 1 (0: the paper's disk at the origin).
+    pub center: f64,
     /// Weight on the tracked outputs in z.
     pub w_y: f64,
     /// Control-effort weight w_u on d in z.
     pub w_u: f64,
+    /// Design noise w_n on every state in the H2 cost: the H2 input is [Bd, w_n I].
+    /// With the single disturbance column Bd alone, trace(Bdᵀ X⁻¹ Bd) fixes one
+    /// direction of X only, and K is left free along the others (it then moves by
+    /// 1e-3 between BLAS kernels); w_n > 0 makes the optimum unique and asks for
+    /// rejection of model error entering any state.
+    pub w_n: f64,
     /// H∞ bound γ on w → y (None: no H∞ constraint).
     pub gamma: Option<f64>,
     /// Margin δ: strict LMIs are imposed as ⪰ δ·I.
@@ -37,19 +45,38 @@ pub struct Design {
 }
 
 impl Default for Design {
-    /// The design that produced the shipped gains (see README).
+    /// The design that produced the shipped gains (README, "The controller"): every
+    /// closed-loop pole in the disk |z − 0.951| < 0.044, i.e. decay rates between
+    /// 0.5 and 9.8 rad/s, so that the fastest mode stays below half the 20 rad/s servo
+    /// bandwidth (SPEC §1); control effort w_u = 0.05; design noise w_n = 1e-3 on every
+    /// state; no H∞ constraint imposed (with the common Lyapunov matrix it pushes the
+    /// gains up, which the rate limits cannot follow): the H∞ norm is reported.
     fn default() -> Self {
-        Self { r_p: 0.98, w_y: 1.0, w_u: 0.02, gamma: Some(0.5), margin: 1e-9 }
+        Self { r_p: 0.044, center: 0.951, w_y: 1.0, w_u: 0.05, w_n: 1e-3, gamma: None, margin: 1e-9 }
     }
 }
 
 impl Design {
+    /// The H2 design's disturbance input [Bd, w_n I] (Bd alone when w_n = 0).
+    pub fn h2_input(&self, af: &Airframe) -> DMatrix<f64> {
+        let n = af.n_states();
+        if self.w_n == 0.0 {
+            return af.bd.clone();
+        }
+        let mut b = DMatrix::zeros(n, af.bd.ncols() + n);
+        b.columns_mut(0, af.bd.ncols()).copy_from(&af.bd);
+        b.columns_mut(af.bd.ncols(), n).fill_diagonal(self.w_n);
+        b
+    }
+
     pub fn describe(&self) -> String {
         format!(
-            "rftca synthesize --rp {} --wy {} --wu {}{}",
+            "rftca synthesize --rp {}{} --wy {} --wu {}{}{}",
             self.r_p,
+            if self.center != 0.0 { format!(" --center {}", self.center) } else { String::new() },
             self.w_y,
             self.w_u,
+            if self.w_n != 0.0 { format!(" --wn {}", self.w_n) } else { String::new() },
             self.gamma.map_or(" --no-hinf".to_string(), |g| format!(" --gamma {g}"))
         )
     }
@@ -142,10 +169,13 @@ fn add_margin(f: &mut AffineMatrix, delta: f64) {
 
 /// Solve the LMIs of the module doc for `af`.
 pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, SynthesisError> {
-    if !(design.r_p > 0.0 && design.r_p < 1.0) {
-        return Err(SynthesisError::Design(format!("r_p = {} must lie in (0, 1)", design.r_p)));
+    if !(design.r_p > 0.0 && design.center.is_finite() && design.center.abs() + design.r_p < 1.0 + 1e-12) {
+        return Err(SynthesisError::Design(format!(
+            "the pole disk |z − {}| < {} must lie inside the unit circle",
+            design.center, design.r_p
+        )));
     }
-    if !(design.w_y >= 0.0 && design.w_u >= 0.0 && design.w_y.is_finite() && design.w_u.is_finite()) {
+    if !([design.w_y, design.w_u, design.w_n].iter().all(|w| w.is_finite() && *w >= 0.0)) {
         return Err(SynthesisError::Design("weights must be finite and ≥ 0".into()));
     }
     if let Some(g) = design.gamma
@@ -156,33 +186,35 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
     single_threaded_blas();
     let n = af.n_states();
     let nw = af.bd.ncols();
+    let bd_h2 = design.h2_input(af);
+    let nh = bd_h2.ncols();
     let p = af.c.nrows();
     let mut cp = ConicProgram::new();
     let vars = Vars { n, x: cp.vars(n * (n + 1) / 2), v: cp.vars(3 * n) };
-    let nvar = cp.vars(nw * (nw + 1) / 2);
+    let nvar = cp.vars(nh * (nh + 1) / 2);
     let nsym = |i: usize, j: usize| {
         let (i, j) = if i <= j { (i, j) } else { (j, i) };
         Affine::var(nvar[j * (j + 1) / 2 + i])
     };
-    for i in 0..nw {
+    for i in 0..nh {
         cp.cost(nvar[i * (i + 1) / 2 + i], 1.0);
     }
     let y = |i: usize, j: usize| vars.lx_rv(&af.a, Some(&af.bv), i, j);
     let x = |i: usize, j: usize| vars.x(i, j);
 
-    // Disk pole placement.
+    // Disk pole placement: [r_p X, Y − cX; (Y − cX)ᵀ, r_p X] ≻ 0 ⇔ |eig(A + Bv K) − c| < r_p.
     let mut f = AffineMatrix::new(2 * n);
     add_block(&mut f, 0, 0, n, n, |i, j| x(i, j).scaled(design.r_p));
-    add_block(&mut f, 0, n, n, n, y);
+    add_block(&mut f, 0, n, n, n, |i, j| y(i, j).plus(&x(i, j).scaled(-design.center)));
     add_block(&mut f, n, n, n, n, |i, j| x(i, j).scaled(design.r_p));
     add_margin(&mut f, design.margin);
     cp.psd(&f);
 
     // H2: [N, Bdᵀ; Bd, X] ≻ 0.
-    let mut f = AffineMatrix::new(nw + n);
-    add_block(&mut f, 0, 0, nw, nw, nsym);
-    add_const_block(&mut f, 0, nw, &af.bd.transpose());
-    add_block(&mut f, nw, nw, n, n, x);
+    let mut f = AffineMatrix::new(nh + n);
+    add_block(&mut f, 0, 0, nh, nh, nsym);
+    add_const_block(&mut f, 0, nh, &bd_h2.transpose());
+    add_block(&mut f, nh, nh, n, n, x);
     add_margin(&mut f, design.margin);
     cp.psd(&f);
 
@@ -240,9 +272,9 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
     let xinv = xm.clone().try_inverse().ok_or_else(|| SynthesisError::Infeasible("X is singular".into()))?;
     let k = &vm * xinv;
     let kref = feedforward(af, &k)?;
-    let ctrl = VirtualController { k, kref };
+    let ctrl = VirtualController { k, kref, prefilter_tau: Vec::new() };
     let acl = ctrl.closed_loop(af);
-    let trace_n: f64 = (0..nw).map(|i| sol.x[nvar[i * (i + 1) / 2 + i]]).sum();
+    let trace_n: f64 = (0..nh).map(|i| sol.x[nvar[i * (i + 1) / 2 + i]]).sum();
     let cz = {
         let mut cz = DMatrix::zeros(nz, n);
         cz.rows_mut(0, p).copy_from(&wc);
@@ -253,7 +285,7 @@ pub fn synthesize(af: &Airframe, design: &Design) -> Result<SynthesisResult, Syn
         poles: eigenvalues(&acl).iter().map(|z| (z.re, z.im)).collect(),
         spectral_radius: spectral_radius(&acl),
         h2_bound: trace_n.max(0.0).sqrt(),
-        h2: h2_norm(&acl, &af.bd, &cz),
+        h2: h2_norm(&acl, &bd_h2, &cz),
         hinf_bound: design.gamma,
         hinf: hinf_norm(&acl, &af.bd, &af.c),
         solver_status: format!("{:?}", sol.status),

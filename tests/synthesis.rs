@@ -10,35 +10,53 @@ use rftca::synthesis::{Design, h2_norm, hinf_norm, synthesize};
 /// Clarabel's default gap tolerance on the synthesis SDP.
 const SDP_GAP_TOL: f64 = 1e-8;
 
-/// How far two solves of the same LMIs may put K apart. An interior-point method
-/// stopped at a duality gap ε is within O(ε) of the optimum in the cost, but its
-/// primal point only within O(√ε) when strict complementarity may fail (Sturm,
-/// "Error bounds for linear matrix inequalities", SIAM J. Optim. 10, 2000: first-order
-/// singularity degree). √1e-8 = 1e-4 relative to ‖K‖. Machines with other
-/// BLAS kernels land anywhere in that ball (1.5e-6 was seen against the shipped K).
-const K_REPRODUCTION_TOL: f64 = 1e-4;
+/// How far two solves of the same LMIs may put K apart. With the design noise
+/// w_n > 0 the optimum is unique (with Bd alone K was free along four directions of
+/// X and moved by 1e-3 between BLAS kernels), and an interior-point method stopped
+/// at a relative gap ε is then within O(κ ε) of it, κ the conditioning of the
+/// optimality conditions. ε = 1e-8; across four OpenBLAS kernels (Sandybridge,
+/// Haswell, SkylakeX, Nehalem) K agreed to 2e-8, so κ ε ≲ 1e-7: 1e-6 leaves a factor
+/// 10 and still fails a K off by 1e-4 (see the last test).
+const K_REPRODUCTION_TOL: f64 = 1e-6;
 
 #[test]
 fn shipped_gains_meet_the_design() {
     // What matters about the shipped K, checked on K itself with second methods:
-    // the poles, the exact H2 and H∞ figures, against the design's own bounds.
+    // the poles in the design disk, the exact H2 figure against the design's
+    // guaranteed cost (re-solved here), the H∞ figure against the bound if one is imposed.
     let af = Airframe::admire();
     let design = Design::default();
     assert_eq!(af.design, design.describe(), "the shipped gains name the default design");
     let shipped = VirtualController::from_airframe(&af).expect("shipped gains");
     let acl = shipped.closed_loop(&af);
-    let rho = spectral_radius(&acl);
-    assert!(rho < design.r_p, "shipped closed loop has spectral radius {rho} ≥ r_p = {}", design.r_p);
+    for z in acl.complex_eigenvalues().iter() {
+        let dist = (z - nalgebra::Complex::new(design.center, 0.0)).norm();
+        assert!(dist < design.r_p, "shipped pole {z} outside |z − {}| < {}", design.center, design.r_p);
+    }
+    assert!(spectral_radius(&acl) < 1.0);
     let hinf = hinf_norm(&acl, &af.bd, &af.c);
-    assert!(hinf <= design.gamma.unwrap(), "shipped H∞ {hinf} above γ");
-    // The exact H2 of the shipped K stays below the LMI's guaranteed cost (re-solved
-    // here), up to the cost's own accuracy: the gap tolerance, relative.
+    if let Some(g) = design.gamma {
+        assert!(hinf <= g, "shipped H∞ {hinf} above γ");
+    }
     let res = synthesize(&af, &design).expect("the default design is feasible");
+    let h2 = h2_norm(&acl, &design.h2_input(&af), &effort_output(&af, &design, &shipped.k));
+    // The exact H2 of any K the LMIs admit is below their cost; the re-solved cost is
+    // accurate to its gap tolerance, relative.
+    assert!(h2 <= res.h2_bound * (1.0 + SDP_GAP_TOL), "shipped H2 {h2} above the bound {}", res.h2_bound);
+}
+
+/// z = [W_y C x; w_u K x]: the H2 design's output.
+fn effort_output(af: &Airframe, design: &Design, k: &DMatrix<f64>) -> DMatrix<f64> {
     let mut cz = DMatrix::zeros(6, 5);
     cz.rows_mut(0, 3).copy_from(&(&af.c * design.w_y));
-    cz.rows_mut(3, 3).copy_from(&(&shipped.k * design.w_u));
-    let h2 = h2_norm(&acl, &af.bd, &cz);
-    assert!(h2 <= res.h2_bound * (1.0 + SDP_GAP_TOL.sqrt()), "shipped H2 {h2} above the bound {}", res.h2_bound);
+    cz.rows_mut(3, 3).copy_from(&(k * design.w_u));
+    cz
+}
+
+/// The first thing wrong with `k` as a reproduction of the design `res`, if any.
+fn reproduction_error(res: &rftca::synthesis::SynthesisResult, k: &DMatrix<f64>) -> Option<String> {
+    let rel = (k - &res.k).amax() / res.k.amax();
+    (rel >= K_REPRODUCTION_TOL).then(|| format!("K differs from `rftca synthesize` by {rel:e}"))
 }
 
 #[test]
@@ -47,17 +65,44 @@ fn synthesize_reproduces_the_shipped_gains() {
     let design = Design::default();
     let res = synthesize(&af, &design).expect("the default design is feasible");
     for &(re, im) in &res.poles {
-        assert!((re * re + im * im).sqrt() < design.r_p, "pole {re}+{im}i outside r_p");
+        let dist = ((re - design.center).powi(2) + im * im).sqrt();
+        assert!(dist < design.r_p, "pole {re}+{im}i outside the disk");
     }
     // Closed-loop eigenvalues recomputed from K itself.
     let ctrl = VirtualController::with_feedforward(&af, res.k.clone()).unwrap();
-    assert!(spectral_radius(&ctrl.closed_loop(&af)) < design.r_p);
-    assert!(res.hinf <= design.gamma.unwrap() + 1e-9, "H∞ {} above γ", res.hinf);
+    assert!(spectral_radius(&ctrl.closed_loop(&af)) < design.center + design.r_p);
     assert!(res.h2 <= res.h2_bound * (1.0 + 1e-6), "H2 {} above its bound {}", res.h2, res.h2_bound);
     let shipped = VirtualController::from_airframe(&af).expect("shipped gains");
     let rel = (&shipped.k - &res.k).amax() / res.k.amax();
     eprintln!("shipped K vs `rftca synthesize`: relative difference {rel:e}");
-    assert!(rel < K_REPRODUCTION_TOL, "shipped K differs from `rftca synthesize` by {rel:e}");
+    if let Some(e) = reproduction_error(&res, &shipped.k) {
+        panic!("shipped {e}");
+    }
+    // The check has teeth: K off by 1e-4 relative is refused.
+    assert!(reproduction_error(&res, &(&shipped.k * (1.0 + 1e-4))).is_some());
+}
+
+#[test]
+fn shipped_poles_stay_inside_the_servo_bandwidth() {
+    // The design disk keeps every closed-loop mode slower than half ADMIRE's 20 rad/s
+    // servo (SPEC §1): decay rate −ln|z|/Ts ≤ 10 rad/s. And with the servo in the
+    // loop (moment m⁺ = a m + (1 − a) K x, a = e^{−20 Ts}, exact for unsaturated
+    // surfaces since all servos are alike) the linear loop stays stable.
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let acl = ctrl.closed_loop(&af);
+    for z in acl.complex_eigenvalues().iter() {
+        let decay = -z.norm().ln() / af.ts;
+        assert!(decay <= 10.0, "mode {z} decays at {decay} rad/s, faster than the servo can follow");
+    }
+    let a = (-20.0 * af.ts).exp();
+    let mut aug = DMatrix::zeros(8, 8);
+    aug.view_mut((0, 0), (5, 5)).copy_from(&(&af.a + &af.bv * &ctrl.k * (1.0 - a)));
+    aug.view_mut((0, 5), (5, 3)).copy_from(&(&af.bv * a));
+    aug.view_mut((5, 0), (3, 5)).copy_from(&(&ctrl.k * (1.0 - a)));
+    aug.view_mut((5, 5), (3, 3)).fill_diagonal(a);
+    let rho = spectral_radius(&aug);
+    assert!(rho < 0.99, "with the servo the loop's spectral radius is {rho}");
 }
 
 #[test]
@@ -65,10 +110,7 @@ fn h2_norm_matches_the_impulse_response_energy() {
     let af = Airframe::admire();
     let ctrl = VirtualController::from_airframe(&af).unwrap();
     let acl = ctrl.closed_loop(&af);
-    let d = Design::default();
-    let mut cz = DMatrix::zeros(6, 5);
-    cz.rows_mut(0, 3).copy_from(&(&af.c * d.w_y));
-    cz.rows_mut(3, 3).copy_from(&(&ctrl.k * d.w_u));
+    let cz = effort_output(&af, &Design::default(), &ctrl.k);
     // Σ_k ‖Cz A^k Bd‖²: the impulse-response definition of the H2 norm.
     let mut x = af.bd.clone();
     let mut energy = 0.0;
@@ -118,10 +160,32 @@ fn infeasible_or_invalid_designs_are_refused() {
         Design { r_p: 0.0, ..Design::default() },
         Design { w_u: f64::NAN, ..Design::default() },
         Design { gamma: Some(-1.0), ..Design::default() },
+        Design { center: 0.96, r_p: 0.05, ..Design::default() },
+        Design { w_n: -1.0, ..Design::default() },
     ] {
         assert!(synthesize(&af, &bad).is_err(), "{bad:?} accepted");
     }
     // A disk far too small for the surfaces' authority and an impossible H∞ bound.
-    let tight = Design { gamma: Some(1e-6), ..Design::default() };
+    let tight = Design { gamma: Some(1e-6), r_p: 0.98, center: 0.0, ..Design::default() };
     assert!(synthesize(&af, &tight).is_err(), "γ = 1e-6 cannot hold: the open-loop disturbance gain is far larger");
+}
+
+#[test]
+fn prefilter_is_the_first_order_lag_of_its_closed_form() {
+    // τ ṙ_f = r − r_f from r_f = 0 under a held step r: r_f(t) = r (1 − e^{−t/τ}), sampled
+    // after each update at t = (k + 1) Ts.
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    assert_eq!(ctrl.prefilter_tau.len(), 3, "the shipped controller has a prefilter per output");
+    let mut pf = ctrl.prefilter(af.ts);
+    let r = DVector::from_row_slice(&[4.0, -1.5, 20.0]);
+    for k in 0..200 {
+        let rf = pf.update(&r).clone();
+        for i in 0..3 {
+            let exact = r[i] * (1.0 - (-((k + 1) as f64) * af.ts / ctrl.prefilter_tau[i]).exp());
+            assert!((rf[i] - exact).abs() <= 1e-12 * r[i].abs(), "k = {k}, output {i}: {} vs {exact}", rf[i]);
+        }
+    }
+    pf.reset();
+    assert_eq!(pf.update(&DVector::zeros(3)).amax(), 0.0);
 }

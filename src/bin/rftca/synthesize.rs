@@ -7,16 +7,22 @@ pub struct Args {
     /// Pole-disk radius r_p: all closed-loop |eigenvalues| < r_p.
     #[arg(long = "rp", default_value_t = Design::default().r_p)]
     r_p: f64,
+    /// Pole-disk centre c: all closed-loop eigenvalues z have |z − c| < r_p.
+    #[arg(long, default_value_t = Design::default().center, allow_negative_numbers = true)]
+    center: f64,
     /// Weight on the tracked outputs in the H2 cost.
     #[arg(long = "wy", default_value_t = Design::default().w_y)]
     w_y: f64,
     /// Control-effort weight on d in the H2 cost.
     #[arg(long = "wu", default_value_t = Design::default().w_u)]
     w_u: f64,
-    /// H∞ bound γ from w to [α, β, p].
-    #[arg(long, default_value_t = Design::default().gamma.unwrap_or(1.0), conflicts_with = "no_hinf")]
-    gamma: f64,
-    /// Drop the H∞ constraint.
+    /// Design noise on every state in the H2 cost (makes K unique).
+    #[arg(long = "wn", default_value_t = Design::default().w_n)]
+    w_n: f64,
+    /// H∞ bound γ from w to [α, β, p] (default: none imposed, the H∞ norm is reported).
+    #[arg(long, conflicts_with = "no_hinf")]
+    gamma: Option<f64>,
+    /// Impose no H∞ constraint (the default; kept for explicit scripts).
     #[arg(long)]
     no_hinf: bool,
     /// Write K and Kref into this airframe file (the loaded airframe otherwise unchanged).
@@ -28,8 +34,15 @@ pub struct Args {
 }
 
 pub fn run(af: &Airframe, _source: Option<&Path>, a: Args) -> Result<(), String> {
-    let design =
-        Design { r_p: a.r_p, w_y: a.w_y, w_u: a.w_u, gamma: (!a.no_hinf).then_some(a.gamma), ..Design::default() };
+    let design = Design {
+        r_p: a.r_p,
+        center: a.center,
+        w_y: a.w_y,
+        w_u: a.w_u,
+        w_n: a.w_n,
+        gamma: if a.no_hinf { None } else { a.gamma.or(Design::default().gamma) },
+        ..Design::default()
+    };
     let res = synthesize(af, &design).map_err(|e| e.to_string())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?);
@@ -38,9 +51,15 @@ pub fn run(af: &Airframe, _source: Option<&Path>, a: Args) -> Result<(), String>
         println!("solver: {}", res.solver_status);
         println!("K ={:.6}", res.k);
         println!("Kref ={:.6}", res.kref);
-        println!("closed-loop eigenvalues (|z| < r_p = {}):", design.r_p);
+        println!("closed-loop eigenvalues (|z − {}| < r_p = {}):", design.center, design.r_p);
         for (re, im) in &res.poles {
-            println!("  {re:+.6} {im:+.6}i   |z| = {:.6}", (re * re + im * im).sqrt());
+            let s = nalgebra::Complex::new(*re, *im).ln() / af.ts;
+            println!(
+                "  {re:+.6} {im:+.6}i   |z| = {:.6}   s = {:+.3} {:+.3}i rad/s",
+                (re * re + im * im).sqrt(),
+                s.re,
+                s.im
+            );
         }
         println!("spectral radius     {:.6}", res.spectral_radius);
         println!("H2  w→z: bound {:.6}, exact {:.6}", res.h2_bound, res.h2);
