@@ -38,6 +38,17 @@ pub struct Surface {
     /// Position a lost surface is held at, deg.
     #[serde(default)]
     pub neutral: f64,
+    /// Servo bandwidth ω, rad/s: first-order lag δ̇ = ω (δ_cmd − δ) (SPEC §1;
+    /// ADMIRE: 20 rad/s, the default when a file leaves it out).
+    #[serde(default = "default_bandwidth")]
+    pub bandwidth: f64,
+}
+
+/// ADMIRE's servo bandwidth, rad/s (SPEC §1).
+pub const DEFAULT_BANDWIDTH: f64 = 20.0;
+
+fn default_bandwidth() -> f64 {
+    DEFAULT_BANDWIDTH
 }
 
 /// Structure of the effectiveness uncertainty B(Θ) = B + Σ θᵢ Bᵢ (SPEC §1).
@@ -218,6 +229,9 @@ impl Airframe {
             if s.neutral < s.min || s.neutral > s.max {
                 return Err(ck.err(&f, format!("neutral {} lies outside [{}, {}]", s.neutral, s.min, s.max)));
             }
+            if !(s.bandwidth.is_finite() && s.bandwidth > 0.0) {
+                return Err(ck.err(&f, format!("bandwidth {} must be a finite number of rad/s > 0", s.bandwidth)));
+            }
         }
         let rho = raw.uncertainty.rho;
         if !(rho.is_finite() && rho >= 0.0) {
@@ -313,6 +327,11 @@ impl Airframe {
 
     pub fn rate(&self) -> DVector<f64> {
         DVector::from_iterator(self.n_surfaces(), self.surfaces.iter().map(|s| s.rate))
+    }
+
+    /// Servo bandwidths ω (rad/s).
+    pub fn bandwidth(&self) -> DVector<f64> {
+        DVector::from_iterator(self.n_surfaces(), self.surfaces.iter().map(|s| s.bandwidth))
     }
 
     /// Full input matrix B̄ = Bv·B (n×m).

@@ -2,6 +2,7 @@
 //! with fault injection, the paper scenario's references, and the loop that
 //! ties them to the [`crate::flight_control::FlightControl`].
 
+pub mod actuators;
 pub mod closed_loop;
 pub mod faults;
 pub mod plant;

@@ -1,7 +1,10 @@
 //! The discrete-time ADMIRE plant (SPEC §1):
-//! x(k+1) = A x(k) + Bv B(Θ) W u(k) + Bd w(k), w ~ N(0, σ²) seeded,
-//! with optional actuator position and rate limits on the applied u.
+//! x(k+1) = A x(k) + Bv B(Θ) W δ(k+1) + Bd w(k), w ~ N(0, σ²) seeded, where
+//! δ(k+1) is the surface position after the actuators of
+//! [`super::actuators`] have followed the command u(k) for one sample
+//! (physical by default; ideal: δ(k+1) = u(k) within the position limits).
 
+use super::actuators::{ActuatorModel, Actuators};
 use crate::airframe::Airframe;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
@@ -14,21 +17,29 @@ pub struct Plant {
     bd: DMatrix<f64>,
     /// B(Θ) for the true θ.
     b_true: DMatrix<f64>,
-    u_min: DVector<f64>,
-    u_max: DVector<f64>,
-    rate_step: DVector<f64>,
     /// State x (deg, deg/s).
     pub x: DVector<f64>,
-    /// Surface positions actually applied at the last step.
-    pub u_applied: Option<DVector<f64>>,
-    pub rate_limits: bool,
+    /// The servos: surface positions δ, applied in the last step (neutral at start).
+    pub actuators: Actuators,
     noise: Normal<f64>,
     rng: ChaCha8Rng,
 }
 
 impl Plant {
-    /// Plant at x = 0 with true uncertainty θ, disturbance variance σ² and seed.
+    /// Plant at x = 0 with true uncertainty θ, disturbance variance σ² and seed,
+    /// and physical actuators ([`ActuatorModel::PHYSICAL`]).
     pub fn new(af: &Airframe, theta: &[f64], w_variance: f64, seed: u64) -> Result<Self, String> {
+        Self::with_actuators(af, theta, w_variance, seed, ActuatorModel::PHYSICAL)
+    }
+
+    /// As [`new`](Self::new), with the given actuator model.
+    pub fn with_actuators(
+        af: &Airframe,
+        theta: &[f64],
+        w_variance: f64,
+        seed: u64,
+        actuators: ActuatorModel,
+    ) -> Result<Self, String> {
         if theta.len() != af.b_unc.len() {
             return Err(format!("theta has {} entries, expected {}", theta.len(), af.b_unc.len()));
         }
@@ -40,31 +51,22 @@ impl Plant {
             bv: af.bv.clone(),
             bd: af.bd.clone(),
             b_true: af.b_theta(theta),
-            u_min: af.u_min(),
-            u_max: af.u_max(),
-            rate_step: af.rate() * af.ts,
             x: DVector::zeros(af.n_states()),
-            u_applied: None,
-            rate_limits: false,
+            actuators: Actuators::new(af, actuators),
             noise: Normal::new(0.0, w_variance.sqrt()).map_err(|e| e.to_string())?,
             rng: ChaCha8Rng::seed_from_u64(seed),
         })
     }
 
+    /// Surface positions δ now (deg).
+    pub fn delta(&self) -> &DVector<f64> {
+        self.actuators.position()
+    }
+
     /// Advance one sample with command `u` and true effectiveness `eff`.
     pub fn step(&mut self, u: &DVector<f64>, eff: &DVector<f64>) {
-        let mut ua = u.clone();
-        for i in 0..ua.len() {
-            let mut v = ua[i];
-            if self.rate_limits
-                && let Some(prev) = &self.u_applied
-            {
-                v = v.clamp(prev[i] - self.rate_step[i], prev[i] + self.rate_step[i]);
-            }
-            ua[i] = v.clamp(self.u_min[i], self.u_max[i]);
-        }
+        let delta = self.actuators.step(u);
         let w = DVector::from_fn(self.bd.ncols(), |_, _| self.noise.sample(&mut self.rng));
-        self.x = &self.a * &self.x + &self.bv * (&self.b_true * eff.component_mul(&ua)) + &self.bd * w;
-        self.u_applied = Some(ua);
+        self.x = &self.a * &self.x + &self.bv * (&self.b_true * eff.component_mul(delta)) + &self.bd * w;
     }
 }
