@@ -20,14 +20,23 @@ pub struct FlightControl {
     allocator: Box<dyn Allocator + Send>,
     /// Uncertainty bound ρ given to the allocator.
     pub rho: f64,
-    /// Pass the previous command so that the allocator respects rate limits.
+    /// Pass the previous command so that the allocator respects rate limits:
+    /// u(k) within u(k−1) ± rate·Ts, u(−1) = neutral (where the surfaces start).
+    /// On by default; off is the paper's ideal-actuator mode.
     pub rate_limits: bool,
     u_prev: Option<DVector<f64>>,
 }
 
 impl FlightControl {
     pub fn new(af: &Airframe, ctrl: VirtualController, method: Method) -> Self {
-        Self { allocator: method.build(af), rho: af.rho, af: af.clone(), ctrl, rate_limits: false, u_prev: None }
+        Self {
+            allocator: method.build(af),
+            rho: af.rho,
+            af: af.clone(),
+            ctrl,
+            rate_limits: true,
+            u_prev: Some(af.u_neutral()),
+        }
     }
 
     pub fn airframe(&self) -> &Airframe {
@@ -45,9 +54,10 @@ impl FlightControl {
         }
     }
 
-    /// Forget the previous command (rate window restarts from the limits).
+    /// Forget the previous command: the rate window restarts from neutral, as
+    /// when the surfaces have been sent there.
     pub fn reset(&mut self) {
-        self.u_prev = None;
+        self.u_prev = Some(self.af.u_neutral());
     }
 
     /// d_des = K x + Kref r, then allocate with effectiveness estimate `eff`.

@@ -1,7 +1,9 @@
 //! `rftca simulate` acceptance (issue 2): the plant equation, the tracking of
 //! RFTCA with reconfiguration in both fault cases against the fault-free run,
 //! the pseudo-inverse without reconfiguration measurably worse, and the
-//! fault-free paper scenario inside the surface limits.
+//! fault-free paper scenario inside the surface limits. All in the paper's
+//! reproduction mode (ideal actuators, no rate window: `SimConfig::paper_ideal`);
+//! the physical actuators are tested in tests/actuators.rs.
 
 use nalgebra::{DMatrix, DVector};
 use rftca::airframe::Airframe;
@@ -19,7 +21,7 @@ fn setup() -> (Airframe, VirtualController) {
 
 fn sim(case: FaultCase, method: Method, reconfigure: bool) -> Trajectory {
     let (af, ctrl) = setup();
-    let mut cfg = SimConfig::paper(&af, case, method);
+    let mut cfg = SimConfig::paper_ideal(&af, case, method);
     cfg.reconfigure = reconfigure;
     run(&af, &ctrl, &cfg).unwrap()
 }
@@ -36,7 +38,7 @@ fn rftca_runs() -> &'static [Trajectory; 3] {
 #[test]
 fn plant_follows_its_difference_equation() {
     let (af, ctrl) = setup();
-    let mut cfg = SimConfig::paper(&af, FaultCase::Case1, Method::Wls);
+    let mut cfg = SimConfig::paper_ideal(&af, FaultCase::Case1, Method::Wls);
     cfg.w_variance = 0.0;
     cfg.theta = vec![0.05, -0.03, 0.0, 0.02, 0.0, 0.0, 0.04];
     cfg.duration = 10.0;
@@ -106,7 +108,7 @@ fn uncertain_effectiveness_keeps_the_tracking_and_the_smaller_worst_case() {
     let (af, ctrl) = setup();
     let theta = vec![-af.rho / 7f64.sqrt(); 7];
     let run_with = |case, method| {
-        let mut cfg = SimConfig::paper(&af, case, method);
+        let mut cfg = SimConfig::paper_ideal(&af, case, method);
         cfg.theta = theta.clone();
         run(&af, &ctrl, &cfg).unwrap().summary(&af, "")
     };

@@ -12,6 +12,7 @@
 //!
 //! So |x_fast,i − x_sdp,i| ≤ 2 gᵢ δ. The last test shows that the check has teeth:
 //! a u off by 1e-4 relative (a solver error well above either tolerance) fails it.
+//! The runs are in the paper's mode (ideal actuators, `SimConfig::paper_ideal`).
 
 mod common;
 
@@ -20,6 +21,7 @@ use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
 use rftca::flight_control::FlightControl;
+use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, Trajectory, run};
 use rftca::simulation::faults::FaultCase;
 use rftca::simulation::plant::Plant;
@@ -60,7 +62,7 @@ fn trajectories(case: FaultCase) {
     let ctrl = VirtualController::from_airframe(&af).unwrap();
     let [fast, sdp] = [Method::Rftca, Method::RftcaSdp].map(|m| {
         let (af, ctrl) = (af.clone(), ctrl.clone());
-        std::thread::spawn(move || run(&af, &ctrl, &SimConfig::paper(&af, case, m)).unwrap())
+        std::thread::spawn(move || run(&af, &ctrl, &SimConfig::paper_ideal(&af, case, m)).unwrap())
     });
     let (fast, sdp) = (fast.join().unwrap(), sdp.join().unwrap());
     let (violation, worst) = compare(&af, &ctrl, &fast, &sdp);
@@ -82,10 +84,11 @@ fn case_2_fast_and_sdp_trajectories_coincide() {
 
 /// The same loop as `closed_loop::run`, with every command scaled by 1 + `rel`.
 fn perturbed_run(af: &Airframe, ctrl: &VirtualController, case: FaultCase, rel: f64) -> Trajectory {
-    let cfg = SimConfig::paper(af, case, Method::Rftca);
+    let cfg = SimConfig::paper_ideal(af, case, Method::Rftca);
     let mut reference = run(af, ctrl, &cfg).unwrap();
-    let mut plant = Plant::new(af, &cfg.theta, cfg.w_variance, cfg.seed).unwrap();
+    let mut plant = Plant::with_actuators(af, &cfg.theta, cfg.w_variance, cfg.seed, ActuatorModel::IDEAL).unwrap();
     let mut fc = FlightControl::new(af, ctrl.clone(), Method::Rftca);
+    fc.rate_limits = false;
     for (k, s) in reference.samples.iter_mut().enumerate() {
         s.x = plant.x.iter().copied().collect();
         let eff = DVector::from_vec(case.effectiveness(k as u64, af.ts, af.n_surfaces()));
@@ -100,7 +103,7 @@ fn perturbed_run(af: &Airframe, ctrl: &VirtualController, case: FaultCase, rel: 
 fn a_solver_error_of_1e_4_relative_fails_the_check() {
     let af = Airframe::admire();
     let ctrl = VirtualController::from_airframe(&af).unwrap();
-    let fast = run(&af, &ctrl, &SimConfig::paper(&af, FaultCase::Case1, Method::Rftca)).unwrap();
+    let fast = run(&af, &ctrl, &SimConfig::paper_ideal(&af, FaultCase::Case1, Method::Rftca)).unwrap();
     // The harness itself reproduces the loop exactly when nothing is perturbed …
     let same = perturbed_run(&af, &ctrl, FaultCase::Case1, 0.0);
     assert!(compare(&af, &ctrl, &fast, &same).1.iter().all(|&e| e == 0.0));

@@ -1,8 +1,12 @@
 //! The closed loop of SPEC §4 `rftca simulate`: at each sample k the plant
 //! gives x(k) and the true effectiveness, the controller computes
 //! d_des(k) = K x(k) + Kref r(k), the allocator gives u(k), and the plant moves
-//! to x(k+1) = A x(k) + Bv B(Θ) W(k) u(k) + Bd w(k).
+//! to x(k+1) = A x(k) + Bv B(Θ) W(k) δ(k+1) + Bd w(k), δ the surface positions
+//! after the actuators ([`super::actuators`]) have followed u(k) for a sample.
+//! Physical actuators (servo lag, rate and position limits, and the allocator's
+//! rate window) by default; [`SimConfig::paper_ideal`] is the paper's mode.
 
+use super::actuators::ActuatorModel;
 use super::faults::FaultCase;
 use super::plant::Plant;
 use super::scenario::paper_reference;
@@ -22,8 +26,9 @@ pub struct SimConfig {
     pub reconfigure: bool,
     pub seed: u64,
     pub duration: f64,
-    /// Actuator rate limits in the plant and in the allocator.
-    pub rate_limits: bool,
+    /// The actuators: servo lag and rate limits in the plant (position limits
+    /// always); `rate_limits` also gives the allocator the window u_prev ± rate·Ts.
+    pub actuators: ActuatorModel,
     /// True uncertainty θ (q entries).
     pub theta: Vec<f64>,
     pub w_variance: f64,
@@ -32,14 +37,24 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
+    /// The "paper" scenario with physical actuators ([`ActuatorModel::PHYSICAL`]).
     pub fn paper(af: &Airframe, case: FaultCase, method: Method) -> Self {
+        Self::paper_with(af, case, method, ActuatorModel::PHYSICAL)
+    }
+
+    /// The paper's reproduction mode: ideal actuators (δ = u), no rate window.
+    pub fn paper_ideal(af: &Airframe, case: FaultCase, method: Method) -> Self {
+        Self::paper_with(af, case, method, ActuatorModel::IDEAL)
+    }
+
+    pub fn paper_with(af: &Airframe, case: FaultCase, method: Method, actuators: ActuatorModel) -> Self {
         Self {
             case,
             method,
             reconfigure: true,
             seed: 1,
             duration: 50.0,
-            rate_limits: false,
+            actuators,
             theta: vec![0.0; af.b_unc.len()],
             w_variance: 0.3,
             rho: af.rho,
@@ -54,7 +69,11 @@ pub struct Sample {
     pub x: Vec<f64>,
     pub r: Vec<f64>,
     pub d_des: Vec<f64>,
+    /// Command u(k).
     pub u: Vec<f64>,
+    /// Surface positions δ(k) at t_k (neutral at k = 0; δ(k+1) follows u(k)).
+    /// Empty when read from a CSV without the `delta_*` columns.
+    pub delta: Vec<f64>,
     pub eff: Vec<f64>,
     pub lambda: f64,
     pub status: Status,
@@ -85,11 +104,10 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
     if !(cfg.duration.is_finite() && cfg.duration > 0.0) {
         return Err(format!("duration {} must be a positive number of seconds", cfg.duration));
     }
-    let mut plant = Plant::new(af, &cfg.theta, cfg.w_variance, cfg.seed)?;
-    plant.rate_limits = cfg.rate_limits;
+    let mut plant = Plant::with_actuators(af, &cfg.theta, cfg.w_variance, cfg.seed, cfg.actuators)?;
     let mut fc = FlightControl::new(af, ctrl.clone(), cfg.method);
     fc.rho = cfg.rho;
-    fc.rate_limits = cfg.rate_limits;
+    fc.rate_limits = cfg.actuators.rate_limits;
     let m = af.n_surfaces();
     let steps = (cfg.duration / af.ts).round() as u64;
     let mut samples = Vec::with_capacity(steps as usize + 1);
@@ -106,6 +124,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
             r: r.iter().copied().collect(),
             d_des: out.d_des.iter().copied().collect(),
             u: a.u.iter().copied().collect(),
+            delta: plant.delta().iter().copied().collect(),
             eff: eff_true.iter().copied().collect(),
             lambda: a.lambda,
             status: a.status,
@@ -168,6 +187,7 @@ impl Trajectory {
         let d = cols((1..=3).map(|i| format!("d_des{i}")).collect())?;
         let u = cols(af.surfaces.iter().map(|s| format!("u_{}", s.name)).collect())?;
         let eff = cols(af.surfaces.iter().map(|s| format!("eff_{}", s.name)).collect())?;
+        let delta = cols(af.surfaces.iter().map(|s| format!("delta_{}", s.name)).collect()).unwrap_or_default();
         let (lam, st, it, us) = (col("lambda")?, col("alloc_status")?, col("iterations")?, col("solve_us")?);
         let mut samples = Vec::new();
         for (n, line) in lines.enumerate() {
@@ -186,6 +206,7 @@ impl Trajectory {
                 r: pick(&r),
                 d_des: pick(&d),
                 u: pick(&u),
+                delta: pick(&delta),
                 eff: pick(&eff),
                 lambda: f[lam],
                 status: match f[st] as i64 {
@@ -208,12 +229,20 @@ impl Trajectory {
         head.extend((1..=3).map(|i| format!("d_des{i}")));
         head.extend(af.surfaces.iter().map(|s| format!("u_{}", s.name)));
         head.extend(af.surfaces.iter().map(|s| format!("eff_{}", s.name)));
+        // Surface positions, when every sample has them (not so for a CSV read without them).
+        let with_delta = self.samples.iter().all(|s| s.delta.len() == af.n_surfaces());
+        if with_delta {
+            head.extend(af.surfaces.iter().map(|s| format!("delta_{}", s.name)));
+        }
         head.extend(["lambda", "alloc_status", "iterations", "solve_us"].map(String::from));
         let mut out = head.join(",");
         out.push('\n');
         for s in &self.samples {
             let mut row: Vec<String> = vec![format!("{:.2}", s.t)];
             for v in s.x.iter().chain(&s.r).chain(&s.d_des).chain(&s.u).chain(&s.eff) {
+                row.push(format!("{v:.17e}"));
+            }
+            for v in s.delta.iter().filter(|_| with_delta) {
                 row.push(format!("{v:.17e}"));
             }
             row.push(format!("{:.17e}", s.lambda));

@@ -6,6 +6,7 @@ use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
 use rftca::report::{figures, summary_table};
+use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, Trajectory, run as run_loop};
 use rftca::simulation::faults::FaultCase;
 use std::fmt::Write;
@@ -19,6 +20,10 @@ pub struct Args {
     /// Disturbance seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The paper's ideal actuators (δ = u, no rate window): reproduces the
+    /// paper. Default: physical actuators (servo lag, rate and position limits).
+    #[arg(long)]
+    ideal_actuators: bool,
 }
 
 struct Run {
@@ -43,6 +48,7 @@ impl Run {
 pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     let ctrl = VirtualController::from_airframe(af).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let actuators = if a.ideal_actuators { ActuatorModel::IDEAL } else { ActuatorModel::PHYSICAL };
     let mut plan = Vec::new();
     for (method, reconfigure) in [(Method::Rftca, true), (Method::Pinv, false)] {
         for case in [FaultCase::None, FaultCase::Case1, FaultCase::Case2] {
@@ -58,7 +64,7 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
             let handles: Vec<_> = chunk
                 .iter()
                 .map(|r| {
-                    let mut cfg = SimConfig::paper(af, r.case, r.method);
+                    let mut cfg = SimConfig::paper_with(af, r.case, r.method, actuators);
                     cfg.reconfigure = r.reconfigure;
                     cfg.seed = a.seed;
                     let ctrl = &ctrl;
@@ -79,7 +85,18 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     }
     let summaries: Vec<_> = plan.iter().zip(&trajs).map(|(r, t)| t.summary(af, &r.label())).collect();
     let mut md = String::from("# RFTCA — the paper's fault cases\n\n");
-    let _ = writeln!(md, "Airframe: {}. Controller: `{}`. Seed {}.\n", af.name, af.design, a.seed);
+    let _ = writeln!(
+        md,
+        "Airframe: {}. Controller: `{}`. Seed {}. Actuators: {}.\n",
+        af.name,
+        af.design,
+        a.seed,
+        if a.ideal_actuators {
+            "ideal (the paper's: δ = u)"
+        } else {
+            "physical (20 rad/s servo, rate and position limits, rate-limited allocation)"
+        }
+    );
     md.push_str(&summary_table(af, &summaries));
     md.push_str("\nRMS ratio, faulty / fault-free, same allocator (α, β, p):\n\n");
     for (k, r) in plan.iter().enumerate().filter(|(_, r)| r.case != FaultCase::None) {

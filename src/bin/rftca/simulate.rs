@@ -2,6 +2,7 @@ use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
 use rftca::report::{figures, summary_table};
+use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, run as run_loop};
 use rftca::simulation::faults::FaultCase;
 use std::path::PathBuf;
@@ -23,9 +24,11 @@ pub struct Args {
     /// Duration, s.
     #[arg(long, default_value_t = 50.0)]
     duration: f64,
-    /// Actuator rate limits in the plant and the allocator.
+    /// The paper's ideal actuators (δ = u, no servo lag, no rate limits in the
+    /// plant or the allocator). Default: physical actuators (20 rad/s servo,
+    /// rate and position limits, rate-limited allocation).
     #[arg(long)]
-    rate_limits: bool,
+    ideal_actuators: bool,
     /// Uncertainty bound ρ for the allocator (default: the airframe's).
     #[arg(long)]
     rho: Option<f64>,
@@ -43,11 +46,11 @@ pub struct Args {
 pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     let ctrl = VirtualController::from_airframe(af).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    let mut cfg = SimConfig::paper(af, a.case, a.allocator);
+    let actuators = if a.ideal_actuators { ActuatorModel::IDEAL } else { ActuatorModel::PHYSICAL };
+    let mut cfg = SimConfig::paper_with(af, a.case, a.allocator, actuators);
     cfg.reconfigure = !a.no_reconfig;
     cfg.seed = a.seed;
     cfg.duration = a.duration;
-    cfg.rate_limits = a.rate_limits;
     cfg.w_variance = a.w_variance;
     if let Some(rho) = a.rho {
         cfg.rho = rho;
