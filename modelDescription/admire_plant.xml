@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="admire_plant" guid="{9d41c6e2-8b3a-4f57-b0c4-3e6a5d2f8a02}" description="Discrete-time linear ADMIRE aircraft model (Ts = 0.01 s) with surface fault injection and disturbance" generationTool="rftca" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="admire_plant" guid="{9d41c6e2-8b3a-4f57-b0c4-3e6a5d2f8a02}" description="Discrete-time linear ADMIRE aircraft model (Ts = 0.01 s) with ADMIRE's actuators (20 rad/s servo, rate and position limits), surface fault injection and disturbance" generationTool="rftca" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="admire_plant" canHandleVariableCommunicationStepSize="true" canNotUseMemoryManagementFunctions="true" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="deg">
@@ -98,48 +98,80 @@
       <Real/>
     </ScalarVariable>
     <!-- index 20 -->
+    <ScalarVariable name="delta[1]" valueReference="27" causality="output" variability="discrete" initial="calculated" description="position of the right canard δrc (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[1] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 21 -->
+    <ScalarVariable name="delta[2]" valueReference="28" causality="output" variability="discrete" initial="calculated" description="position of the left canard δlc (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[2] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 22 -->
+    <ScalarVariable name="delta[3]" valueReference="29" causality="output" variability="discrete" initial="calculated" description="position of the right outer elevon δroe (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[3] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 23 -->
+    <ScalarVariable name="delta[4]" valueReference="30" causality="output" variability="discrete" initial="calculated" description="position of the right inner elevon δrie (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[4] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 24 -->
+    <ScalarVariable name="delta[5]" valueReference="31" causality="output" variability="discrete" initial="calculated" description="position of the left inner elevon δlie (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[5] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 25 -->
+    <ScalarVariable name="delta[6]" valueReference="32" causality="output" variability="discrete" initial="calculated" description="position of the left outer elevon δloe (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[6] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 26 -->
+    <ScalarVariable name="delta[7]" valueReference="33" causality="output" variability="discrete" initial="calculated" description="position of the rudder δr (the servo state: neutral at start, after doStep the position applied in that step; ideal actuators: u[7] within the limits)">
+      <Real unit="deg"/>
+    </ScalarVariable>
+    <!-- index 27 -->
     <ScalarVariable name="w_variance" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="variance of the disturbance w ~ N(0, σ²)">
       <Real start="0.3"/>
     </ScalarVariable>
-    <!-- index 21 -->
+    <!-- index 28 -->
     <ScalarVariable name="theta[1]" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ1 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 22 -->
+    <!-- index 29 -->
     <ScalarVariable name="theta[2]" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ2 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 23 -->
+    <!-- index 30 -->
     <ScalarVariable name="theta[3]" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ3 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 24 -->
+    <!-- index 31 -->
     <ScalarVariable name="theta[4]" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ4 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 25 -->
+    <!-- index 32 -->
     <ScalarVariable name="theta[5]" valueReference="24" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ5 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 26 -->
+    <!-- index 33 -->
     <ScalarVariable name="theta[6]" valueReference="25" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ6 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 27 -->
+    <!-- index 34 -->
     <ScalarVariable name="theta[7]" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="true uncertainty θ7 of B(Θ) = B + Σ θᵢBᵢ">
       <Real start="0"/>
     </ScalarVariable>
-    <!-- index 28 -->
+    <!-- index 35 -->
     <ScalarVariable name="fault_case" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="fault case: 0 none, 1 (t > 6.5 s: f4 = 0, f7 = 0.8), 2 (t > 8.5 s: f6 = 0, f7 = 0.7)">
       <Integer start="0"/>
     </ScalarVariable>
-    <!-- index 29 -->
+    <!-- index 36 -->
     <ScalarVariable name="seed" valueReference="1" causality="parameter" variability="fixed" initial="exact" description="disturbance seed (≥ 0)">
       <Integer start="1"/>
     </ScalarVariable>
-    <!-- index 30 -->
-    <ScalarVariable name="rate_limits" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="apply the surfaces' rate limits">
-      <Boolean start="false"/>
+    <!-- index 37 -->
+    <ScalarVariable name="rate_limits" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="rate limits: |δ(k+1) − δ(k)| ≤ rate·Ts (false and actuator_lag false: the paper's ideal actuators)">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 38 -->
+    <ScalarVariable name="actuator_lag" valueReference="1" causality="parameter" variability="fixed" initial="exact" description="first-order servo δ(k+1) = a δ(k) + (1 − a) u(k), a = exp(−ω Ts), ω = 20 rad/s (false: δ follows u at once)">
+      <Boolean start="true"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
@@ -156,6 +188,13 @@
       <Unknown index="17" dependencies=""/>
       <Unknown index="18" dependencies=""/>
       <Unknown index="19" dependencies=""/>
+      <Unknown index="20" dependencies=""/>
+      <Unknown index="21" dependencies=""/>
+      <Unknown index="22" dependencies=""/>
+      <Unknown index="23" dependencies=""/>
+      <Unknown index="24" dependencies=""/>
+      <Unknown index="25" dependencies=""/>
+      <Unknown index="26" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="8" dependencies=""/>
@@ -170,6 +209,13 @@
       <Unknown index="17" dependencies=""/>
       <Unknown index="18" dependencies=""/>
       <Unknown index="19" dependencies=""/>
+      <Unknown index="20" dependencies=""/>
+      <Unknown index="21" dependencies=""/>
+      <Unknown index="22" dependencies=""/>
+      <Unknown index="23" dependencies=""/>
+      <Unknown index="24" dependencies=""/>
+      <Unknown index="25" dependencies=""/>
+      <Unknown index="26" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -141,6 +141,10 @@
     <ScalarVariable name="allocator" valueReference="1" causality="parameter" variability="tunable" initial="exact" description="allocation method: 0 rftca (fast exact solver), 1 pinv, 2 cgi, 3 wls, 4 rlsca, 5 rftca-sdp (the clarabel SDP reference)">
       <Integer start="0"/>
     </ScalarVariable>
+    <!-- index 31 -->
+    <ScalarVariable name="rate_limits" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="rate-limited allocation: u(k) within u(k-1) ± rate·Ts (u(-1) = neutral); false: the paper's ideal actuators">
+      <Boolean start="true"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>

@@ -1,7 +1,8 @@
 //! The controller + allocator FMU `rftca_controller` (SPEC §4): at each sample
 //! d_des = K x + Kref r, then the allocator; `doStep(t_k, Ts)` computes u(k)
 //! from the inputs set before it, so a Gauss–Seidel master reproduces the
-//! native `rftca simulate` loop exactly.
+//! native `rftca simulate` loop exactly. With `rate_limits` (default true) the
+//! allocator keeps u(k) within u(k−1) ± rate·Ts, u(−1) = neutral.
 
 use super::vars::rftca_controller as v;
 use super::{Check, Model, ModelInfo, Notes, Store, model_info};
@@ -88,6 +89,7 @@ impl Model for ControllerModel {
             .ok_or("allocator parameter out of range")?;
         let mut fc = FlightControl::new(&self.af, ctrl, method);
         fc.rho = store.real(v::RHO);
+        fc.rate_limits = store.booleans[v::RATE_LIMITS as usize];
         self.fc = Some(fc);
         self.u_last = self.af.u_neutral();
         Self::write_outputs(store, &self.u_last, &DVector::zeros(3), 0.0, Status::Optimal);

@@ -1,9 +1,12 @@
 //! The ADMIRE plant FMU `admire_plant` (SPEC §1, §4): outputs x(k) and the true
-//! effectiveness at t_k; `doStep(t_k, Ts)` applies u(k) and moves to x(k+1).
+//! effectiveness at t_k and the surface positions δ(k); `doStep(t_k, Ts)` moves
+//! the actuators after u(k) (servo lag, rate and position limits: parameters
+//! `actuator_lag`, `rate_limits`, both true by default) and x to x(k+1).
 
 use super::vars::admire_plant as v;
 use super::{Check, Model, ModelInfo, Notes, Store, model_info};
 use crate::airframe::Airframe;
+use crate::simulation::actuators::ActuatorModel;
 use crate::simulation::faults::FaultCase;
 use crate::simulation::plant::Plant;
 use nalgebra::DVector;
@@ -34,6 +37,7 @@ impl PlantModel {
     fn write_outputs(&self, store: &mut Store) {
         if let Some(p) = &self.plant {
             store.set_reals(&STATE, p.x.as_slice());
+            store.set_reals(&v::DELTA, p.delta().as_slice());
         }
         let eff = self.case.effectiveness(self.k, self.af.ts, self.af.n_surfaces());
         store.set_reals(&v::EFF, &eff);
@@ -68,8 +72,11 @@ impl Model for PlantModel {
     fn initialize(&mut self, store: &mut Store) -> Result<Notes, String> {
         let theta: Vec<f64> = v::THETA.iter().map(|&vr| store.real(vr)).collect();
         let seed = u64::try_from(store.integers[v::SEED as usize]).map_err(|_| "seed must be ≥ 0")?;
-        let mut plant = Plant::new(&self.af, &theta, store.real(v::W_VARIANCE), seed)?;
-        plant.rate_limits = store.booleans[v::RATE_LIMITS as usize];
+        let actuators = ActuatorModel {
+            lag: store.booleans[v::ACTUATOR_LAG as usize],
+            rate_limits: store.booleans[v::RATE_LIMITS as usize],
+        };
+        let plant = Plant::with_actuators(&self.af, &theta, store.real(v::W_VARIANCE), seed, actuators)?;
         self.case =
             FaultCase::from_code(store.integers[v::FAULT_CASE as usize].into()).ok_or("fault_case out of range")?;
         self.plant = Some(plant);
