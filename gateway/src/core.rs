@@ -110,12 +110,35 @@ impl Gateway {
         }
     }
 
-    /// A (re)connection: the state timer starts now, heartbeat at once.
+    /// A (re)connection: the state timer starts now, heartbeat at once; a new
+    /// simulator session starts with its surfaces at neutral (stuck ones stay).
     pub fn connected(&mut self, now: Instant) {
         self.last_state = Some(now);
         self.last_heartbeat = None;
         self.timed_out = false;
         self.fc.reset();
+        let mut u = self.neutral.clone();
+        self.faults.apply(&mut u, &self.neutral);
+        self.last_u = u;
+    }
+
+    /// Rate-limited allocation (physical actuators, the default) or not
+    /// (`--ideal-actuators`).
+    pub fn rate_limits(&self) -> bool {
+        self.fc.rate_limits
+    }
+
+    /// With rate limits, no surface moves more than rate·Ts from the last
+    /// command sent: the allocator already keeps its own output so, and this
+    /// covers the failure emulation's jumps (OFF to neutral, STUCK released).
+    fn rate_limit(&self, u: &mut [f64]) {
+        if !self.fc.rate_limits {
+            return;
+        }
+        for ((v, last), s) in u.iter_mut().zip(&self.last_u).zip(&self.af.surfaces) {
+            let step = s.rate * self.af.ts;
+            *v = v.clamp(last - step, last + step).clamp(s.min, s.max);
+        }
     }
 
     fn for_us(&self, target_system: u8) -> bool {
@@ -267,6 +290,7 @@ impl Gateway {
                 }
                 let mut u: Vec<f64> = o.allocation.u.iter().copied().collect();
                 self.faults.apply(&mut u, &self.neutral);
+                self.rate_limit(&mut u);
                 self.last_u = u;
             }
             Ok(_) => {
@@ -570,5 +594,54 @@ mod tests {
         assert_eq!(g.references(), [5.0, -1.0, 3.0]);
         g.handle(&frame(param_set("REF_ALPHA_MAX", 20.0)), Instant::now(), &mut vec![]);
         assert_eq!(g.references()[0], 10.0);
+    }
+
+    /// Largest |Δu| per sample over a run with big state jumps and every kind
+    /// of servo failure switched on and off.
+    fn largest_moves(g: &mut Gateway) -> Vec<f64> {
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut prev = g.last_command().to_vec();
+        let mut worst = vec![0.0f64; 7];
+        for k in 0..60u64 {
+            let mut out = vec![];
+            match k {
+                10 => g.handle(&frame(inject(1.0, 4.0)), t0, &mut out), // OFF δrie
+                20 => g.handle(&frame(inject(0.0, 4.0)), t0, &mut out),
+                25 => g.handle(&frame(inject(2.0, 6.0)), t0, &mut out), // STUCK δloe
+                40 => g.handle(&frame(inject(0.0, 6.0)), t0, &mut out),
+                _ => {}
+            }
+            let alpha = if (k / 7) % 2 == 0 { 8.0 } else { -6.0 };
+            let p = if (k / 5) % 2 == 0 { 0.6 } else { -0.6 };
+            g.handle(&frame(state(k + 1, alpha, p)), t0, &mut out);
+            let u = g.last_command().to_vec();
+            for i in 0..7 {
+                worst[i] = worst[i].max((u[i] - prev[i]).abs());
+            }
+            prev = u;
+        }
+        worst
+    }
+
+    #[test]
+    fn rate_limited_by_default_through_failures_and_recoveries() {
+        // rate·Ts of SPEC §1: canards 50, elevons 150, rudder 100 deg/s at 0.01 s.
+        let step = [0.5, 0.5, 1.5, 1.5, 1.5, 1.5, 1.0];
+        for method in [Method::Rftca, Method::Pinv, Method::Wls] {
+            let mut g = gw(method);
+            assert!(g.rate_limits());
+            let worst = largest_moves(&mut g);
+            for i in 0..7 {
+                assert!(worst[i] <= step[i] + 1e-9, "{method}: surface {} moved {} > {}", i + 1, worst[i], step[i]);
+            }
+            // The bound is reached: the limits do shape this run.
+            assert!((0..7).any(|i| worst[i] > step[i] - 1e-9), "{method}: {worst:?}");
+            // The same run without rate limits (`--ideal-actuators`) moves faster.
+            let mut ideal = gw(method);
+            ideal.fc.rate_limits = false;
+            let worst = largest_moves(&mut ideal);
+            assert!((0..7).any(|i| worst[i] > 1.5 * step[i]), "{method}: ideal run {worst:?}");
+        }
     }
 }

@@ -49,9 +49,10 @@ struct Cli {
     /// No state for longer than this (seconds): surfaces to neutral
     #[arg(long, default_value_t = 0.5)]
     state_timeout: f64,
-    /// Apply the surfaces' rate limits in the allocation
+    /// The paper's ideal actuators: no rate window in the allocation. Default:
+    /// rate-limited allocation, no surface commanded more than rate·Ts per sample
     #[arg(long)]
-    rate_limits: bool,
+    ideal_actuators: bool,
     /// MAVLink system id of the gateway
     #[arg(long, default_value_t = 1)]
     system_id: u8,
@@ -113,7 +114,7 @@ fn run(cli: Cli) -> Result<(), String> {
         return Err(format!("--trim-alpha {} must be within ±45 deg", cli.trim_alpha));
     }
     let mut fc = FlightControl::new(&af, ctrl, cli.method);
-    fc.rate_limits = cli.rate_limits;
+    fc.rate_limits = !cli.ideal_actuators;
     let cfg = Config {
         system_id: cli.system_id,
         component_id: cli.component_id,
@@ -122,12 +123,13 @@ fn run(cli: Cli) -> Result<(), String> {
         limits: StateLimits::default(),
     };
     tracing::info!(
-        "gateway {} (sys {}, comp {}), allocator {}, ρ = {}, airframe {}",
+        "gateway {} (sys {}, comp {}), allocator {}, ρ = {}, {} actuators, airframe {}",
         cli.sim,
         cli.system_id,
         cli.component_id,
         params.method,
         params.rho,
+        if cli.ideal_actuators { "ideal" } else { "rate-limited" },
         af.name
     );
     let mut gw = Gateway::new(&af, fc, params, cfg);
