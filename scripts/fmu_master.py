@@ -93,15 +93,25 @@ def names(base, n):
     return [f"{base}[{i}]" for i in range(1, n + 1)]
 
 
-def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0):
+def actuator_params(ideal):
+    """FMU parameters of `rftca simulate` (physical actuators: servo lag, rate
+    limits in the plant and the allocator) or of `--ideal-actuators`."""
+    on = not ideal
+    return {"rate_limits": on, "actuator_lag": on}, {"rate_limits": on}
+
+
+def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0, ideal=False):
     """Gauss–Seidel master: controller, then plant, step Ts (SPEC §4). Returns
-    every signal per sample: x, r, d_des, u, eff, lambda, alloc_status."""
+    every signal per sample: x, r, d_des, u, eff, delta (the plant's surface
+    positions), lambda, alloc_status. ideal: the paper's ideal actuators, as
+    `rftca simulate --ideal-actuators`; else physical, as `rftca simulate`."""
     ctrl = Fmu(controller_fmu, "controller")
     plant = Fmu(plant_fmu, "plant")
-    plant.start({"fault_case": case, "seed": seed, "w_variance": 0.3})
-    ctrl.start({"allocator": allocator})
+    plant_act, ctrl_act = actuator_params(ideal)
+    plant.start({"fault_case": case, "seed": seed, "w_variance": 0.3, **plant_act})
+    ctrl.start({"allocator": allocator, **ctrl_act})
     n = len(refs["alpha_ref"])
-    log = {k: np.zeros((n, w)) for k, w in [("x", 5), ("r", 3), ("d_des", 3), ("u", 7), ("eff", 7)]}
+    log = {k: np.zeros((n, w)) for k, w in [("x", 5), ("r", 3), ("d_des", 3), ("u", 7), ("eff", 7), ("delta", 7)]}
     log["lambda"] = np.zeros(n)
     log["status"] = np.zeros(n, dtype=int)
     in_vrs = ctrl.vrs(STATES + ["alpha_ref", "beta_ref", "p_ref"] + names("eff", 7))
@@ -110,6 +120,7 @@ def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0):
         t = k * TS
         x = plant.real(STATES)
         eff = plant.real(names("eff", 7))
+        log["delta"][k] = plant.real(names("delta", 7))
         r = [refs["alpha_ref"][k], refs["beta_ref"][k], refs["p_ref"][k]]
         ctrl.fmu.setReal(in_vrs, list(x) + r + list(eff))
         ctrl.fmu.doStep(t, TS)
@@ -126,9 +137,9 @@ def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0):
     return log
 
 
-def cosimulate(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0):
+def cosimulate(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0, ideal=False):
     """States, commands and statuses of a co-simulation."""
-    log = cosimulate_full(controller_fmu, plant_fmu, case, refs, seed, allocator)
+    log = cosimulate_full(controller_fmu, plant_fmu, case, refs, seed, allocator, ideal)
     return log["x"], log["u"], log["status"]
 
 
@@ -136,10 +147,11 @@ def write_csv(path, log):
     """The columns of `rftca simulate`'s CSV (iterations and solve time are not outputs: 0)."""
     surf = [s["name"] for s in AIRFRAME["surfaces"]]
     head = (["t"] + STATES + ["alpha_ref", "beta_ref", "p_ref"] + [f"d_des{i}" for i in (1, 2, 3)]
-            + [f"u_{s}" for s in surf] + [f"eff_{s}" for s in surf] + ["lambda", "alloc_status", "iterations", "solve_us"])
+            + [f"u_{s}" for s in surf] + [f"eff_{s}" for s in surf] + [f"delta_{s}" for s in surf]
+            + ["lambda", "alloc_status", "iterations", "solve_us"])
     with open(path, "w") as f:
         f.write(",".join(head) + "\n")
         for k in range(len(log["lambda"])):
-            vals = [f"{k * TS:.2f}"] + [f"{v:.17e}" for key in ("x", "r", "d_des", "u", "eff") for v in log[key][k]]
+            vals = [f"{k * TS:.2f}"] + [f"{v:.17e}" for key in ("x", "r", "d_des", "u", "eff", "delta") for v in log[key][k]]
             vals += [f"{log['lambda'][k]:.17e}", str(log["status"][k]), "0", "0"]
             f.write(",".join(vals) + "\n")

@@ -29,6 +29,9 @@ def main():
     ap.add_argument("--fmu-dir", default=str(ROOT / "target" / "fmu"))
     ap.add_argument("--native", default=str(ROOT / "out" / "paper"), help="folder of `rftca paper`")
     ap.add_argument("--out", default=str(ROOT / "out" / "fmu"))
+    ap.add_argument("--ideal-actuators", action="store_true",
+                    help="the paper's ideal actuators (FMU parameters rate_limits, actuator_lag false), "
+                         "to compare with `rftca paper --ideal-actuators`")
     args = ap.parse_args()
     fmu_dir, native_dir, out = pathlib.Path(args.fmu_dir), pathlib.Path(args.native), pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -36,9 +39,10 @@ def main():
     native = {c: read_csv(native_dir / f"{name}_rftca.csv") for c, name in CASES.items()}
     refs = native[0]
     with ThreadPoolExecutor(len(CASES)) as pool:
-        logs = dict(zip(CASES, pool.map(lambda c: cosimulate_full(ctrl, plant, c, refs), CASES)))
+        logs = dict(zip(CASES, pool.map(lambda c: cosimulate_full(ctrl, plant, c, refs, ideal=args.ideal_actuators), CASES)))
     lines = ["# RFTCA — the paper's fault cases through the FMUs", "",
-             "Master: Gauss–Seidel, controller then plant, step 0.01 s (fmpy FMU2Slave).", "",
+             "Master: Gauss–Seidel, controller then plant, step 0.01 s (fmpy FMU2Slave).",
+             "Actuators: " + ("ideal (the paper's)." if args.ideal_actuators else "physical (servo lag, rate and position limits)."), "",
              "| run | max \\|x − x_native\\| | max \\|u − u_native\\| |", "|---|---:|---:|"]
     worst = 0.0
     for c, name in CASES.items():

@@ -41,11 +41,12 @@ def read_csv(path):
 
 @pytest.fixture(scope="session")
 def native_runs(tmp_path_factory):
-    """`rftca simulate` for cases 1 and 2 (each also runs the fault-free case), in parallel."""
+    """`rftca simulate --ideal-actuators` (the paper's mode, in which the shipped gains
+    track) for cases 1 and 2 (each also runs the fault-free case), in parallel."""
     out = tmp_path_factory.mktemp("native")
     procs = [
         subprocess.Popen(
-            [str(RFTCA), "simulate", "--case", c, "--out", str(out)],
+            [str(RFTCA), "simulate", "--case", c, "--ideal-actuators", "--out", str(out)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -61,11 +62,22 @@ def native_runs(tmp_path_factory):
 
 
 
+@pytest.fixture(scope="session")
+def native_physical(tmp_path_factory):
+    """`rftca simulate --case 1 --duration 7.5` with its defaults, the physical actuators:
+    the fault-free run and case 1 through the fault switch (short: the shipped gains are
+    designed for ideal actuators, and these runs check the rate bounds, not tracking)."""
+    out = tmp_path_factory.mktemp("native-physical")
+    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--duration", "7.5", "--out", str(out)],
+                   check=True, capture_output=True)
+    return {0: read_csv(out / "case1_rftca_faultfree.csv"), 1: read_csv(out / "case1_rftca.csv")}
+
 
 @pytest.fixture(scope="session")
 def native_sdp_case1(tmp_path_factory):
-    """`rftca simulate --case 1 --allocator rftca-sdp`: the clarabel reference route."""
+    """`rftca simulate --case 1 --allocator rftca-sdp --ideal-actuators`: the clarabel reference route."""
     out = tmp_path_factory.mktemp("native-sdp")
-    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--allocator", "rftca-sdp", "--out", str(out)],
+    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--allocator", "rftca-sdp", "--ideal-actuators",
+                    "--out", str(out)],
                    check=True, capture_output=True)
     return read_csv(out / "case1_rftca-sdp.csv")

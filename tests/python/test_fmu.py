@@ -1,6 +1,9 @@
 """The two FMUs with fmpy (issue 3): validation, simulate_fmu on each alone,
 the Gauss–Seidel co-simulation against the native `rftca simulate`, and
-misuse of the FMI API: defined status, a log line, and a process that lives on."""
+misuse of the FMI API: defined status, a log line, and a process that lives on.
+Issue 9: the physical actuators (plant alone against numpy, the rate bound at
+every sample of a co-simulation); the tracking comparisons run in the paper's
+ideal-actuator mode."""
 
 import subprocess
 import zipfile
@@ -9,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 from conftest import AIRFRAME, STATES, TS, Fmu, cosimulate, names
+from fmu_master import cosimulate_full
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
@@ -42,10 +46,11 @@ def test_binary_depends_only_on_the_c_runtime(which, request, tmp_path):
 
 
 def test_plant_alone_follows_the_difference_equation(plant_fmu):
+    """Ideal actuators (rate_limits and actuator_lag false): today's x(k+1) = A x + Bv B u."""
     u = np.array([2.0, -1.0, 3.0, 0.5, -0.5, 1.0, 4.0])
     sig = np.array([(0.0, *u), (2.0, *u)], dtype=[("time", float)] + [(n, float) for n in names("u", 7)])
     res = simulate_fmu(str(plant_fmu), stop_time=2.0, step_size=TS, output_interval=TS, input=sig,
-                       start_values={"w_variance": 0.0}, output=STATES)
+                       start_values={"w_variance": 0.0, "rate_limits": False, "actuator_lag": False}, output=STATES)
     x = np.zeros(5)
     for row in res:
         assert np.allclose([row[s] for s in STATES], x, atol=1e-12, rtol=1e-10), row["time"]
@@ -94,7 +99,7 @@ def worst_case_by_ascent(u, eff, d, rho, starts=8, iters=3000, seed=0):
 @pytest.mark.parametrize("case", [0, 1, 2])
 def test_cosimulation_equals_native_simulation(case, controller_fmu, plant_fmu, native_runs):
     native = native_runs[case]
-    x, u, status = cosimulate(controller_fmu, plant_fmu, case, native)
+    x, u, status = cosimulate(controller_fmu, plant_fmu, case, native, ideal=True)
     nx = np.column_stack([native[s] for s in STATES])
     nu = np.column_stack([native[f"u_{s['name']}"] for s in AIRFRAME["surfaces"]])
     assert x.shape == nx.shape
@@ -129,7 +134,7 @@ def test_cosimulation_with_the_sdp_solver(controller_fmu, plant_fmu, native_runs
     """allocator = 5 (the clarabel SDP) through the FMUs equals the native SDP run (same
     code, same machine), and stays within the solvers' derived tolerance of the default
     fast solver's trajectory (issues 5, 8)."""
-    x, u, _ = cosimulate(controller_fmu, plant_fmu, 1, native_runs[1], allocator=5)
+    x, u, _ = cosimulate(controller_fmu, plant_fmu, 1, native_runs[1], allocator=5, ideal=True)
     nx = np.column_stack([native_sdp_case1[s] for s in STATES])
     assert np.max(np.abs(x - nx)) <= 1e-9
     fast = np.column_stack([native_runs[1][s] for s in STATES])
@@ -158,13 +163,125 @@ def test_cosimulation_tracks_faults_as_well_as_fault_free(controller_fmu, plant_
     r = np.column_stack([refs["alpha_ref"], refs["beta_ref"], refs["p_ref"]])
 
     def rms(case):
-        x, _, _ = cosimulate(controller_fmu, plant_fmu, case, refs)
+        x, _, _ = cosimulate(controller_fmu, plant_fmu, case, refs, ideal=True)
         return np.sqrt(np.mean((x @ C.T - r) ** 2, axis=0))
 
     with ThreadPoolExecutor(3) as pool:
         free, c1, c2 = pool.map(rms, [0, 1, 2])
     for faulty in (c1, c2):
         assert np.all(faulty / free <= 1.25), faulty / free
+
+
+# ---------------------------------------------------------------- physical actuators (issue 9)
+
+# SPEC §1, typed in: rate·Ts per sample (deg), servo pole exp(−20 Ts).
+STEP = np.array([50, 50, 150, 150, 150, 150, 100.0]) * TS
+SERVO = np.exp(-20.0 * TS)
+
+
+def servo_step(delta, u, lag=True, rate=True):
+    """The actuator model of SPEC §1 / issue 9 in numpy: lag, then rate, then position."""
+    d = SERVO * delta + (1 - SERVO) * u if lag else u.copy()
+    if rate:
+        d = np.clip(d, delta - STEP, delta + STEP)
+    return np.clip(d, UMIN, UMAX)
+
+
+def test_plant_defaults_are_physical(plant_fmu, controller_fmu):
+    for path, flags in ((plant_fmu, ("rate_limits", "actuator_lag")), (controller_fmu, ("rate_limits",))):
+        f = Fmu(path, "defaults")
+        starts = {v.name: v.start for v in f.md.modelVariables}
+        for flag in flags:
+            assert f.type[flag] == "Boolean" and starts[flag] in ("true", True), (path.name, flag, starts[flag])
+        f.free()
+
+
+@pytest.mark.parametrize("lag,rate", [(True, True), (True, False), (False, True), (False, False)])
+def test_plant_alone_against_numpy_actuators(plant_fmu, lag, rate):
+    """Commands that jump beyond the rates and the limits, and a fault (case 1) and an
+    uncertain θ: x and δ at every sample against the numpy model, to 1e-12."""
+    theta = np.array([0.03, 0.0, -0.02, 0.0, 0.05, 0.0, -0.04])
+    p = Fmu(plant_fmu, "plant-actuators")
+    p.start({"w_variance": 0.0, "fault_case": 1, "rate_limits": rate, "actuator_lag": lag,
+             **{f"theta[{i + 1}]": t for i, t in enumerate(theta)}})
+    rng = np.random.default_rng(5)
+    bt = B * (1 + theta)  # per-surface Bᵢ: column i scaled by 1 + θᵢ
+    x, delta = np.zeros(5), np.zeros(7)
+    for k in range(800):
+        assert np.allclose(p.real(STATES), x, atol=1e-12, rtol=1e-10), k
+        assert np.allclose(p.real(names("delta", 7)), delta, atol=1e-12, rtol=0), k
+        eff = p.real(names("eff", 7))
+        # Square waves of ±40 deg (beyond every limit), noisy in between.
+        u = (40.0 if (k // 60) % 2 == 0 else -40.0) * np.array([1, -1, 1, -1, 1, -1, 1.0])
+        if (k // 30) % 3 == 2:
+            u = rng.uniform(-10, 10, 7)
+        new = servo_step(delta, u, lag, rate)
+        if rate:
+            assert np.all(np.abs(new - delta) <= STEP + 1e-12)
+        x = A @ x + BV @ (bt @ (eff * new))
+        delta = new
+        p.fmu.setReal(p.vrs(names("u", 7)), list(u))
+        p.fmu.doStep(k * TS, TS)
+    p.free()
+
+
+def assert_rate_bounds(u, delta, label):
+    """|u(k) − u(k−1)| ≤ rate·Ts + 1e-9 at every sample, u(−1) = neutral (0), and the
+    plant's surfaces move no faster."""
+    du = np.abs(np.diff(np.vstack([np.zeros(7), u]), axis=0))
+    assert np.all(du <= STEP + 1e-9), (label, np.max(du / STEP))
+    dd = np.abs(np.diff(delta, axis=0))
+    assert np.all(dd <= STEP + 1e-9), (label, np.max(dd / STEP))
+    return np.max(du / STEP)
+
+
+def test_physical_cosimulation_equals_native_and_respects_the_rates(controller_fmu, plant_fmu, native_physical):
+    """The FMUs with their default parameters equal `rftca simulate` with its defaults
+    (physical actuators), and no command moves more than rate·Ts in a sample."""
+    for case in (0, 1):
+        native = native_physical[case]
+        log = cosimulate_full(controller_fmu, plant_fmu, case, native)
+        nx = np.column_stack([native[s] for s in STATES])
+        surf = [s["name"] for s in AIRFRAME["surfaces"]]
+        nu = np.column_stack([native[f"u_{s}"] for s in surf])
+        nd = np.column_stack([native[f"delta_{s}"] for s in surf])
+        assert np.max(np.abs(log["x"] - nx)) <= 1e-9
+        assert np.max(np.abs(log["u"] - nu)) <= 1e-9
+        assert np.max(np.abs(log["delta"] - nd)) <= 1e-9
+        worst = assert_rate_bounds(log["u"], log["delta"], f"case {case}")
+        assert worst > 1 - 1e-9, "the rate window never bound: a weak test"
+        # δ follows the servo model from the commands, recomputed in numpy.
+        delta = np.zeros(7)
+        for k in range(len(log["u"])):
+            assert np.allclose(log["delta"][k], delta, atol=1e-9, rtol=0), k
+            delta = servo_step(delta, log["u"][k])
+
+
+def test_controller_alone_rate_window_at_every_sample(controller_fmu):
+    """A state that jumps every sample: the controller FMU's command still moves at most
+    rate·Ts per sample (rate_limits true by default), for every allocator; with
+    rate_limits false it jumps further."""
+    rng = np.random.default_rng(11)
+    states = rng.uniform(-8, 8, (60, 5))
+
+    def commands(allocator, rate_limits):
+        f = Fmu(controller_fmu, f"rate-{allocator}-{rate_limits}")
+        f.start({"allocator": allocator, "rate_limits": rate_limits})
+        out = []
+        for k, x in enumerate(states):
+            f.fmu.setReal(f.vrs(STATES + ["alpha_ref"]), list(x) + [4.0])
+            f.fmu.doStep(k * TS, TS)
+            out.append(f.real(names("u", 7)))
+        f.free()
+        return np.array(out)
+
+    for allocator in range(6):
+        u = commands(allocator, True)
+        du = np.abs(np.diff(np.vstack([np.zeros(7), u]), axis=0))
+        assert np.all(du <= STEP + 1e-9), (allocator, np.max(du / STEP))
+        free = commands(allocator, False)
+        dfree = np.abs(np.diff(np.vstack([np.zeros(7), free]), axis=0))
+        assert np.max(dfree / STEP) > 1.5, allocator
 
 
 # ---------------------------------------------------------------- misuse

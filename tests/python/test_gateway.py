@@ -1,7 +1,9 @@
 """The MAVLink gateway against pymavlink playing a PX4-style simulator (issue 4).
 
 The peer serves TCP on a free loopback port (the gateway connects to it, as to
-PX4's simulator port 4560), runs the discrete ADMIRE plant of SPEC §1 in numpy,
+PX4's simulator port 4560), runs the discrete ADMIRE plant of SPEC §1 in numpy
+with ADMIRE's actuators by default (20 rad/s servo, rate and position limits;
+`ideal=True` for the paper's δ = u, with the gateway's `--ideal-actuators`),
 and steps in lockstep: MANUAL_CONTROL (references), HIL_STATE_QUATERNION (state),
 then it waits for the one HIL_ACTUATOR_CONTROLS that answers that state and
 applies its controls × surface scale to the plant.
@@ -62,6 +64,11 @@ B = np.array(
 U_MIN = np.array([-55, -55, -30, -30, -30, -30, -30.0])
 U_MAX = np.array([25, 25, 30, 30, 30, 30, 30.0])
 SCALE = np.maximum(np.abs(U_MIN), np.abs(U_MAX))  # normalised control 1 = this many deg
+RATE_STEP = np.array([50, 50, 150, 150, 150, 150, 100.0]) * TS  # deg per sample (SPEC §1)
+SERVO = math.exp(-20.0 * TS)  # first-order servo, 20 rad/s
+# HIL_ACTUATOR_CONTROLS carries float32: each normalised control is within 2^-24 of
+# the exact one, so a difference of two is within 2 · SCALE · 2^-24 deg of the exact one.
+F32_DEG = 2 * SCALE * 2.0**-24
 W_VARIANCE = 0.3
 # MAV_CMD_INJECT_FAILURE is in common.xml upstream; pymavlink 2.4.43's common lacks the name.
 MAV_CMD_INJECT_FAILURE = getattr(mav2, "MAV_CMD_INJECT_FAILURE", 420)
@@ -265,6 +272,13 @@ def rig(tmp_path):
 
 
 @pytest.fixture
+def ideal_rig(tmp_path):
+    """As rig, the gateway with --ideal-actuators (the paper's mode: the tracking tests)."""
+    with make_rig(tmp_path, "--ideal-actuators") as r:
+        yield r
+
+
+@pytest.fixture
 def patient_rig(tmp_path):
     """As rig, with a state timeout long enough for tests that do not stream states."""
     with make_rig(tmp_path, "--state-timeout", "60") as r:
@@ -298,16 +312,19 @@ FAULT_T = 6.5
 SEED = 7
 
 
-def closed_loop(peer, fault=None, tell_gateway=True, method=None):
-    """Fly DURATION seconds in lockstep. fault: None | "case1" (δrie lost, δr 20 % damaged)
-    | "stuck6" (δloe stuck where it is). Returns the tracking errors y − r (steps × 3),
+def closed_loop(peer, fault=None, tell_gateway=True, method=None, ideal=False, duration=DURATION, deltas=None):
+    """Fly `duration` seconds in lockstep. fault: None | "case1" (δrie lost, δr 20 % damaged)
+    | "stuck6" (δloe stuck where it is). ideal: the plant applies u itself (the paper's
+    actuators), else ADMIRE's servos with rate and position limits (their positions are
+    appended to `deltas` when given). Returns the tracking errors y − r (steps × 3),
     the controls received, and the step at which the fault began."""
     rng = np.random.default_rng(SEED)
     if method is not None:
         pv = set_param(peer, "CA_METHOD", float(method))
         assert pv is not None and pv.param_value == method
-    n = int(round(DURATION / TS))
+    n = int(round(duration / TS))
     x = np.zeros(5)
+    delta = np.zeros(7)  # surfaces at neutral
     eff = np.ones(7)
     errors, controls = [], []
     fault_k = None
@@ -334,13 +351,28 @@ def closed_loop(peer, fault=None, tell_gateway=True, method=None):
         controls.append(c)
         errors.append(x[[0, 1, 2]] - r_q)
         u = c * SCALE
+        if ideal:
+            delta = u
+        else:
+            new = servo_step(delta, u)
+            assert np.all(np.abs(new - delta) <= RATE_STEP + 1e-12)
+            delta = new
+        if deltas is not None:
+            deltas.append(delta)
         w = rng.normal(0.0, math.sqrt(W_VARIANCE))
-        x = A @ x + BV @ (B @ (eff * u)) + BD * w
+        x = A @ x + BV @ (B @ (eff * delta)) + BD * w
     # Nothing more than one answer per state: no stray actuator messages afterwards.
     peer.drain(0.2)
     extra = [m for m in peer.inbox if m.get_type() == "HIL_ACTUATOR_CONTROLS"]
     assert not extra, f"{len(extra)} HIL_ACTUATOR_CONTROLS beyond one per state"
     return np.array(errors), np.array(controls), fault_k
+
+
+def servo_step(delta, u):
+    """ADMIRE's actuators (SPEC §1): first-order lag, then rate, then position limits."""
+    d = SERVO * delta + (1 - SERVO) * u
+    d = np.clip(d, delta - RATE_STEP, delta + RATE_STEP)
+    return np.clip(d, U_MIN, U_MAX)
 
 
 def rms(e):
@@ -349,11 +381,13 @@ def rms(e):
 
 @pytest.fixture(scope="module")
 def fault_free(tmp_path_factory):
+    """The fault-free flight in the paper's mode: ideal actuators in the plant and
+    --ideal-actuators in the gateway (the shipped gains are designed for them)."""
     peer = Peer()
-    gw = Gateway(peer.port, tmp_path_factory.mktemp("free"))
+    gw = Gateway(peer.port, tmp_path_factory.mktemp("free"), "--ideal-actuators")
     try:
         peer.accept()
-        errors, controls, _ = closed_loop(peer)
+        errors, controls, _ = closed_loop(peer, ideal=True)
         assert gw.alive()
         return errors, controls
     finally:
@@ -374,10 +408,10 @@ def test_closed_loop_fault_free_tracks(fault_free):
     assert np.max(np.abs(controls)) > 0.005, "surfaces never moved"
 
 
-def test_closed_loop_case1_failure_acknowledged_and_reallocated(rig, fault_free):
-    peer, gw = rig
+def test_closed_loop_case1_failure_acknowledged_and_reallocated(ideal_rig, fault_free):
+    peer, gw = ideal_rig
     free_errors, free_controls = fault_free
-    errors, controls, k0 = closed_loop(peer, fault="case1")
+    errors, controls, k0 = closed_loop(peer, fault="case1", ideal=True)
     assert k0 is not None
     # Reallocated: δrie (channel 3) at neutral from the fault on, the others take over.
     assert np.all(controls[k0:, 3] == 0.0)
@@ -388,10 +422,10 @@ def test_closed_loop_case1_failure_acknowledged_and_reallocated(rig, fault_free)
     assert gw.alive()
 
 
-def test_closed_loop_stuck_surface_is_held_and_compensated(rig, fault_free):
-    peer, gw = rig
+def test_closed_loop_stuck_surface_is_held_and_compensated(ideal_rig, fault_free):
+    peer, gw = ideal_rig
     free_errors, _ = fault_free
-    errors, controls, k0 = closed_loop(peer, fault="stuck6")
+    errors, controls, k0 = closed_loop(peer, fault="stuck6", ideal=True)
     held = controls[k0:, 5]
     assert np.all(held == held[0]), "stuck servo moved"
     assert held[0] != 0.0, "stuck at neutral makes a weak test: the fault should hit a deflected surface"
@@ -400,14 +434,34 @@ def test_closed_loop_stuck_surface_is_held_and_compensated(rig, fault_free):
     assert gw.alive()
 
 
-def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free):
+def test_untold_fault_with_pinv_is_measurably_worse(ideal_rig, fault_free):
     """The bound above can fail: the same plant fault, the gateway not told and on the
     nominal pseudo-inverse (CA_METHOD 1), loses roll tracking."""
-    peer, gw = rig
+    peer, gw = ideal_rig
     free_errors, _ = fault_free
-    errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1)
+    errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1, ideal=True)
     ratio = post_fault_ratio(errors, free_errors, k0)
     assert np.max(ratio) > 1.25, f"post-fault RMS ratio (α, β, p) = {ratio}"
+
+
+@pytest.mark.parametrize("fault", ["case1", "stuck6"])
+def test_physical_actuators_rate_limited_at_every_sample(rig, fault):
+    """The gateway's defaults against the plant with ADMIRE's actuators, through a servo
+    failure: no command moves more than rate·Ts in a sample (u(−1) = neutral), up to the
+    float32 of HIL_ACTUATOR_CONTROLS, and the plant's surfaces move no faster. A short
+    flight (the shipped gains are tuned for ideal actuators): the bound, not tracking."""
+    peer, gw = rig
+    deltas = []
+    _, controls, k0 = closed_loop(peer, fault=fault, duration=8.0, deltas=deltas)
+    assert k0 is not None
+    u = controls * SCALE
+    du = np.abs(np.diff(np.vstack([np.zeros(7), u]), axis=0))
+    assert np.all(du <= RATE_STEP + 1e-9 + F32_DEG), np.max(du / RATE_STEP)
+    assert np.max(du / RATE_STEP) > 0.999, "the rate window never bound: a weak test"
+    dd = np.abs(np.diff(np.vstack([np.zeros(7), np.array(deltas)]), axis=0))
+    assert np.all(dd <= RATE_STEP + 1e-9)
+    assert "rate-limited actuators" in gw.text()
+    assert gw.alive()
 
 
 # ---------------------------------------------------------------- protocol
