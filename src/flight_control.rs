@@ -23,7 +23,9 @@ pub struct FlightControl {
     allocator: Box<dyn Allocator + Send>,
     /// Uncertainty bound ρ given to the allocator.
     pub rho: f64,
-    /// Pass the previous command so that the allocator respects rate limits.
+    /// Pass the previous command so that the allocator respects rate limits:
+    /// u(k) within u(k−1) ± rate·Ts, u(−1) = neutral (where the surfaces start).
+    /// On by default; off is the paper's ideal-actuator mode.
     pub rate_limits: bool,
     u_prev: Option<DVector<f64>>,
 }
@@ -36,8 +38,8 @@ impl FlightControl {
             af: af.clone(),
             prefilter: ctrl.prefilter(af.ts),
             ctrl,
-            rate_limits: false,
-            u_prev: None,
+            rate_limits: true,
+            u_prev: Some(af.u_neutral()),
         }
     }
 
@@ -56,10 +58,11 @@ impl FlightControl {
         }
     }
 
-    /// Forget the previous command (rate window restarts from the limits) and
-    /// return the reference prefilter to the trim.
+    /// Forget the previous command (the rate window restarts from neutral, as
+    /// when the surfaces have been sent there) and return the reference
+    /// prefilter to the trim.
     pub fn reset(&mut self) {
-        self.u_prev = None;
+        self.u_prev = Some(self.af.u_neutral());
         self.prefilter.reset();
     }
 
