@@ -14,6 +14,7 @@ use rftca::controller::VirtualController;
 use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, Trajectory, run};
 use rftca::simulation::faults::FaultCase;
+use rftca::simulation::scenario::Scenario;
 
 /// SPEC §1: rate·Ts (deg per 0.01 s sample), limits, servo pole a = exp(−20·0.01).
 const STEP: [f64; 7] = [0.5, 0.5, 1.5, 1.5, 1.5, 1.5, 1.0];
@@ -30,6 +31,8 @@ fn sim(case: FaultCase, method: Method, duration: f64, actuators: ActuatorModel,
     let mut cfg = SimConfig::paper_with(&af, case, method, actuators);
     cfg.duration = duration;
     cfg.w_variance = w_variance;
+    // Raw steps (α +4 deg at 1 s): the demand the rate window has to hold back.
+    cfg.scenario = Scenario::Steps;
     run(&af, &ctrl, &cfg).unwrap()
 }
 
@@ -82,8 +85,9 @@ fn every_method_commands_within_the_rates_at_every_sample() {
         let (m, tr) = h.join().unwrap();
         let worst = check_rates(&tr, &format!("{m}"));
         eprintln!("{m}: largest |Δu| = {worst:.3} rate·Ts");
-        // The window does bind: the α pulse asks for more than rate·Ts.
-        assert!(worst > 1.0 - 1e-9, "{m}: the rate window never bound ({worst})");
+        // The window does bind: the α step asks for more than rate·Ts.
+        // (1e-6: the SOCP and SDP routes stop at a bound to their solver tolerance.)
+        assert!(worst > 1.0 - 1e-6, "{m}: the rate window never bound ({worst})");
     }
 }
 

@@ -9,7 +9,7 @@
 use super::actuators::ActuatorModel;
 use super::faults::FaultCase;
 use super::plant::Plant;
-use super::scenario::paper_reference;
+use super::scenario::Scenario;
 use crate::airframe::Airframe;
 use crate::allocation::{Method, Status};
 use crate::controller::VirtualController;
@@ -26,6 +26,8 @@ pub struct SimConfig {
     pub reconfigure: bool,
     pub seed: u64,
     pub duration: f64,
+    /// The references followed.
+    pub scenario: Scenario,
     /// The actuators: servo lag and rate limits in the plant (position limits
     /// always); `rate_limits` also gives the allocator the window u_prev ± rate·Ts.
     pub actuators: ActuatorModel,
@@ -54,6 +56,7 @@ impl SimConfig {
             reconfigure: true,
             seed: 1,
             duration: 50.0,
+            scenario: Scenario::Paper,
             actuators,
             theta: vec![0.0; af.b_unc.len()],
             w_variance: 0.3,
@@ -115,7 +118,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
         let t = k as f64 * af.ts;
         let eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
         let eff_used = if cfg.reconfigure { eff_true.clone() } else { DVector::from_element(m, 1.0) };
-        let r = DVector::from_row_slice(&paper_reference(t));
+        let r = DVector::from_row_slice(&cfg.scenario.reference(t));
         let out = fc.step(&plant.x, &r, &eff_used).map_err(|e| format!("t = {t:.2} s: {e}"))?;
         let a = &out.allocation;
         samples.push(Sample {
