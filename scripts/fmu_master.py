@@ -100,11 +100,12 @@ def actuator_params(ideal):
     return {"rate_limits": on, "actuator_lag": on}, {"rate_limits": on}
 
 
-def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0, ideal=False):
+def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0, ideal=False, reconfigure=True):
     """Gauss–Seidel master: controller, then plant, step Ts (SPEC §4). Returns
     every signal per sample: x, r, d_des, u, eff, delta (the plant's surface
     positions), lambda, alloc_status. ideal: the paper's ideal actuators, as
-    `rftca simulate --ideal-actuators`; else physical, as `rftca simulate`."""
+    `rftca simulate --ideal-actuators`; else physical, as `rftca simulate`.
+    reconfigure=False: the controller keeps eff = 1 (`rftca simulate --no-reconfig`)."""
     ctrl = Fmu(controller_fmu, "controller")
     plant = Fmu(plant_fmu, "plant")
     plant_act, ctrl_act = actuator_params(ideal)
@@ -122,7 +123,7 @@ def cosimulate_full(controller_fmu, plant_fmu, case, refs, seed=1, allocator=0, 
         eff = plant.real(names("eff", 7))
         log["delta"][k] = plant.real(names("delta", 7))
         r = [refs["alpha_ref"][k], refs["beta_ref"][k], refs["p_ref"][k]]
-        ctrl.fmu.setReal(in_vrs, list(x) + r + list(eff))
+        ctrl.fmu.setReal(in_vrs, list(x) + r + (list(eff) if reconfigure else [1.0] * 7))
         ctrl.fmu.doStep(t, TS)
         out = np.array(ctrl.fmu.getReal(out_vrs))
         u = out[:7]

@@ -261,11 +261,11 @@ impl Airframe {
                 if !(cf.prefilter_tau.is_empty() || cf.prefilter_tau.len() == p) {
                     return Err(ck.err(
                         "controller.prefilter_tau",
-                        &format!("has {} entries, expected {p} (one per tracked output)", cf.prefilter_tau.len()),
+                        format!("has {} entries, expected {p} (one per tracked output)", cf.prefilter_tau.len()),
                     ));
                 }
                 if let Some(t) = cf.prefilter_tau.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
-                    return Err(ck.err("controller.prefilter_tau", &format!("{t} must be a finite time ≥ 0 s")));
+                    return Err(ck.err("controller.prefilter_tau", format!("{t} must be a finite time ≥ 0 s")));
                 }
                 (
                     Some(ck.matrix("controller.k", &cf.k, 3, Some(n))?),

@@ -102,7 +102,8 @@ fn step_scenario_is_stable_and_leaves_rate_saturation_within_two_seconds() {
     let af = Airframe::admire();
     let step = af.rate() * af.ts;
     let out = for_each_theta(|th| {
-        [FaultCase::None, FaultCase::Case1, FaultCase::Case2].map(|c| (c, sim(Scenario::Steps, c, Method::Rftca, true, &th)))
+        [FaultCase::None, FaultCase::Case1, FaultCase::Case2]
+            .map(|c| (c, sim(Scenario::Steps, c, Method::Rftca, true, &th)))
     });
     for (theta, runs) in out {
         for (case, tr) in runs {
@@ -110,7 +111,8 @@ fn step_scenario_is_stable_and_leaves_rate_saturation_within_two_seconds() {
             events.extend(case.fault().map(|(t, _)| t));
             events.sort_by(f64::total_cmp);
             let saturated = |k: usize| {
-                (0..af.n_surfaces()).any(|i| (tr.samples[k].u[i] - tr.samples[k - 1].u[i]).abs() >= step[i] * (1.0 - 1e-6))
+                (0..af.n_surfaces())
+                    .any(|i| (tr.samples[k].u[i] - tr.samples[k - 1].u[i]).abs() >= step[i] * (1.0 - 1e-6))
             };
             let mut worst: f64 = 0.0;
             for (e, &t0) in events.iter().enumerate() {
@@ -120,13 +122,18 @@ fn step_scenario_is_stable_and_leaves_rate_saturation_within_two_seconds() {
                     .map(|k| tr.samples[k].t - t0)
                     .fold(0.0, f64::max);
                 worst = worst.max(last);
-                assert!(last <= 2.0, "{case:?}, θ = {theta:.3?}: still rate-saturated {last:.2} s after the event at {t0} s");
+                assert!(
+                    last <= 2.0,
+                    "{case:?}, θ = {theta:.3?}: still rate-saturated {last:.2} s after the event at {t0} s"
+                );
             }
             // Stable: the states stay of the size of the references and settle at the end.
             let peak = tr.samples.iter().flat_map(|s| s.x.iter().map(|v| v.abs())).fold(0.0, f64::max);
             let end = tr.samples.last().unwrap().x.iter().map(|v| v.abs()).fold(0.0, f64::max);
             assert!(peak < 40.0 && end < 2.0, "{case:?}, θ = {theta:.3?}: peak |x| {peak}, final |x| {end}");
-            eprintln!("{case:?}, θ = {theta:.3?}: rate saturation over ≤ {worst:.2} s after each event, peak |x| {peak:.1}");
+            eprintln!(
+                "{case:?}, θ = {theta:.3?}: rate saturation over ≤ {worst:.2} s after each event, peak |x| {peak:.1}"
+            );
         }
     }
 }

@@ -64,13 +64,22 @@ def native_runs(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def native_physical(tmp_path_factory):
-    """`rftca simulate --case 1 --duration 7.5` with its defaults, the physical actuators:
-    the fault-free run and case 1 through the fault switch (short: the shipped gains are
-    designed for ideal actuators, and these runs check the rate bounds, not tracking)."""
+    """`rftca simulate --scenario steps` with its defaults, the physical actuators: the
+    fault-free run and both cases, RFTCA told about the fault and the nominal
+    pseudo-inverse not told (--allocator pinv --no-reconfig)."""
     out = tmp_path_factory.mktemp("native-physical")
-    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--duration", "7.5", "--out", str(out)],
-                   check=True, capture_output=True)
-    return {0: read_csv(out / "case1_rftca_faultfree.csv"), 1: read_csv(out / "case1_rftca.csv")}
+    runs = [["--case", c] + extra for c in ("1", "2") for extra in ([], ["--allocator", "pinv", "--no-reconfig"])]
+    procs = [subprocess.Popen([str(RFTCA), "simulate", "--scenario", "steps", *a, "--out", str(out)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for a in runs]
+    for p in procs:
+        assert p.wait() == 0
+    return {
+        0: read_csv(out / "case1_rftca_faultfree.csv"),
+        1: read_csv(out / "case1_rftca.csv"),
+        2: read_csv(out / "case2_rftca.csv"),
+        "pinv": {c: read_csv(out / f"case{c}_pinv_noreconfig.csv") for c in (1, 2)},
+        "pinv_free": read_csv(out / "case1_pinv_noreconfig_faultfree.csv"),
+    }
 
 
 @pytest.fixture(scope="session")

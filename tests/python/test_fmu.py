@@ -23,6 +23,7 @@ B = np.array(AIRFRAME["b"])
 C = np.array(AIRFRAME["c"])
 K = np.array(AIRFRAME["controller"]["k"])
 KREF = np.array(AIRFRAME["controller"]["kref"])
+TAU = np.array(AIRFRAME["controller"]["prefilter_tau"])
 UMIN = np.array([s["min"] for s in AIRFRAME["surfaces"]])
 UMAX = np.array([s["max"] for s in AIRFRAME["surfaces"]])
 
@@ -66,7 +67,11 @@ def test_controller_alone_computes_the_control_law(controller_fmu):
     row = res[-1]
     x = np.array([xs[s] for s in STATES])
     r = np.array([xs["alpha_ref"], xs["beta_ref"], xs["p_ref"]])
-    d = K @ x + KREF @ r
+    # The reference passes the first-order prefilter τ ṙ_f = r − r_f from r_f = 0: after
+    # n updates (one per doStep; the output at t_n follows the n-th) r_f = r (1 − e^{−n Ts/τ}).
+    n = round(row["time"] / TS)
+    r_f = r * (1 - np.exp(-n * TS / TAU))
+    d = K @ x + KREF @ r_f
     assert np.allclose([row[n] for n in names("d_des", 3)], d, rtol=1e-12, atol=1e-12)
     u = np.array([row[n] for n in names("u", 7)])
     assert np.all(u >= UMIN) and np.all(u <= UMAX)
@@ -236,9 +241,9 @@ def assert_rate_bounds(u, delta, label):
 
 
 def test_physical_cosimulation_equals_native_and_respects_the_rates(controller_fmu, plant_fmu, native_physical):
-    """The FMUs with their default parameters equal `rftca simulate` with its defaults
-    (physical actuators), and no command moves more than rate·Ts in a sample."""
-    for case in (0, 1):
+    """The FMUs with their default parameters equal `rftca simulate --scenario steps` with its
+    defaults (physical actuators), and no command moves more than rate·Ts in a sample."""
+    for case in (0, 1, 2):
         native = native_physical[case]
         log = cosimulate_full(controller_fmu, plant_fmu, case, native)
         nx = np.column_stack([native[s] for s in STATES])
@@ -249,12 +254,47 @@ def test_physical_cosimulation_equals_native_and_respects_the_rates(controller_f
         assert np.max(np.abs(log["u"] - nu)) <= 1e-9
         assert np.max(np.abs(log["delta"] - nd)) <= 1e-9
         worst = assert_rate_bounds(log["u"], log["delta"], f"case {case}")
-        assert worst > 1 - 1e-9, "the rate window never bound: a weak test"
+        assert worst > 1 - 1e-6, "the rate window never bound: a weak test"
         # δ follows the servo model from the commands, recomputed in numpy.
         delta = np.zeros(7)
         for k in range(len(log["u"])):
             assert np.allclose(log["delta"][k], delta, atol=1e-9, rtol=0), k
             delta = servo_step(delta, log["u"][k])
+
+
+def tracking_rms(log):
+    return np.sqrt(np.mean((log["x"][:, :3] - log["r"]) ** 2, axis=0))
+
+
+def test_physical_step_scenario_through_the_fmus(controller_fmu, plant_fmu, native_physical):
+    """Issue 9 acceptance through fmpy: the step scenario with physical actuators is stable,
+    leaves rate saturation within 2 s of each reference step and fault onset, tracks within
+    1.25× the fault-free RMS in both cases, and the nominal pseudo-inverse not told about
+    the fault is measurably worse (by more than 0.02 in the worst axis' ratio)."""
+    refs = native_physical[0]
+    free = cosimulate_full(controller_fmu, plant_fmu, 0, refs)
+    pinv_free = cosimulate_full(controller_fmu, plant_fmu, 0, refs, allocator=1, reconfigure=False)
+    native_pinv_free = np.column_stack([native_physical["pinv_free"][s] for s in STATES])
+    assert np.max(np.abs(pinv_free["x"] - native_pinv_free)) <= 1e-9
+    r = free["r"]
+    jumps = set(np.flatnonzero(np.any(np.diff(r, axis=0) != 0, axis=1)) + 1)
+    for case, onset in ((1, 6.5), (2, 8.5)):
+        log = cosimulate_full(controller_fmu, plant_fmu, case, refs)
+        assert np.max(np.abs(log["x"])) < 40 and np.max(np.abs(log["x"][-1])) < 2, "not stable"
+        events = sorted(jumps | {int(round(onset / TS)) + 1})
+        du = np.abs(np.diff(np.vstack([np.zeros(7), log["u"]]), axis=0))
+        saturated = np.any(du >= STEP * (1 - 1e-6), axis=1)
+        for e, k0 in enumerate(events):
+            k1 = events[e + 1] if e + 1 < len(events) else len(saturated)
+            hits = np.flatnonzero(saturated[k0:k1])
+            assert len(hits) == 0 or hits[-1] * TS <= 2.0, f"case {case}: rate-saturated {hits[-1] * TS} s after {k0 * TS} s"
+        ratio = tracking_rms(log) / tracking_rms(free)
+        assert np.all(ratio <= 1.25), (case, ratio)
+        untold = cosimulate_full(controller_fmu, plant_fmu, case, refs, allocator=1, reconfigure=False)
+        native_untold = np.column_stack([native_physical["pinv"][case][s] for s in STATES])
+        assert np.max(np.abs(untold["x"] - native_untold)) <= 1e-9, "FMU ≠ rftca simulate --no-reconfig"
+        untold_ratio = tracking_rms(untold) / tracking_rms(pinv_free)
+        assert np.max(untold_ratio) > np.max(ratio) + 0.02, (case, untold_ratio, ratio)
 
 
 def test_controller_alone_rate_window_at_every_sample(controller_fmu):

@@ -117,10 +117,11 @@ def trapezoid(t, t0, t1, amp, ramp):
 
 
 def references(t):
-    """The first seconds of the project's "paper" scenario (README): α, β, p."""
-    alpha = trapezoid(t, 1, 21, 4.0, 1.0)
-    beta = trapezoid(t, 12, 25, -1.0, 1.0)
-    p = trapezoid(t, 4, 10, 3.0, 0.5)
+    """Stick steps, as a pilot gives them (the project's "steps" scenario, README):
+    α 4° from 1 s, p 3°/s over 4–10 s (the fault at 6.5 s inside it), β −1.5° from 12 s."""
+    alpha = 4.0 if 1 <= t < 11 else 0.0
+    beta = -1.5 if t >= 12 else 0.0
+    p = 3.0 if 4 <= t < 10 else 0.0
     return alpha, beta, p
 
 
@@ -272,13 +273,6 @@ def rig(tmp_path):
 
 
 @pytest.fixture
-def ideal_rig(tmp_path):
-    """As rig, the gateway with --ideal-actuators (the paper's mode: the tracking tests)."""
-    with make_rig(tmp_path, "--ideal-actuators") as r:
-        yield r
-
-
-@pytest.fixture
 def patient_rig(tmp_path):
     """As rig, with a state timeout long enough for tests that do not stream states."""
     with make_rig(tmp_path, "--state-timeout", "60") as r:
@@ -381,13 +375,13 @@ def rms(e):
 
 @pytest.fixture(scope="module")
 def fault_free(tmp_path_factory):
-    """The fault-free flight in the paper's mode: ideal actuators in the plant and
-    --ideal-actuators in the gateway (the shipped gains are designed for them)."""
+    """The fault-free flight with physical actuators: ADMIRE's servos, rate and position
+    limits in the plant, the gateway's defaults (rate-limited allocation)."""
     peer = Peer()
-    gw = Gateway(peer.port, tmp_path_factory.mktemp("free"), "--ideal-actuators")
+    gw = Gateway(peer.port, tmp_path_factory.mktemp("free"))
     try:
         peer.accept()
-        errors, controls, _ = closed_loop(peer, ideal=True)
+        errors, controls, _ = closed_loop(peer)
         assert gw.alive()
         return errors, controls
     finally:
@@ -401,17 +395,26 @@ def post_fault_ratio(errors, free_errors, k0):
     return rms(errors[k0:]) / rms(free_errors[k0:])
 
 
+def reference_rms():
+    r = np.array([manual_axes(k * TS)[1] for k in range(int(round(DURATION / TS)))])
+    return rms(r)
+
+
 def test_closed_loop_fault_free_tracks(fault_free):
     errors, controls = fault_free
-    # It does track: after the first pulse settles, α within a few tenths of a degree.
-    assert rms(errors)[0] < 0.5 and rms(errors)[2] < 0.5, rms(errors)
+    # It does track: the RMS error per axis is a fraction of the reference's own RMS.
+    # Not tracking at all gives 1; a step followed with an effective lag τ over T seconds
+    # gives about √(τ/2T): 0.3 for α and p (T ≈ 6–10 s), 0.4 for β (its step comes 2 s
+    # before the end), with τ ≈ 0.6 s (prefilter 0.3 s plus the loop's response).
+    ratio = rms(errors) / reference_rms()
+    assert np.all(ratio < 0.6), ratio
     assert np.max(np.abs(controls)) > 0.005, "surfaces never moved"
 
 
-def test_closed_loop_case1_failure_acknowledged_and_reallocated(ideal_rig, fault_free):
-    peer, gw = ideal_rig
+def test_closed_loop_case1_failure_acknowledged_and_reallocated(rig, fault_free):
+    peer, gw = rig
     free_errors, free_controls = fault_free
-    errors, controls, k0 = closed_loop(peer, fault="case1", ideal=True)
+    errors, controls, k0 = closed_loop(peer, fault="case1")
     assert k0 is not None
     # Reallocated: δrie (channel 3) at neutral from the fault on, the others take over.
     assert np.all(controls[k0:, 3] == 0.0)
@@ -422,10 +425,10 @@ def test_closed_loop_case1_failure_acknowledged_and_reallocated(ideal_rig, fault
     assert gw.alive()
 
 
-def test_closed_loop_stuck_surface_is_held_and_compensated(ideal_rig, fault_free):
-    peer, gw = ideal_rig
+def test_closed_loop_stuck_surface_is_held_and_compensated(rig, fault_free):
+    peer, gw = rig
     free_errors, _ = fault_free
-    errors, controls, k0 = closed_loop(peer, fault="stuck6", ideal=True)
+    errors, controls, k0 = closed_loop(peer, fault="stuck6")
     held = controls[k0:, 5]
     assert np.all(held == held[0]), "stuck servo moved"
     assert held[0] != 0.0, "stuck at neutral makes a weak test: the fault should hit a deflected surface"
@@ -434,14 +437,19 @@ def test_closed_loop_stuck_surface_is_held_and_compensated(ideal_rig, fault_free
     assert gw.alive()
 
 
-def test_untold_fault_with_pinv_is_measurably_worse(ideal_rig, fault_free):
-    """The bound above can fail: the same plant fault, the gateway not told and on the
-    nominal pseudo-inverse (CA_METHOD 1), loses roll tracking."""
-    peer, gw = ideal_rig
+def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
+    """The same plant fault, the gateway not told and on the nominal pseudo-inverse
+    (CA_METHOD 1), tracks measurably worse than RFTCA told about it: by more than 0.02 in
+    the worst axis' post-fault RMS ratio, several times its spread over seeds."""
+    peer, gw = rig
     free_errors, _ = fault_free
-    errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1, ideal=True)
-    ratio = post_fault_ratio(errors, free_errors, k0)
-    assert np.max(ratio) > 1.25, f"post-fault RMS ratio (α, β, p) = {ratio}"
+    errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1)
+    untold = post_fault_ratio(errors, free_errors, k0)
+    (tmp_path / "told").mkdir()
+    with make_rig(tmp_path / "told") as (peer2, _):
+        errors2, _, k2 = closed_loop(peer2, fault="case1")
+    told = post_fault_ratio(errors2, free_errors, k2)
+    assert np.max(untold) > np.max(told) + 0.02, f"pinv not told {untold}, RFTCA told {told}"
 
 
 @pytest.mark.parametrize("fault", ["case1", "stuck6"])

@@ -5,6 +5,7 @@ use rftca::report::{figures, summary_table};
 use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, run as run_loop};
 use rftca::simulation::faults::FaultCase;
+use rftca::simulation::scenario::Scenario;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -24,6 +25,9 @@ pub struct Args {
     /// Duration, s.
     #[arg(long, default_value_t = 50.0)]
     duration: f64,
+    /// References: paper (the ramped pulses) or steps (raw steps and a ±20 deg/s roll).
+    #[arg(long, default_value = "paper")]
+    scenario: Scenario,
     /// The paper's ideal actuators (δ = u, no servo lag, no rate limits in the
     /// plant or the allocator). Default: physical actuators (20 rad/s servo,
     /// rate and position limits, rate-limited allocation).
@@ -51,6 +55,7 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     cfg.reconfigure = !a.no_reconfig;
     cfg.seed = a.seed;
     cfg.duration = a.duration;
+    cfg.scenario = a.scenario;
     cfg.w_variance = a.w_variance;
     if let Some(rho) = a.rho {
         cfg.rho = rho;
