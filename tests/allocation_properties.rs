@@ -1,16 +1,24 @@
 //! RFTCA (the default solver, `Method::Rftca`) checked independently on random
 //! demands and fault patterns (issue 2): u inside the bounds; its certificate λ
 //! equals the worst case of the returned u computed by the trust-region route
-//! and by ascent over θ; no feasible point nearby does better; and no other
-//! method's worst case beats it — the baselines, and the clarabel SDP route.
+//! and by ascent over θ. Issue 9 changed what the default optimises: it
+//! minimises J(u) = r²(u; d) + Σ εᵢ(uᵢ − u₀ᵢ)² for d = s·d_des, the demand scaled into
+//! the attainable set, with speed weights εᵢ. So: no feasible point nearby and no
+//! other method's u has a lower J; and the paper's problem (`RftcaFast::paper`: ε = 0,
+//! no scaling) has a worst case against d_des that no other method beats — the
+//! baselines, and the clarabel SDP route. (The default's own λ against d_des can be
+//! beaten by a baseline: by up to the few percent the speed weighting costs, and by
+//! more for unattainable demands, where keeping the direction costs moment.)
 
 mod common;
 
 use nalgebra::{DMatrix, DVector};
 use rand::RngExt;
 use rftca::airframe::Airframe;
+use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, epsilon_weights, scaled_demand};
+use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::{Effectiveness, max_over_ball};
-use rftca::allocation::{Bounds, Method, Status};
+use rftca::allocation::{Allocator, Bounds, Method, Status};
 
 /// max ‖n + Pθ‖² over ‖θ‖ ≤ 1 by ascent from random starts: θ ← g/‖g‖ with
 /// g = Pᵀ(n + Pθ) maximises the linearisation over the ball, so each step
@@ -52,6 +60,9 @@ fn rftca_is_certified_and_never_beaten() {
     let e = Effectiveness::of(&af);
     let mut rng = common::rng(2026);
     let mut allocators: Vec<_> = Method::ALL.iter().map(|m| m.build(&af)).collect();
+    let mut paper = RftcaFast::paper(&af);
+    let mut gens = Vec::new();
+    let u0 = af.u_neutral();
     let mut inaccurate = 0;
     for case in 0..300 {
         let req = common::random_request(&af, &mut rng);
@@ -71,17 +82,41 @@ fn rftca_is_certified_and_never_beaten() {
         assert!((r2 - rftca.lambda).abs() <= tol, "case {case}: λ = {} but r²(u) = {r2}", rftca.lambda);
         let ascent = ascent_worst_case(&e, &req, &rftca.u, &mut rng);
         assert!((ascent - r2).abs() <= tol, "case {case}: ascent over θ gives {ascent}, secular route {r2}");
+        // The default's objective J, for the demand it allocates for.
+        let d = DVector::from_column_slice(scaled_demand(&af.b, &req, &bounds, &mut gens).d.as_slice());
+        let eps = epsilon_weights(&af, DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, req.rho);
+        let j = |u: &DVector<f64>| {
+            e.squared_residual(&req.eff, req.rho, u, &d)
+                + (0..u.len()).map(|i| eps[i] * (u[i] - u0[i]).powi(2)).sum::<f64>()
+        };
+        let j_rftca = j(&rftca.u);
+        let tol_j = 1e-6 * (1.0 + j_rftca);
+        // The paper's problem: its λ is the least worst case against d_des.
+        let p = paper.allocate(&af, &req).unwrap();
+        assert!(bounds.contains(&p.u, 1e-9), "case {case}: paper-mode u outside the bounds");
+        let r2p = e.squared_residual(&req.eff, req.rho, &p.u, &req.d_des);
+        let tol_p = 1e-6 * (1.0 + r2p);
+        assert!((r2p - p.lambda).abs() <= tol_p, "case {case}: paper λ = {} but r²(u) = {r2p}", p.lambda);
+        assert!(r2 >= r2p - tol_p, "case {case}: the default's worst case {r2} < the paper optimum {r2p}");
         for (m, out) in Method::ALL.iter().zip(&outs).skip(1) {
             assert!(bounds.contains(&out.u, 1e-9), "case {case}: {m} left the bounds");
             let rb = e.squared_residual(&req.eff, req.rho, &out.u, &req.d_des);
-            assert!(rb >= r2 - tol, "case {case}: {m} has worst case {rb} < RFTCA's {r2}");
+            assert!(rb >= r2p - tol_p, "case {case}: {m} has worst case {rb} < the paper optimum {r2p}");
+            let jb = j(&out.u);
+            assert!(jb >= j_rftca - tol_j, "case {case}: {m} has J = {jb} < RFTCA's {j_rftca}");
         }
-        // Local optimality: feasible perturbations never improve on u.
+        // Local optimality: feasible perturbations never improve on J at u, nor on the
+        // paper's worst case at its u.
         for _ in 0..30 {
-            let mut v = &rftca.u + DVector::from_fn(af.n_surfaces(), |_, _| rng.random_range(-0.5..0.5));
+            let delta = DVector::from_fn(af.n_surfaces(), |_, _| rng.random_range(-0.5..0.5));
+            let mut v = &rftca.u + &delta;
+            bounds.clamp(&mut v);
+            let jv = j(&v);
+            assert!(jv >= j_rftca - tol_j, "case {case}: a nearby feasible u has J = {jv} < {j_rftca}");
+            let mut v = &p.u + &delta;
             bounds.clamp(&mut v);
             let rv = e.squared_residual(&req.eff, req.rho, &v, &req.d_des);
-            assert!(rv >= r2 - tol, "case {case}: a nearby feasible u has {rv} < {r2}");
+            assert!(rv >= r2p - tol_p, "case {case}: a nearby feasible u has {rv} < the paper's {r2p}");
         }
     }
     assert!(inaccurate <= 3, "{inaccurate} of 300 solves were only inaccurate");

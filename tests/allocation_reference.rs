@@ -7,9 +7,10 @@ use rftca::allocation::rftca::RftcaSdp;
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::{Allocator, Bounds, Request, Status, worst_case};
 
-/// Both RFTCA solvers, without the ε term.
+/// Both RFTCA solvers as the paper poses the problem: no ε term, no speed weighting and no
+/// scaling of d_des (which is attainable here, so the scaling would not change it anyway).
 fn solvers(af: &Airframe) -> [Box<dyn Allocator>; 2] {
-    [Box::new(RftcaSdp::new(af).with_epsilon(0.0)), Box::new(RftcaFast::new(af).with_epsilon(0.0))]
+    [Box::new(RftcaSdp::paper(af)), Box::new(RftcaFast::paper(af))]
 }
 
 fn solve(eff: &[f64]) -> Vec<(DVector<f64>, f64)> {

@@ -4,14 +4,17 @@
 //! windows) λ_fast = λ_sdp to 1e-6 relative or 1e-9 absolute, u inside the
 //! bounds, and the worst case r²(u) of the returned u, computed independently by
 //! the trust-region route of `worst_case.rs`, agrees with λ_fast. Also ρ = 0,
-//! degenerate demands, explicit Bᵢ structures and the iteration bound.
+//! degenerate demands, explicit Bᵢ structures and the iteration bound. Demands
+//! outside the attainable set are scaled into it identically by both routes
+//! (issue 9): there the optimised objective is compared, and λ against d_des
+//! checked against the independent worst case of each route's u.
 
 mod common;
 
 use nalgebra::{DMatrix, DVector};
 use rand::RngExt;
 use rftca::airframe::{Airframe, Structure};
-use rftca::allocation::rftca::RftcaSdp;
+use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, RftcaSdp, epsilon_weights, scaled_demand};
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::Effectiveness;
 use rftca::allocation::{Allocator, Bounds, Request, Status};
@@ -37,6 +40,8 @@ fn check_cases(af: &Airframe, range: std::ops::Range<u64>, make: &dyn Fn(&Airfra
     let mut fast = RftcaFast::new(af);
     let mut sdp = RftcaSdp::new(af).with_tolerance(1e-10);
     let mut tally = Tally::default();
+    let mut gens = Vec::new();
+    let u0 = af.u_neutral();
     for case in range {
         let req = make(af, case);
         let bounds = Bounds::new(af, &req);
@@ -53,15 +58,28 @@ fn check_cases(af: &Airframe, range: std::ops::Range<u64>, make: &dyn Fn(&Airfra
         let r2 = e.squared_residual(&req.eff, req.rho, &f.u, &req.d_des);
         assert!(agree(f.lambda, r2), "case {case}: λ_fast = {} but r²(u) = {r2}", f.lambda);
         assert!(r2 <= f.lambda + 1e-12 * (1.0 + r2), "case {case}: λ_fast = {} below r²(u) = {r2}", f.lambda);
+        // Both routes pose the same problem: min J(u) = r²(u; d) + Σ εᵢ(uᵢ − u₀ᵢ)² for the
+        // demand d scaled into the attainable set (`allocation::attainable`; d = d_des when
+        // attainable). J is what both solvers converge in; λ alone (and λ against d_des when
+        // d ≠ d_des) has a non-zero gradient at the optimum, so it differs to first order in
+        // the solvers' stopping points. J is computed for both u by the trust-region route.
+        let d = scaled_demand(&af.b, &req, &bounds, &mut gens).d;
+        let d = DVector::from_column_slice(d.as_slice());
+        let eps = epsilon_weights(af, DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, req.rho);
+        let j = |u: &DVector<f64>| {
+            e.squared_residual(&req.eff, req.rho, u, &d)
+                + (0..u.len()).map(|i| eps[i] * (u[i] - u0[i]).powi(2)).sum::<f64>()
+        };
         if s.status != Status::Optimal {
-            // The reference stopped early: its u still bounds the optimum from above.
+            // The reference stopped early: its u still bounds the optimum of J from above.
             tally.sdp_not_optimal += 1;
-            let rs = e.squared_residual(&req.eff, req.rho, &s.u, &req.d_des);
-            assert!(f.lambda <= rs + 1e-9_f64.max(1e-6 * rs), "case {case}: λ_fast = {} > r²(u_sdp) = {rs}", f.lambda);
+            let (a, b) = (j(&f.u), j(&s.u));
+            assert!(a <= b + 1e-9_f64.max(1e-6 * b), "case {case}: J(u_fast) = {a} > J(u_sdp) = {b}");
             continue;
         }
-        assert!(agree(f.lambda, s.lambda), "case {case}: λ_fast = {} vs λ_sdp = {} ({req:?})", f.lambda, s.lambda);
-        let rel = (f.lambda - s.lambda).abs() / s.lambda.abs().max(1e-3);
+        let (a, b) = (j(&f.u), j(&s.u));
+        assert!(agree(a, b), "case {case}: fast {a} vs SDP {b} (λ {} vs {}; {req:?})", f.lambda, s.lambda);
+        let rel = (a - b).abs() / b.abs().max(1e-3);
         tally.max_rel_gap = tally.max_rel_gap.max(rel);
     }
     tally

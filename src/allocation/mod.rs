@@ -6,6 +6,7 @@
 //! worst-case residual max_{‖θ‖≤ρ} ‖B(Θ)Wu − d_des‖² of the returned u, so that
 //! the methods can be compared on the RFTCA criterion.
 
+pub mod attainable;
 pub mod bounds;
 pub mod cgi;
 pub mod pinv;

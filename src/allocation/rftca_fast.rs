@@ -18,7 +18,12 @@
 //! by the same code, since M(u) = M₀ + Σᵢ uᵢ Aᵢ is linear in u either way
 //! (Aᵢ = [B₁Wξᵢ … B_qWξᵢ]). Surfaces that are not free (lost, or pinned by the rate
 //! window) contribute their held value to M₀ and N₀, exactly as in the SDP; the
-//! uniqueness term ε‖u − u₀‖² (u₀ = neutral, ε = [`DEFAULT_EPSILON`]) is the SDP's.
+//! speed-weighted term Σ εᵢ(uᵢ − u₀ᵢ)² (u₀ = neutral, εᵢ = ε₀ (rate_max/rateᵢ)²,
+//! ε₀ = [`DEFAULT_EPSILON`]) and the scaling of d_des into the attainable moment set
+//! (Durham 1993, [`super::attainable`]) are the SDP's ([`super::rftca`] documents
+//! both): the solver minimises the worst case for s·d_des, and reports λ, the
+//! worst case against the original d_des, by the secular-equation route of
+//! [`super::worst_case::max_over_gram`] when s·d_des ≠ d_des.
 //!
 //! # The method
 //!
@@ -45,6 +50,8 @@
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
 
+use super::attainable::Generator;
+use super::rftca::{DEFAULT_SPEED_WEIGHT, scaled_demand, speed_weights};
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
 use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
@@ -80,6 +87,8 @@ struct Workspace {
     lo: Vec<f64>,
     hi: Vec<f64>,
     u0: Vec<f64>,
+    /// εᵢ/σ² of each free surface.
+    eps: Vec<f64>,
     /// Current point x = (u_free, τ), Newton step, trial point.
     x: Vec<f64>,
     dx: Vec<f64>,
@@ -121,6 +130,7 @@ impl Workspace {
             lo: vec![0.0; m],
             hi: vec![0.0; m],
             u0: vec![0.0; m],
+            eps: vec![0.0; m],
             x: vec![0.0; n],
             dx: vec![0.0; n],
             xt: vec![0.0; n],
@@ -161,7 +171,13 @@ pub struct RftcaFast {
     b: DMatrix<f64>,
     b_unc: Vec<DMatrix<f64>>,
     neutral: DVector<f64>,
+    /// Uniqueness weight ε and speed weight κ: εᵢ(ρ) = wᵢ (ε + κρ²), wᵢ = `speed`ᵢ.
     epsilon: f64,
+    kappa: f64,
+    speed: DVector<f64>,
+    /// Scale unattainable demands into the AMS first (default true).
+    preserve: bool,
+    gens: Vec<Generator>,
     max_iter: u32,
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
@@ -177,16 +193,43 @@ impl RftcaFast {
             b_unc: af.b_unc.clone(),
             neutral: af.u_neutral(),
             epsilon: DEFAULT_EPSILON,
+            kappa: DEFAULT_SPEED_WEIGHT,
+            speed: speed_weights(af),
+            preserve: true,
+            gens: Vec::with_capacity(m),
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
         }
     }
 
-    /// Set the uniqueness weight ε (0: the paper's problem exactly).
+    /// Set the uniqueness weight ε of εᵢ(ρ) = wᵢ (ε + κρ²).
     pub fn with_epsilon(mut self, epsilon: f64) -> Self {
         self.epsilon = epsilon;
         self
+    }
+
+    /// Set the speed weight κ of εᵢ(ρ) = wᵢ (ε + κρ²) (0: no speed weighting beyond ε).
+    pub fn with_speed_weight(mut self, kappa: f64) -> Self {
+        self.kappa = kappa;
+        self
+    }
+
+    /// Set the per-surface weights wᵢ (default [`speed_weights`]; all 1: uniform).
+    pub fn with_weights(mut self, weights: DVector<f64>) -> Self {
+        self.speed = weights;
+        self
+    }
+
+    /// Scale unattainable demands into the attainable set first (default) or not (the paper).
+    pub fn with_direction_preservation(mut self, on: bool) -> Self {
+        self.preserve = on;
+        self
+    }
+
+    /// The paper's method exactly: ε = 0 and no scaling of d_des.
+    pub fn paper(af: &Airframe) -> Self {
+        Self::new(af).with_epsilon(0.0).with_speed_weight(0.0).with_direction_preservation(false)
     }
 
     /// Set the bound on Newton steps.
@@ -204,15 +247,15 @@ impl RftcaFast {
     /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
     /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
     /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
-    fn setup(&mut self, req: &Request, bounds: &Bounds) {
+    fn setup(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) {
         let q = self.q();
         let m = self.b.ncols();
         let ws = &mut self.ws;
-        ws.sigma = (req.d_des.norm() / 1e3).max(1.0);
+        ws.sigma = (d.norm() / 1e3).max(1.0);
         let inv = 1.0 / ws.sigma;
         ws.free.clear();
         ws.free.extend((0..m).filter(|&i| bounds.free[i]));
-        ws.n0 = -Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]) * inv;
+        ws.n0 = -d * inv;
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
         ws.nz.clear();
         ws.nz_off.clear();
@@ -235,6 +278,7 @@ impl RftcaFast {
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
                 ws.u0[k] = self.neutral[i];
+                ws.eps[k] = self.speed[i] * (self.epsilon + self.kappa * req.rho * req.rho) * inv * inv;
             } else if w != 0.0 {
                 let h = bounds.hold[i];
                 ws.n0 += col(&self.b) * h;
@@ -253,7 +297,6 @@ impl RftcaFast {
     /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
     fn evaluate(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
         let q = self.q();
-        let eps = self.epsilon / (self.ws.sigma * self.ws.sigma);
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let t_guess = ws.t_gap;
@@ -268,7 +311,7 @@ impl RftcaFast {
                 return None;
             }
             barrier -= a.ln() + b.ln();
-            reg += (u - ws.u0[k]).powi(2);
+            reg += ws.eps[k] * (u - ws.u0[k]).powi(2);
             n += ws.c[k] * u;
         }
         ws.m.copy_from_slice(&ws.m0);
@@ -306,7 +349,7 @@ impl RftcaFast {
             return None;
         }
         barrier -= logdet;
-        Some(Point { n, s_inv, y, objective: f + eps * reg, barrier, f, t })
+        Some(Point { n, s_inv, y, objective: f + reg, barrier, f, t })
     }
 
     /// Gradient and Hessian of objective + μ·barrier at the current point.
@@ -319,7 +362,6 @@ impl RftcaFast {
     /// for τ, S_τ = I and N_τ = 0.
     fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
         let q = self.q();
-        let eps = self.epsilon / (self.ws.sigma * self.ws.sigma);
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -364,7 +406,7 @@ impl RftcaFast {
                 g += 1.0 + h;
             } else {
                 let u = ws.x[k];
-                g += 2.0 * eps * (u - ws.u0[k]) - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
+                g += 2.0 * ws.eps[k] * (u - ws.u0[k]) - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
             }
             ws.grad[k] = g;
         }
@@ -396,7 +438,7 @@ impl RftcaFast {
                 let mut val = fkl - mu * (tr_skl - tt);
                 if k == l && k < nf {
                     let u = ws.x[k];
-                    val += 2.0 * eps + mu / (u - ws.lo[k]).powi(2) + mu / (ws.hi[k] - u).powi(2);
+                    val += 2.0 * ws.eps[k] + mu / (u - ws.lo[k]).powi(2) + mu / (ws.hi[k] - u).powi(2);
                 }
                 ws.hess[k * n + l] = val;
                 ws.hess[l * n + k] = val;
@@ -426,8 +468,8 @@ impl RftcaFast {
     }
 
     /// Solve the reduced problem; leaves u_free in `ws.x` and returns (λ, status, Newton steps).
-    fn run(&mut self, req: &Request, bounds: &Bounds) -> (f64, Status, u32) {
-        self.setup(req, bounds);
+    fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
+        self.setup(req, bounds, d);
         let rho = req.rho;
         let nf = self.ws.free.len();
         let n = nf + 1;
@@ -632,12 +674,23 @@ impl RftcaFast {
     /// `tests/allocation_free.rs` counts). Validation is the caller's, as for
     /// [`Allocator::solve`].
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
-        let (lambda, status, iterations) = self.run(req, bounds);
-        let lambda = lambda * self.ws.sigma * self.ws.sigma;
+        let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        let d = if self.preserve { scaled_demand(&self.b, req, bounds, &mut self.gens).d } else { d_des };
+        let (lambda, status, iterations) = self.run(req, bounds, &d);
+        let mut lambda = lambda * self.ws.sigma * self.ws.sigma;
         if status == Status::Fallback || !lambda.is_finite() {
-            // As the SDP route does: the bounded pseudo-inverse answers, and says so.
-            *out = Allocation { status: Status::Fallback, iterations, ..self.fallback.solve(req, bounds) };
+            // As the SDP route does: the bounded pseudo-inverse (of the scaled demand) answers,
+            // and says so; λ against the original demand.
+            let scaled = Request { d_des: DVector::from_column_slice(d.as_slice()), ..req.clone() };
+            *out = Allocation { status: Status::Fallback, iterations, ..self.fallback.solve(&scaled, bounds) };
+            if d != d_des {
+                out.lambda =
+                    super::worst_case::squared_residual_of(&self.b, &self.b_unc, &req.eff, req.rho, &out.u, &req.d_des);
+            }
             return;
+        }
+        if d != d_des {
+            lambda = self.lambda_against(req.rho, &d, &d_des);
         }
         if out.u.len() != bounds.hold.len() {
             out.u = bounds.hold.clone();
@@ -651,6 +704,32 @@ impl RftcaFast {
         out.status = status;
         out.iterations = iterations;
         out.solve_us = 0.0;
+    }
+}
+
+impl RftcaFast {
+    /// r²(u) of the current point against `d_des` when the solver ran for `d`:
+    /// N = σ(N₀ + Σ cₖuₖ) + d − d_des, G = σ²ρ² Σⱼ MⱼMⱼᵀ, by the secular route.
+    fn lambda_against(&mut self, rho: f64, d: &Vector3<f64>, d_des: &Vector3<f64>) -> f64 {
+        let q = self.q();
+        let ws = &mut self.ws;
+        let nf = ws.free.len();
+        let mut n = ws.n0;
+        for k in 0..nf {
+            n += ws.c[k] * ws.x[k];
+        }
+        let n = n * ws.sigma + d - d_des;
+        ws.m.copy_from_slice(&ws.m0);
+        for k in 0..nf {
+            for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
+                ws.m[j] += ws.a[k * q + j] * ws.x[k];
+            }
+        }
+        let mut g = Matrix3::zeros();
+        for mj in &ws.m {
+            g += mj * mj.transpose();
+        }
+        super::worst_case::max_over_gram(&(g * (rho * rho * ws.sigma * ws.sigma)), &n)
     }
 }
 
@@ -682,7 +761,8 @@ mod tests {
         eff[3] = 0.0;
         let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.2, u_prev: None };
         let bounds = Bounds::new(&af, &req);
-        s.setup(&req, &bounds);
+        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        s.setup(&req, &bounds, &d);
         let nf = s.ws.free.len();
         let n = nf + 1;
         let x0: Vec<f64> = (0..nf).map(|k| 3.0 - k as f64).chain([0.0]).collect();

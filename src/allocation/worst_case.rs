@@ -47,6 +47,18 @@ impl Effectiveness {
     }
 }
 
+/// r²(u) for explicit B and Bⱼ.
+pub fn squared_residual_of(
+    b: &DMatrix<f64>,
+    b_unc: &[DMatrix<f64>],
+    eff: &DVector<f64>,
+    rho: f64,
+    u: &DVector<f64>,
+    d: &DVector<f64>,
+) -> f64 {
+    Effectiveness { b: b.clone(), b_unc: b_unc.to_vec() }.squared_residual(eff, rho, u, d)
+}
+
 /// r²(u) for the airframe's uncertainty structure.
 pub fn squared_residual(af: &Airframe, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
     Effectiveness::of(af).squared_residual(eff, rho, u, d)
@@ -55,8 +67,12 @@ pub fn squared_residual(af: &Airframe, eff: &DVector<f64>, rho: f64, u: &DVector
 /// max_{‖θ‖≤1} ‖n + Pθ‖² for P (3×q).
 pub fn max_over_ball(p: &DMatrix<f64>, n: &Vector3<f64>) -> f64 {
     let g: DMatrix<f64> = p * p.transpose();
-    let g = Matrix3::from_fn(|i, j| g[(i, j)]);
-    let eig = SymmetricEigen::new(g);
+    max_over_gram(&Matrix3::from_fn(|i, j| g[(i, j)]), n)
+}
+
+/// max_{‖θ‖≤1} ‖n + Pθ‖² given only the Gram matrix G = P Pᵀ (3×3): no heap allocation.
+pub fn max_over_gram(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
+    let eig = SymmetricEigen::new(*g);
     let s2: Vector3<f64> = eig.eigenvalues.map(|v| v.max(0.0));
     let nv: Vector3<f64> = eig.eigenvectors.transpose() * n;
     let smax2 = s2.max();

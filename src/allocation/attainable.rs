@@ -1,0 +1,240 @@
+//! Direction preservation on the attainable moment set (AMS), after Durham,
+//! "Constrained control allocation", J. Guidance, Control & Dynamics 16(4), 1993.
+//!
+//! With the per-step [`Bounds`] (position limits ∩ rate window u_prev ± rate·Ts,
+//! lost and pinned surfaces held), the nominally attainable moments form the
+//! zonotope
+//!
+//! ```text
+//! Z = { h + Σᵢ cᵢ uᵢ : loᵢ ≤ uᵢ ≤ hiᵢ, i free },   cᵢ = B W ξᵢ,  h = Σ_{held} cᵢ holdᵢ.
+//! ```
+//!
+//! [`ray_scale`] returns the largest s ∈ [0, 1] with s·d ∈ Z: the LP
+//! max s s.t. B W u = s d, lo ≤ u ≤ hi (7 boxed variables, 3 equalities), solved
+//! exactly through the support function of Z instead of a simplex method. For
+//! any direction n, every point x of Z satisfies nᵀx ≤ h_Z(n) = nᵀh + Σᵢ
+//! max(nᵀcᵢ loᵢ, nᵀcᵢ hiᵢ), and Z is the intersection of these half-spaces over
+//! its facet normals. In ℝ³ every facet of a zonotope is spanned by two
+//! generators (Durham's facets), so its normal is ±cᵢ × cⱼ; a flat zonotope
+//! (rank 2) also needs the in-plane edge normals ±(cᵢ × cⱼ) × cᵢ, a rank-1 one the
+//! normals orthogonal to its line, and a point (rank 0) the axes. All of these
+//! are taken (extra normals are valid half-spaces and cut nothing), so
+//! s·d ∈ Z ⇔ s nᵀd ≤ h_Z(n) for every candidate n, a 1-D interval in s.
+//! About 21 × 3 × 2 normals × 7 generators: a microsecond, no heap allocation.
+//!
+//! The policy (SPEC §3, issue 9): RFTCA allocates robustly for s·d_des instead
+//! of d_des. When s·d_des lies on the AMS boundary the robust optimum keeps the
+//! achieved moment close to s·d_des, so no axis with a significant demand gets
+//! the wrong sign, which the unscaled least-squares optimum does not guarantee
+//! (d_des = [5, −300, 2] gave an achieved yaw of −1.8). Special cases:
+//! - d_des = 0: s = 1 (nothing to preserve).
+//! - rank(BW) < 3 on the free surfaces (many losses): no multiple of a generic
+//!   d_des is attainable, so the direction preserved is that of its orthogonal
+//!   projection onto range(BW), the attainable directions.
+//! - the segment [0, 1]·d misses Z (only possible when a rate window or a held
+//!   surface excludes the zero moment, or Z lies beyond d): no direction-
+//!   preserving answer exists this step; s = 1 and the robust least-squares
+//!   allocation of d_des itself answers, as the paper's method does.
+
+use super::Bounds;
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// One generator of Z: cᵢ and the interval [loᵢ, hiᵢ] of uᵢ.
+pub type Generator = (Vector3<f64>, f64, f64);
+
+/// The demand the robust allocation is asked for, and how it was obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scaled {
+    /// The demand to allocate for: s·d_des, or s·P d_des when BW is rank-deficient.
+    pub d: Vector3<f64>,
+    /// The scale s ∈ [0, 1] (1 when d_des is attainable or cannot be scaled into Z).
+    pub s: f64,
+    /// Rank of BW over the free surfaces (0–3).
+    pub rank: usize,
+    /// The segment [0, 1]·d met Z (false: s = 1 by the fallback rule above).
+    pub preserved: bool,
+}
+
+/// Fill `gens` with the free surfaces' generators and return the held moment h.
+/// `gens` is cleared, so a buffer with capacity m makes this allocation-free.
+pub fn generators(b: &DMatrix<f64>, eff: &DVector<f64>, bounds: &Bounds, gens: &mut Vec<Generator>) -> Vector3<f64> {
+    gens.clear();
+    let mut h = Vector3::zeros();
+    for i in 0..b.ncols() {
+        let c = Vector3::new(b[(0, i)], b[(1, i)], b[(2, i)]) * eff[i];
+        if bounds.free[i] {
+            gens.push((c, bounds.lo[i], bounds.hi[i]));
+        } else {
+            h += c * bounds.hold[i];
+        }
+    }
+    h
+}
+
+/// Support function h_Z(n) of Z in direction n.
+pub fn support(gens: &[Generator], h: &Vector3<f64>, n: &Vector3<f64>) -> f64 {
+    n.dot(h) + gens.iter().map(|(c, lo, hi)| (n.dot(c) * lo).max(n.dot(c) * hi)).sum::<f64>()
+}
+
+/// Calls `f` with every candidate normal (unit length, both signs); returns the rank of the generators.
+fn for_each_normal(gens: &[Generator], mut f: impl FnMut(&Vector3<f64>)) -> usize {
+    let mut both = |n: Vector3<f64>| {
+        let l = n.norm();
+        if l > 0.0 && l.is_finite() {
+            let n = n / l;
+            f(&n);
+            f(&-n);
+        }
+    };
+    for k in 0..3 {
+        both(Vector3::ith(k, 1.0));
+    }
+    let mut rank = 0;
+    let mut best_c = Vector3::zeros();
+    for (i, (ci, _, _)) in gens.iter().enumerate() {
+        if ci.norm() > best_c.norm() {
+            best_c = *ci;
+        }
+        for (cj, _, _) in &gens[i + 1..] {
+            let n = ci.cross(cj);
+            if n.norm() > 1e-9 * ci.norm() * cj.norm() {
+                rank = rank.max(2);
+                both(n);
+                both(n.cross(ci));
+                both(n.cross(cj));
+            }
+        }
+    }
+    if rank == 0 && best_c.norm() > 0.0 {
+        rank = 1;
+        // A line: its direction and two normals orthogonal to it.
+        let a = best_c / best_c.norm();
+        let e = Vector3::ith(a.iamin(), 1.0);
+        let p1 = a.cross(&e);
+        both(a);
+        both(p1);
+        both(a.cross(&p1));
+    }
+    if rank == 2 && full_rank(gens) {
+        rank = 3;
+    }
+    rank
+}
+
+/// Some three generators span ℝ³ (relative determinant above 1e-9).
+fn full_rank(gens: &[Generator]) -> bool {
+    for i in 0..gens.len() {
+        for j in i + 1..gens.len() {
+            let x = gens[i].0.cross(&gens[j].0);
+            for (ck, _, _) in &gens[j + 1..] {
+                if x.dot(ck).abs() > 1e-9 * gens[i].0.norm() * gens[j].0.norm() * ck.norm() {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+/// The interval {s ≥ 0 : s·d ∈ Z} ∩ [0, s_max] as (s_lo, s_hi), None if empty; with the rank.
+pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_max: f64) -> (Option<(f64, f64)>, usize) {
+    let (mut s_lo, mut s_hi, mut ok) = (0.0_f64, s_max, true);
+    let scale = gens.iter().map(|(c, lo, hi)| c.norm() * lo.abs().max(hi.abs())).sum::<f64>() + h.norm();
+    let rank = for_each_normal(gens, |n| {
+        let hz = support(gens, h, n);
+        let nd = n.dot(d);
+        // Roundoff in h_Z is ~1e-14·scale: a flat Z's own plane must not count as missed.
+        let tol = 1e-12 * scale;
+        if nd.abs() <= 1e-14 * d.norm() {
+            if hz < -tol {
+                ok = false;
+            }
+        } else if nd > 0.0 {
+            s_hi = s_hi.min((hz + tol) / nd);
+        } else {
+            s_lo = s_lo.max((hz + tol) / nd);
+        }
+    });
+    if ok && s_lo <= s_hi { (Some((s_lo, s_hi.max(0.0))), rank) } else { (None, rank) }
+}
+
+/// The largest s ∈ [0, 1] with s·d ∈ Z, or None if no s ∈ [0, 1] has it; with the rank.
+pub fn ray_scale(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>) -> (Option<f64>, usize) {
+    let (iv, rank) = ray_interval(gens, h, d, 1.0);
+    (iv.map(|(_, s)| s), rank)
+}
+
+/// Orthogonal projection of d onto the span of the generators (rank < 3).
+fn project(gens: &[Generator], d: &Vector3<f64>, rank: usize) -> Vector3<f64> {
+    match rank {
+        0 => Vector3::zeros(),
+        1 => {
+            let c = gens.iter().map(|g| g.0).max_by(|a, b| a.norm().total_cmp(&b.norm())).unwrap_or_default();
+            c * (c.dot(d) / c.norm_squared())
+        }
+        2 => {
+            let mut p = Vector3::zeros();
+            for (i, (ci, _, _)) in gens.iter().enumerate() {
+                for (cj, _, _) in &gens[i + 1..] {
+                    let n = ci.cross(cj);
+                    if n.norm() / (ci.norm() * cj.norm()) > p.norm() {
+                        p = n / (ci.norm() * cj.norm());
+                    }
+                }
+            }
+            let p = p / p.norm();
+            d - p * p.dot(d)
+        }
+        _ => *d,
+    }
+}
+
+/// The demand RFTCA allocates for (module documentation): the same in both RFTCA routes.
+pub fn scale_demand(gens: &[Generator], h: &Vector3<f64>, d_des: &Vector3<f64>) -> Scaled {
+    if *d_des == Vector3::zeros() || gens.is_empty() {
+        return Scaled { d: *d_des, s: 1.0, rank: if gens.is_empty() { 0 } else { 3 }, preserved: true };
+    }
+    let (s, rank) = ray_scale(gens, h, d_des);
+    let (d, s) = if rank < 3 {
+        let dp = project(gens, d_des, rank);
+        (dp, ray_scale(gens, h, &dp).0)
+    } else {
+        (*d_des, s)
+    };
+    match s {
+        Some(s) => Scaled { d: d * s, s, rank, preserved: true },
+        None => Scaled { d: *d_des, s: 1.0, rank, preserved: false },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit cube [-1, 1]³ from the three axes: s is the closed form 1/‖d‖∞ (capped at 1),
+    /// up to the 1e-12·scale slack that keeps a flat Z's own plane feasible.
+    #[test]
+    fn cube_closed_form() {
+        let gens: Vec<Generator> = (0..3).map(|k| (Vector3::ith(k, 1.0), -1.0, 1.0)).collect();
+        for d in [Vector3::new(3.0, 1.0, -0.5), Vector3::new(0.2, 0.1, 0.0), Vector3::new(0.0, -7.0, 2.0)] {
+            let (s, rank) = ray_scale(&gens, &Vector3::zeros(), &d);
+            assert_eq!(rank, 3);
+            let expect = (1.0 / d.amax()).min(1.0);
+            assert!((s.unwrap() - expect).abs() < 1e-10, "{d:?}: {s:?} vs {expect}");
+        }
+        // Shifted so that 0 ∉ Z: the segment misses.
+        let (s, _) = ray_scale(&gens, &Vector3::new(5.0, 0.0, 0.0), &Vector3::new(0.0, 1.0, 0.0));
+        assert_eq!(s, None);
+    }
+
+    /// A flat Z (two generators): a d off its plane is projected first.
+    #[test]
+    fn flat_zonotope_preserves_the_projection() {
+        let gens: Vec<Generator> =
+            vec![(Vector3::new(1.0, 0.0, 0.0), -1.0, 1.0), (Vector3::new(0.0, 1.0, 0.0), -2.0, 2.0)];
+        let sc = scale_demand(&gens, &Vector3::zeros(), &Vector3::new(4.0, 4.0, 9.0));
+        assert_eq!(sc.rank, 2);
+        assert!((sc.s - 0.25).abs() < 1e-10, "{sc:?}");
+        assert!((sc.d - Vector3::new(1.0, 1.0, 0.0)).norm() < 1e-10, "{sc:?}");
+    }
+}
