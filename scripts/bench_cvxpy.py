@@ -7,7 +7,8 @@ times CVXPY's parameter update and the Clarabel solve, not the canonicalisation:
     min λ + Σ εᵢ (uᵢ − u₀ᵢ)²   s.t.  [[I₃, ρM(u), N(u)], [ρM(u)ᵀ, τI_q, 0], [N(u)ᵀ, 0, λ − τ]] ⪰ 0,
     lo ≤ u ≤ hi (lo = hi = hold for surfaces that are not free),
 
-with M(u) = [B₁Wu … B_qWu], N(u) = BWu − d_des, εᵢ = ε on free surfaces.
+with M(u) = [B₁Wu … B_qWu], N(u) = BWu − d, d = d_alloc (d_des scaled into the
+attainable set, issue 9) and εᵢ the exported speed weights on free surfaces.
 Usage: bench_cvxpy.py PROBLEMS.json RUST_TIMINGS.json
 """
 
@@ -60,12 +61,12 @@ def main():
         bw.value = b @ w
         for p, bj in zip(pj, b_unc):
             p.value = pr["rho"] * bj @ w
-        d.value = np.array(pr["d_des"])
+        d.value = np.array(pr["d_alloc"])
         free = np.array(pr["free"])
         hold = np.array(pr["hold"])
         lo.value = np.where(free, pr["lo"], hold)
         hi.value = np.where(free, pr["hi"], hold)
-        ew.value = data["epsilon"] * free.astype(float)
+        ew.value = np.array(pr["epsilon"]) * free.astype(float)
         if k == 0:
             prob.solve(solver=cp.CLARABEL)  # compile once, untimed
         t0 = time.perf_counter()
@@ -74,7 +75,7 @@ def main():
         if lam.value is not None:
             rel.append(abs(lam.value - pr["lambda"]) / max(abs(pr["lambda"]), 1e-3))
 
-    rows = [(t["method"], t["median_us"], t["p99_us"]) for t in rust]
+    rows = [(t["method"], t["median_us"], t["p99_us"]) for t in rust if t["class"] == "all"]
     rows.append(("cvxpy+clarabel (Python)", percentile(times, 0.5), percentile(times, 0.99)))
     fast = next(r for r in rows if r[0] == "rftca")
     print(f"problems: {len(data['problems'])}; CVXPY λ vs fast λ: max relative difference {max(rel):.1e}")

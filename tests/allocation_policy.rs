@@ -274,3 +274,33 @@ fn measure_speed_weight_cost() {
         );
     }
 }
+
+/// The bench's classes (issue 9, item 6) recomputed by microlp's simplex: inside ⇔ d/0.8
+/// attainable within the position limits; saturating ⇔ d attainable, d/0.8 not;
+/// unattainable ⇔ d not; rate-limited ⇔ u_prev given, d attainable within the position
+/// limits but not within the rate window.
+#[test]
+fn bench_classes_match_an_independent_lp() {
+    use rftca::bench::{Class, classified_problems};
+    let af = Airframe::admire();
+    let attainable = |req: &Request, d: &DVector<f64>| lp_scale(&af, req, d, &[]).is_some_and(|s| s >= 1.0 - 1e-9);
+    let mut seen = std::collections::HashMap::new();
+    for (k, (class, req)) in classified_problems(&af, 200, 3).into_iter().enumerate() {
+        *seen.entry(class).or_insert(0) += 1;
+        let positional = Request { u_prev: None, ..req.clone() };
+        let pos = attainable(&positional, &req.d_des);
+        let inside = attainable(&positional, &(&req.d_des / 0.8));
+        let expected = if req.u_prev.is_some() {
+            assert!(pos && !attainable(&req, &req.d_des), "problem {k}: not rate-limited");
+            Class::RateLimited
+        } else if inside {
+            Class::Inside
+        } else if pos {
+            Class::Saturating
+        } else {
+            Class::Unattainable
+        };
+        assert_eq!(class, expected, "problem {k}: {req:?}");
+    }
+    assert!(Class::PROBLEMS.iter().all(|c| seen.get(c) == Some(&50)), "{seen:?}");
+}

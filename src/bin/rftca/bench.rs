@@ -3,7 +3,7 @@ use rftca::allocation::Method;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Number of random problems.
+    /// Number of random problems (a quarter each inside, saturating, unattainable, rate-limited).
     #[arg(long, default_value_t = 1000)]
     problems: usize,
     /// Passes over the problem set.
@@ -28,7 +28,7 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         return Err("--problems and --repeats must be at least 1".into());
     }
     let methods = a.methods.unwrap_or_else(|| Method::ALL.to_vec());
-    let problems = rftca::bench::problems(af, a.problems, a.seed);
+    let problems = rftca::bench::classified_problems(af, a.problems, a.seed);
     if let Some(path) = &a.export {
         let json = serde_json::to_string(&rftca::bench::export(af, &problems)).map_err(|e| e.to_string())?;
         std::fs::write(path, json).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -38,12 +38,18 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         println!("{}", serde_json::to_string_pretty(&timings).map_err(|e| e.to_string())?);
         return Ok(());
     }
-    println!("| method | problems × repeats | median (µs) | p99 (µs) | mean (µs) |");
-    println!("|---|---:|---:|---:|---:|");
+    println!("| method | class | problems × repeats | median (µs) | p99 (µs) | mean (µs) |");
+    println!("|---|---|---:|---:|---:|---:|");
     for t in &timings {
         println!(
-            "| {} | {} × {} | {:.1} | {:.1} | {:.1} |",
-            t.method, t.problems, a.repeats, t.median_us, t.p99_us, t.mean_us
+            "| {} | {} | {} × {} | {:.1} | {:.1} | {:.1} |",
+            t.method,
+            t.class.name(),
+            t.problems,
+            a.repeats,
+            t.median_us,
+            t.p99_us,
+            t.mean_us
         );
     }
     Ok(())
