@@ -185,11 +185,10 @@ fn cli_allocate_answers_every_line() {
     let replies: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(replies.len(), lines.len() + 1, "one answer per line: {text}");
     let lambda = replies[0]["lambda"].as_f64().unwrap();
-    // The CLI keeps the uniqueness term ε‖u‖² (ε = 1e-8), which raises λ above λ* by at
-    // most ε‖u‖²; plus SPEC's rounding (5e-7) and the solver's gap (1e-9·λ).
-    let u2: f64 = replies[0]["u"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap().powi(2)).sum();
-    let tol = 5e-7 + 1e-8 * u2 + 1e-9 * lambda;
-    assert!((lambda - 0.299106).abs() < tol, "λ = {lambda}, tolerance {tol:e}");
+    // The CLI allocates with the default RFTCA, whose speed-weighted term (issue 9) raises λ
+    // above the paper's λ* = 0.299106 (SPEC §3) by at most the measured 5.4 % (the policy
+    // tests hold it to 6 %), and never below it (less SPEC's rounding, 5e-7).
+    assert!(lambda >= 0.299106 - 5e-7 && lambda <= 0.299106 * 1.06, "λ = {lambda}");
     assert_eq!(replies[0]["status"], "optimal");
     for (i, needle) in [
         (1, "bad JSON"),

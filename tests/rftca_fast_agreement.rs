@@ -14,6 +14,7 @@ mod common;
 use nalgebra::{DMatrix, DVector};
 use rand::RngExt;
 use rftca::airframe::{Airframe, Structure};
+use rftca::allocation::pinv::Pinv;
 use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, RftcaSdp, epsilon_weights, scaled_demand};
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::Effectiveness;
@@ -78,7 +79,18 @@ fn check_cases(af: &Airframe, range: std::ops::Range<u64>, make: &dyn Fn(&Airfra
             continue;
         }
         let (a, b) = (j(&f.u), j(&s.u));
-        assert!(agree(a, b), "case {case}: fast {a} vs SDP {b} (λ {} vs {}; {req:?})", f.lambda, s.lambda);
+        // The SDP stops within 1e-10·(σ² + J) of its optimum, σ² the clipped pseudo-inverse's
+        // worst case for d. When d is scaled onto the attainable boundary at small ρ, J* is
+        // only the tiny ε term while σ² stays large: the SDP may then be worse than the fast
+        // solver by that much (never better by more than `agree`).
+        let sigma2 = Pinv::new(af).allocate(af, &Request { d_des: d.clone(), ..req.clone() }).unwrap().lambda;
+        let sdp_excess = 1e-10 * (sigma2.max(1.0) + b);
+        assert!(
+            agree(a, b) || (a < b && b - a <= sdp_excess),
+            "case {case}: fast {a} vs SDP {b} (λ {} vs {}; {req:?})",
+            f.lambda,
+            s.lambda
+        );
         let rel = (a - b).abs() / b.abs().max(1e-3);
         tally.max_rel_gap = tally.max_rel_gap.max(rel);
     }
