@@ -188,7 +188,7 @@ fn cli_allocate_answers_every_line() {
     // The CLI allocates with the default RFTCA, whose speed-weighted term (issue 9) raises λ
     // above the paper's λ* = 0.299106 (SPEC §3) by at most the measured 5.4 % (the policy
     // tests hold it to 6 %), and never below it (less SPEC's rounding, 5e-7).
-    assert!(lambda >= 0.299106 - 5e-7 && lambda <= 0.299106 * 1.06, "λ = {lambda}");
+    assert!((0.299106 - 5e-7..=0.299106 * 1.06).contains(&lambda), "λ = {lambda}");
     assert_eq!(replies[0]["status"], "optimal");
     for (i, needle) in [
         (1, "bad JSON"),
