@@ -229,7 +229,9 @@ pub fn export(af: &Airframe, problems: &[(Class, Request)]) -> Export {
             .map(|(class, req)| {
                 let b = Bounds::new(af, req);
                 let v = |x: &DVector<f64>| x.iter().copied().collect::<Vec<f64>>();
-                let d = DVector::from_column_slice(scaled_demand(&af.b, req, &b, &mut gens).d.as_slice());
+                let d = DVector::from_column_slice(
+                    scaled_demand(&af.b, (&af.u_min(), &af.u_max()), req, &b, &mut gens).d.as_slice(),
+                );
                 let lambda = alloc.allocate(af, req).map_or(f64::NAN, |a| {
                     crate::allocation::worst_case::squared_residual(af, &req.eff, req.rho, &a.u, &d)
                 });

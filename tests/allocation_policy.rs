@@ -304,3 +304,32 @@ fn bench_classes_match_an_independent_lp() {
     }
     assert!(Class::PROBLEMS.iter().all(|c| seen.get(c) == Some(&50)), "{seen:?}");
 }
+
+#[test]
+fn a_rate_window_does_not_shrink_an_attainable_demand() {
+    // Direction preservation scales against the AMS of the position limits only: a
+    // demand inside it but beyond this step's rate window is allocated as asked
+    // (robust least squares inside the window), not scaled down on every axis.
+    let af = Airframe::admire();
+    let mut rng = common::rng(9_5);
+    let mut with = RftcaFast::new(&af);
+    let mut without = RftcaFast::new(&af).with_direction_preservation(false);
+    let mut windowed = 0;
+    for case in 0..200 {
+        let d_des = DVector::from_fn(3, |i, _| rng.random_range(-1.0..1.0) * [60.0, 40.0, 20.0][i]);
+        let u_prev = DVector::from_fn(7, |i, _| rng.random_range(af.surfaces[i].min..af.surfaces[i].max) * 0.5);
+        let req = Request { d_des, eff: DVector::from_element(7, 1.0), rho: 0.1, u_prev: Some(u_prev) };
+        let positional = Request { u_prev: None, ..req.clone() };
+        let Some(s_pos) = lp_scale(&af, &positional, &req.d_des, &[]) else { continue };
+        if s_pos < 1.0 - 1e-9 {
+            continue; // beyond the AMS: scaled, tested above
+        }
+        if lp_scale(&af, &req, &req.d_des, &[]).is_none_or(|s| s < 1.0 - 1e-9) {
+            windowed += 1; // not attainable within this step's window
+        }
+        let a = with.allocate(&af, &req).unwrap();
+        let b = without.allocate(&af, &req).unwrap();
+        assert!((&a.u - &b.u).amax() <= 1e-12, "case {case}: the demand was rescaled");
+    }
+    assert!(windowed >= 20, "only {windowed} demands beyond their rate window: a weak test");
+}

@@ -83,7 +83,9 @@ fn rftca_is_certified_and_never_beaten() {
         let ascent = ascent_worst_case(&e, &req, &rftca.u, &mut rng);
         assert!((ascent - r2).abs() <= tol, "case {case}: ascent over θ gives {ascent}, secular route {r2}");
         // The default's objective J, for the demand it allocates for.
-        let d = DVector::from_column_slice(scaled_demand(&af.b, &req, &bounds, &mut gens).d.as_slice());
+        let d = DVector::from_column_slice(
+            scaled_demand(&af.b, (&af.u_min(), &af.u_max()), &req, &bounds, &mut gens).d.as_slice(),
+        );
         let eps = epsilon_weights(&af, DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, req.rho);
         let j = |u: &DVector<f64>| {
             e.squared_residual(&req.eff, req.rho, u, &d)

@@ -64,7 +64,7 @@ fn check_cases(af: &Airframe, range: std::ops::Range<u64>, make: &dyn Fn(&Airfra
         // attainable). J is what both solvers converge in; λ alone (and λ against d_des when
         // d ≠ d_des) has a non-zero gradient at the optimum, so it differs to first order in
         // the solvers' stopping points. J is computed for both u by the trust-region route.
-        let d = scaled_demand(&af.b, &req, &bounds, &mut gens).d;
+        let d = scaled_demand(&af.b, (&af.u_min(), &af.u_max()), &req, &bounds, &mut gens).d;
         let d = DVector::from_column_slice(d.as_slice());
         let eps = epsilon_weights(af, DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, req.rho);
         let j = |u: &DVector<f64>| {

@@ -1,9 +1,8 @@
 //! Direction preservation on the attainable moment set (AMS), after Durham,
 //! "Constrained control allocation", J. Guidance, Control & Dynamics 16(4), 1993.
 //!
-//! With the per-step [`Bounds`] (position limits ∩ rate window u_prev ± rate·Ts,
-//! lost and pinned surfaces held), the nominally attainable moments form the
-//! zonotope
+//! With the position limits (lost surfaces held), the nominally attainable
+//! moments form the zonotope
 //!
 //! ```text
 //! Z = { h + Σᵢ cᵢ uᵢ : loᵢ ≤ uᵢ ≤ hiᵢ, i free },   cᵢ = B W ξᵢ,  h = Σ_{held} cᵢ holdᵢ.
@@ -23,7 +22,11 @@
 //! About 21 × 3 × 2 normals × 7 generators: a microsecond, no heap allocation.
 //!
 //! The policy (SPEC §3, issue 9): RFTCA allocates robustly for s·d_des instead
-//! of d_des. When s·d_des lies on the AMS boundary the robust optimum keeps the
+//! of d_des, with s from the AMS of the position limits (Durham's set), not from
+//! the per-step rate window: the window is a transient limit, and scaling against
+//! it shrinks every axis whenever one surface slews (in the step scenario of
+//! `tests/physical_actuators.rs` that raised case 1's roll RMS ratio from 1.002 to
+//! 1.060). Within the window the robust least-squares allocation of s·d_des answers. When s·d_des lies on the AMS boundary the robust optimum keeps the
 //! achieved moment close to s·d_des, so no axis with a significant demand gets
 //! the wrong sign, which the unscaled least-squares optimum does not guarantee
 //! (d_des = [5, −300, 2] gave an achieved yaw of −1.8). Special cases:
@@ -55,7 +58,33 @@ pub struct Scaled {
     pub preserved: bool,
 }
 
-/// Fill `gens` with the free surfaces' generators and return the held moment h.
+/// Generators of the AMS of the position limits `u_min`, `u_max`: every surface
+/// that is not lost (eff > [`super::bounds::LOST`]) is free over its limits, a lost
+/// one is held at `hold` (its moment is ≈ 0 anyway). Returns the held moment h.
+/// `gens` is cleared, so a buffer with capacity m makes this allocation-free.
+pub fn position_generators(
+    b: &DMatrix<f64>,
+    eff: &DVector<f64>,
+    u_min: &DVector<f64>,
+    u_max: &DVector<f64>,
+    hold: &DVector<f64>,
+    gens: &mut Vec<Generator>,
+) -> Vector3<f64> {
+    gens.clear();
+    let mut h = Vector3::zeros();
+    for i in 0..b.ncols() {
+        let c = Vector3::new(b[(0, i)], b[(1, i)], b[(2, i)]) * eff[i];
+        if eff[i] > super::bounds::LOST && u_max[i] > u_min[i] {
+            gens.push((c, u_min[i], u_max[i]));
+        } else {
+            h += c * hold[i];
+        }
+    }
+    h
+}
+
+/// Fill `gens` with the free surfaces' generators of the per-step `bounds` and
+/// return the held moment h.
 /// `gens` is cleared, so a buffer with capacity m makes this allocation-free.
 pub fn generators(b: &DMatrix<f64>, eff: &DVector<f64>, bounds: &Bounds, gens: &mut Vec<Generator>) -> Vector3<f64> {
     gens.clear();

@@ -68,14 +68,17 @@ pub fn epsilon_weights(af: &Airframe, epsilon: f64, kappa: f64, rho: f64) -> DVe
     speed_weights(af) * (epsilon + kappa * rho * rho)
 }
 
-/// The scaled demand of [`attainable::scale_demand`] for a request, as both RFTCA routes use it.
+/// The scaled demand of [`attainable::scale_demand`] for a request, as both RFTCA
+/// routes use it: against the AMS of the position limits `u_min`, `u_max` (not the
+/// rate window of `bounds`; see [`attainable`]).
 pub fn scaled_demand(
     b: &DMatrix<f64>,
+    (u_min, u_max): (&DVector<f64>, &DVector<f64>),
     req: &Request,
     bounds: &Bounds,
     gens: &mut Vec<Generator>,
 ) -> attainable::Scaled {
-    let h = attainable::generators(b, &req.eff, bounds, gens);
+    let h = attainable::position_generators(b, &req.eff, u_min, u_max, &bounds.hold, gens);
     let d = nalgebra::Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
     attainable::scale_demand(gens, &h, &d)
 }
@@ -85,6 +88,9 @@ pub struct RftcaSdp {
     b: DMatrix<f64>,
     b_unc: Vec<DMatrix<f64>>,
     neutral: DVector<f64>,
+    /// Position limits: the AMS of the direction preservation.
+    u_min: DVector<f64>,
+    u_max: DVector<f64>,
     /// Uniqueness weight ε and speed weight κ: εᵢ(ρ) = wᵢ (ε + κρ²), wᵢ = `speed`ᵢ.
     epsilon: f64,
     kappa: f64,
@@ -103,6 +109,8 @@ impl RftcaSdp {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
             neutral: af.u_neutral(),
+            u_min: af.u_min(),
+            u_max: af.u_max(),
             epsilon: DEFAULT_EPSILON,
             kappa: DEFAULT_SPEED_WEIGHT,
             speed: speed_weights(af),
@@ -228,7 +236,7 @@ impl Allocator for RftcaSdp {
         if !self.preserve {
             return self.solve_for(req, bounds);
         }
-        let sc = scaled_demand(&self.b, req, bounds, &mut self.gens);
+        let sc = scaled_demand(&self.b, (&self.u_min, &self.u_max), req, bounds, &mut self.gens);
         let d = DVector::from_column_slice(sc.d.as_slice());
         if d == req.d_des {
             return self.solve_for(req, bounds);

@@ -171,6 +171,9 @@ pub struct RftcaFast {
     b: DMatrix<f64>,
     b_unc: Vec<DMatrix<f64>>,
     neutral: DVector<f64>,
+    /// Position limits: the AMS of the direction preservation.
+    u_min: DVector<f64>,
+    u_max: DVector<f64>,
     /// Uniqueness weight ε and speed weight κ: εᵢ(ρ) = wᵢ (ε + κρ²), wᵢ = `speed`ᵢ.
     epsilon: f64,
     kappa: f64,
@@ -192,6 +195,8 @@ impl RftcaFast {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
             neutral: af.u_neutral(),
+            u_min: af.u_min(),
+            u_max: af.u_max(),
             epsilon: DEFAULT_EPSILON,
             kappa: DEFAULT_SPEED_WEIGHT,
             speed: speed_weights(af),
@@ -675,7 +680,11 @@ impl RftcaFast {
     /// [`Allocator::solve`].
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
-        let d = if self.preserve { scaled_demand(&self.b, req, bounds, &mut self.gens).d } else { d_des };
+        let d = if self.preserve {
+            scaled_demand(&self.b, (&self.u_min, &self.u_max), req, bounds, &mut self.gens).d
+        } else {
+            d_des
+        };
         let (lambda, status, iterations) = self.run(req, bounds, &d);
         let mut lambda = lambda * self.ws.sigma * self.ws.sigma;
         if status == Status::Fallback || !lambda.is_finite() {
