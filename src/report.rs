@@ -7,13 +7,14 @@ use crate::simulation::closed_loop::{Summary, Trajectory};
 use std::fmt::Write;
 use std::path::Path;
 
-/// A Markdown table: RMS tracking error per output, max |u| per surface,
-/// worst λ, median solve time, fallbacks.
+/// A Markdown table: RMS tracking error per output, the largest commanded rate
+/// per surface beside its limit, worst λ, median solve time, fallbacks; then a
+/// second table with max |u| per surface.
 pub fn summary_table(af: &Airframe, rows: &[Summary]) -> String {
     let mut s = String::new();
     let _ = write!(s, "| run | RMS α (deg) | RMS β (deg) | RMS p (deg/s) |");
     for surf in &af.surfaces {
-        let _ = write!(s, " max\\|δ{}\\| |", surf.name);
+        let _ = write!(s, " max rate δ{} / limit (deg/s) |", surf.name);
     }
     let _ = writeln!(s, " worst λ | median solve (µs) | fallbacks |");
     let _ = write!(s, "|---|---:|---:|---:|");
@@ -23,10 +24,29 @@ pub fn summary_table(af: &Airframe, rows: &[Summary]) -> String {
     s.push_str("---:|---:|---:|\n");
     for r in rows {
         let _ = write!(s, "| {} | {:.4} | {:.4} | {:.4} |", r.label, r.rms[0], r.rms[1], r.rms[2]);
+        for (rate, surf) in r.max_rate.iter().zip(&af.surfaces) {
+            let over = if *rate > surf.rate * (1.0 + 1e-9) { " ⚠" } else { "" };
+            let _ = write!(s, " {rate:.0} / {:.0}{over} |", surf.rate);
+        }
+        let _ = writeln!(s, " {:.4} | {:.0} | {} |", r.worst_lambda, r.median_solve_us, r.fallbacks);
+    }
+    s.push_str("\nLargest deflection per surface, max |u| (deg):\n\n");
+    let _ = write!(s, "| run |");
+    for surf in &af.surfaces {
+        let _ = write!(s, " max\\|δ{}\\| |", surf.name);
+    }
+    s.push('\n');
+    let _ = write!(s, "|---|");
+    for _ in &af.surfaces {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+    for r in rows {
+        let _ = write!(s, "| {} |", r.label);
         for u in &r.max_abs_u {
             let _ = write!(s, " {u:.2} |");
         }
-        let _ = writeln!(s, " {:.4} | {:.0} | {} |", r.worst_lambda, r.median_solve_us, r.fallbacks);
+        s.push('\n');
     }
     s
 }

@@ -98,6 +98,9 @@ pub struct Summary {
     pub rms: [f64; 3],
     /// max |uᵢ| per surface.
     pub max_abs_u: Vec<f64>,
+    /// Largest commanded rate per surface, max |u(k) − u(k−1)| / Ts (deg/s), from
+    /// u(−1) = neutral.
+    pub max_rate: Vec<f64>,
     pub worst_lambda: f64,
     pub median_solve_us: f64,
     pub fallbacks: usize,
@@ -171,6 +174,16 @@ impl Trajectory {
             label: label.to_string(),
             rms,
             max_abs_u,
+            max_rate: (0..m)
+                .map(|i| {
+                    let mut prev = af.surfaces[i].neutral;
+                    self.samples.iter().fold(0.0, |acc: f64, s| {
+                        let r = (s.u[i] - prev).abs() / af.ts;
+                        prev = s.u[i];
+                        acc.max(r)
+                    })
+                })
+                .collect(),
             worst_lambda: self.samples.iter().map(|s| s.lambda).fold(0.0, f64::max),
             median_solve_us: times.get(times.len() / 2).copied().unwrap_or(0.0),
             fallbacks: self.samples.iter().filter(|s| s.status == Status::Fallback).count(),

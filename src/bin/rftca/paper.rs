@@ -9,6 +9,7 @@ use rftca::report::{figures, summary_table};
 use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, Trajectory, run as run_loop};
 use rftca::simulation::faults::FaultCase;
+use rftca::simulation::scenario::Scenario;
 use std::fmt::Write;
 use std::path::PathBuf;
 
@@ -24,6 +25,9 @@ pub struct Args {
     /// paper. Default: physical actuators (servo lag, rate and position limits).
     #[arg(long)]
     ideal_actuators: bool,
+    /// References: paper (the ramped pulses) or steps (raw steps and a ±20 deg/s roll).
+    #[arg(long, default_value = "paper")]
+    scenario: Scenario,
 }
 
 struct Run {
@@ -67,6 +71,7 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
                     let mut cfg = SimConfig::paper_with(af, r.case, r.method, actuators);
                     cfg.reconfigure = r.reconfigure;
                     cfg.seed = a.seed;
+                    cfg.scenario = a.scenario;
                     let ctrl = &ctrl;
                     s.spawn(move || run_loop(af, ctrl, &cfg))
                 })
@@ -84,12 +89,17 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         trajs.push(t);
     }
     let summaries: Vec<_> = plan.iter().zip(&trajs).map(|(r, t)| t.summary(af, &r.label())).collect();
-    let mut md = String::from("# RFTCA — the paper's fault cases\n\n");
+    let mut md = format!(
+        "# RFTCA — the paper's fault cases, {} scenario, {} actuators\n\n",
+        a.scenario.name(),
+        if a.ideal_actuators { "ideal" } else { "physical" }
+    );
     let _ = writeln!(
         md,
-        "Airframe: {}. Controller: `{}`. Seed {}. Actuators: {}.\n",
+        "Airframe: {}. Controller: `{}`, reference prefilter τ = {:?} s. Seed {}. Actuators: {}.\n",
         af.name,
         af.design,
+        af.prefilter_tau,
         a.seed,
         if a.ideal_actuators {
             "ideal (the paper's: δ = u)"
