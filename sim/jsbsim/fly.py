@@ -18,6 +18,7 @@ import pathlib
 import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -74,6 +75,10 @@ def fly(out_dir, name, scenario="manoeuvre", fault="none", tell=False, method=No
             if bridge.poll() is None:
                 bridge.kill()
                 bridge.wait()
+            # Let the gateway log the end of the connection (its per-connection counts).
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end and b"ended" not in glog_path.read_bytes():
+                time.sleep(0.05)
             gw.terminate()
             try:
                 gw.wait(timeout=5)

@@ -25,6 +25,9 @@ class Admire:
         self.names = [s["name"] for s in self.model.surfaces]
         self.fdm = jsbsim.FGFDMExec(str(root), None)
         self.fdm.set_debug_level(0)
+        # Before the model loads: JSBSim's FCS components (the servos' lag filters, the
+        # rate limits) take their coefficients from the dt at load time.
+        self.fdm.set_dt(dt)
         if not self.fdm.load_model("admire"):
             raise RuntimeError("JSBSim could not load the generated ADMIRE")
         self.fdm.load_ic("trim", True)
