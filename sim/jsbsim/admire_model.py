@@ -182,8 +182,6 @@ def aircraft_xml(m):
     w("  <ground_reactions/>")
     w("  <propulsion>")
     w('    <engine file="admire_engine">')
-    w('      <location unit="M"><x>0</x><y>0</y><z>0</z></location>')
-    w('      <orient unit="DEG"><roll>0</roll><pitch>0</pitch><yaw>0</yaw></orient>')
     w('      <thruster file="admire_direct">')
     w('        <location unit="M"><x>0</x><y>0</y><z>0</z></location>')
     w('        <orient unit="DEG"><roll>0</roll><pitch>0</pitch><yaw>0</yaw></orient>')

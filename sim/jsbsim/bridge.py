@@ -9,7 +9,8 @@ A TCP server (default 127.0.0.1:4560, where PX4's simulators listen). The autopi
      and, with --tell, reported on this link as a ground station would: COMMAND_LONG
      MAV_CMD_INJECT_FAILURE (servo OFF / STUCK) and PARAM_SET EFF_i;
   2. MANUAL_CONTROL with the scripted references (α, β, p);
-  3. HIL_SENSOR and HIL_STATE_QUATERNION of the current JSBSim state (the same time_usec);
+  3. HIL_SENSOR and HIL_STATE_QUATERNION of the current JSBSim state (the same time_usec;
+     HIL_GPS every 10th step);
   4. it waits for the HIL_ACTUATOR_CONTROLS with that time_usec, sets the seven surface
      commands (controls[i] × max(|min|, |max|) deg) and runs JSBSim one step.
 
@@ -178,6 +179,18 @@ def clamp16(v):
     return int(max(-32768, min(32767, round(v))))
 
 
+def gps_message(link, plant, time_usec):
+    """HIL_GPS (a 3D fix), which PX4's simulators send at a lower rate than the sensors."""
+    f = plant.fdm
+    v = plant.v_ned()
+    ground = math.hypot(v[0], v[1])
+    cog = (math.degrees(math.atan2(v[1], v[0])) % 360.0) * 100
+    return link.mav.hil_gps_encode(
+        time_usec, 3, int(round(f["position/lat-gc-deg"] * 1e7)), int(round(f["position/long-gc-deg"] * 1e7)),
+        int(round(f["position/h-sl-ft"] * FT * 1000)), 100, 100, int(round(ground * 100)),
+        *(clamp16(c * 100) for c in v), int(round(cog)) % 36000, 10)
+
+
 def state_messages(link, plant, time_usec):
     """(HIL_SENSOR, HIL_STATE_QUATERNION) of the JSBSim state, as a PX4 simulator sends them."""
     f = plant.fdm
@@ -283,6 +296,8 @@ class Flight:
             link.send(link.mav.manual_control_encode(1, axes[0], axes[1], 0, axes[2], 0))
             time_usec = (k + 1) * 10_000
             x = self.plant.x()
+            if k % a.gps_every == 0:
+                link.send(gps_message(link, self.plant, time_usec))
             for msg in state_messages(link, self.plant, time_usec):
                 link.send(msg)
             ctl = link.wait(lambda m: m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == time_usec,
@@ -338,6 +353,7 @@ def main(argv=None):
     ap.add_argument("--ref-alpha-max", type=float, default=10.0)
     ap.add_argument("--ref-p-max", type=float, default=30.0)
     ap.add_argument("--ref-beta-max", type=float, default=5.0)
+    ap.add_argument("--gps-every", type=int, default=10, help="one HIL_GPS every N steps (10 Hz)")
     ap.add_argument("--reply-timeout", type=float, default=5.0)
     ap.add_argument("--accept-timeout", type=float, default=60.0)
     ap.add_argument("--csv", default=None)

@@ -148,7 +148,7 @@ def plot(path, d, free=None, title=""):
         a.set_xlabel("t (s)")
     fig.suptitle(f"RFTCA gateway flying the JSBSim ADMIRE — {title}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
 
 

@@ -157,7 +157,7 @@ def test_bridge_sends_px4_simulator_messages_in_lockstep(tmp_path):
             time.sleep(0.1)
     assert sock is not None, "the bridge does not listen"
     sock.settimeout(10.0)
-    got, alphas, betas, sensors = [], [], [], 0
+    got, alphas, betas, sensors, gps = [], [], [], 0, 0
     try:
         pending = []
         for k in range(100):
@@ -173,6 +173,9 @@ def test_bridge_sends_px4_simulator_messages_in_lockstep(tmp_path):
                     assert m.fields_updated & 0x1FFF == 0x1FFF
                     assert 600 < m.abs_pressure < 800  # hPa at 3000 m
                     assert abs(m.zacc + 9.8 * math.cos(math.radians(12.9))) < 0.5  # level: lift
+                elif m.get_type() == "HIL_GPS":
+                    gps += 1
+                    assert m.fix_type == 3 and abs(m.alt / 1000 - 3000) < 5 and abs(m.vel / 100 - 72.3) < 1
                 elif m.get_type() == "HIL_STATE_QUATERNION":
                     state = m
             assert state.time_usec == (k + 1) * 10_000
@@ -198,7 +201,7 @@ def test_bridge_sends_px4_simulator_messages_in_lockstep(tmp_path):
             bridge.wait()
     out = bridge.stdout.read().decode()
     assert "0 missed replies" in out, out
-    assert sensors == 100
+    assert sensors == 100 and gps == 10
     d = fly.read_csv(csv_path)
     alpha_jsb = d["alpha"] + math.degrees(am.Model().alpha0)
     assert np.abs(np.array(alphas) - alpha_jsb).max() < 0.02  # int16 cm/s velocities
