@@ -26,6 +26,7 @@ the autothrottle holds the airspeed).
 
 import json
 import math
+import os
 import pathlib
 
 import numpy as np
@@ -334,10 +335,16 @@ def generate(out_dir, af=None):
     """Write a JSBSim root under out_dir: aircraft/admire/{admire,trim}.xml, engine/…"""
     out = pathlib.Path(out_dir)
     m = Model(af)
-    (out / "aircraft" / "admire").mkdir(parents=True, exist_ok=True)
-    (out / "engine").mkdir(parents=True, exist_ok=True)
-    (out / "aircraft" / "admire" / "admire.xml").write_text(aircraft_xml(m))
-    (out / "aircraft" / "admire" / "trim.xml").write_text(reset_xml(m))
-    (out / "engine" / "admire_engine.xml").write_text(ENGINE_XML)
-    (out / "engine" / "admire_direct.xml").write_text(DIRECT_XML)
+    files = {
+        out / "aircraft" / "admire" / "admire.xml": aircraft_xml(m),
+        out / "aircraft" / "admire" / "trim.xml": reset_xml(m),
+        out / "engine" / "admire_engine.xml": ENGINE_XML,
+        out / "engine" / "admire_direct.xml": DIRECT_XML,
+    }
+    for path, text in files.items():
+        # Atomic: several bridges (or tests) may generate into the same root at once.
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
     return m

@@ -88,11 +88,14 @@ PRESETS = {
 }
 
 
-def parse_faults(spec):
-    """'case1' or a list 'lost:4,damaged:7:0.8,stuck:6' → [(kind, surface 1..7, f)]."""
+def parse_faults(spec, default_time=6.5):
+    """'case1' or a list 'lost:4,damaged:7:0.8@9,stuck:6@3.2' → [(t, kind, surface 1..7, f)],
+    sorted by time; an item without @T happens at default_time."""
     spec = PRESETS.get(spec, spec)
     out = []
     for item in filter(None, (s.strip() for s in spec.split(","))):
+        item, _, at = item.partition("@")
+        t = float(at) if at else default_time
         parts = item.split(":")
         kind, i = parts[0], int(parts[1])
         if kind not in ("lost", "damaged", "stuck") or not 1 <= i <= 7:
@@ -100,8 +103,8 @@ def parse_faults(spec):
         f = float(parts[2]) if kind == "damaged" else (0.0 if kind == "lost" else 1.0)
         if not 0.0 <= f <= 1.0:
             raise ValueError(f"effectiveness {f} of {item!r} is not in [0, 1]")
-        out.append((kind, i, f))
-    return out
+        out.append((t, kind, i, f))
+    return sorted(out, key=lambda e: e[0])
 
 # ---------------------------------------------------------------- MAVLink side
 
@@ -227,7 +230,7 @@ class Flight:
     def __init__(self, args):
         self.a = args
         self.refs = SCENARIOS[args.scenario]
-        self.faults = parse_faults(args.fault)
+        self.faults = parse_faults(args.fault, args.fault_time)
         self.plant = Admire()
         self.scale = np.array([max(abs(s["min"]), abs(s["max"])) for s in self.plant.model.surfaces])
         self.rng = np.random.default_rng(args.seed)
@@ -274,20 +277,21 @@ class Flight:
         u = np.zeros(7)
         eff = np.ones(7)
         stuck = np.zeros(7, dtype=bool)
-        faulted = False
+        pending = list(self.faults)
         wall0 = time.monotonic()
         for k in range(n):
             t = k * self.plant.dt
-            if not faulted and self.faults and t >= a.fault_time:
-                faulted = True
-                for kind, i, f in self.faults:
+            due = [e for e in pending if t >= e[0] - 1e-9]
+            if due:
+                pending = pending[len(due):]
+                for _, kind, i, f in due:
                     self.apply_fault(kind, i, f)
                     if kind == "stuck":
                         stuck[i - 1] = True
                     else:
                         eff[i - 1] = f
                 if a.tell:
-                    for kind, i, f in self.faults:
+                    for _, kind, i, f in due:
                         self.tell(link, kind, i, f)
             alpha_r, beta_r, p_r = self.refs(t)
             axes = (round(alpha_r / a.ref_alpha_max * 1000), round(p_r / a.ref_p_max * 1000),
@@ -342,7 +346,8 @@ def main(argv=None):
     ap.add_argument("--port", type=int, default=4560)
     ap.add_argument("--scenario", choices=sorted(SCENARIOS), default="manoeuvre")
     ap.add_argument("--fault", default="none",
-                    help="none | case1 | case2 | stuck6 | a list like lost:4,damaged:7:0.8,stuck:6")
+                    help="none | case1 | case2 | stuck6 | a list like lost:4,damaged:7:0.8,stuck:6@9.5 "
+                    "(@T: at T seconds, else at --fault-time)")
     ap.add_argument("--fault-time", type=float, default=6.5)
     ap.add_argument("--tell", action="store_true",
                     help="report the fault to the autopilot (INJECT_FAILURE, PARAM_SET EFF_i)")

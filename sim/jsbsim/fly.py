@@ -166,7 +166,7 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "out" / "jsbsim"))
     a = ap.parse_args()
     method = {None: "rftca", 0: "rftca", 1: "pinv", 2: "cgi", 3: "wls", 4: "rlsca"}[a.method]
-    name = f"{a.scenario}_{a.fault.replace(':', '').replace(',', '-')}_{method}"
+    name = f"{a.scenario}_{a.fault.replace(':', '').replace(',', '-').replace('@', 'at')}_{method}"
     if a.fault != "none":
         name += "_told" if a.tell else "_untold"
     kw = dict(scenario=a.scenario, method=a.method, seed=a.seed, port=a.port, duration=a.duration,
