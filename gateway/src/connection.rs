@@ -1,7 +1,8 @@
-//! The link to the simulator: `tcpout:HOST:PORT` (the simulator listens, PX4's
+//! The links: to the simulator `tcpout:HOST:PORT` (the simulator listens, PX4's
 //! convention, default 127.0.0.1:4560), `udpin:HOST:PORT` (the gateway listens
 //! and answers whoever sent last) and `udpout:HOST:PORT` (the gateway sends to
-//! the simulator). Reads time out so the loop can do its timed duties.
+//! the simulator); the ground-station link is a UDP one of the same kinds, made
+//! non-blocking. Reads time out so the loop can do its timed duties.
 
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
@@ -108,6 +109,36 @@ impl Link {
                 // UDP has no connection: ICMP errors and the like are not fatal.
                 Err(_) => Ok(0),
             },
+        }
+    }
+
+    /// Make reads and writes return at once (the ground-station link: a UDP
+    /// datagram that cannot go out now is dropped, never waited for).
+    pub fn set_nonblocking(&self) -> io::Result<()> {
+        match self {
+            Link::Tcp(s) => s.set_nonblocking(true),
+            Link::Udp { sock, .. } => sock.set_nonblocking(true),
+        }
+    }
+
+    /// The UDP peer sends go to (udpin: whoever sent last; None before that).
+    pub fn peer(&self) -> Option<SocketAddr> {
+        match self {
+            Link::Tcp(s) => s.peer_addr().ok(),
+            Link::Udp { peer, .. } => *peer,
+        }
+    }
+
+    /// Send one datagram (UDP) or write all bytes (TCP). UDP never fails:
+    /// `Ok(false)` says the datagram was not sent (no peer yet, a full socket
+    /// buffer, an ICMP error).
+    pub fn send_datagram(&mut self, data: &[u8]) -> io::Result<bool> {
+        match self {
+            Link::Tcp(s) => s.write_all(data).map(|_| true),
+            Link::Udp { sock, peer, .. } => Ok(match peer {
+                Some(p) => sock.send_to(data, *p).is_ok(),
+                None => false,
+            }),
         }
     }
 

@@ -2,8 +2,12 @@
 //! out, no I/O (the runner does that). Lockstep: every HIL_STATE_QUATERNION
 //! yields exactly one HIL_ACTUATOR_CONTROLS (plus an ACTUATOR_OUTPUT_STATUS),
 //! including a state that is refused, which gets the last good command.
+//!
+//! The core does not know which link a message came on: every outgoing message
+//! carries a [`Route`] (back to the sender, to the ground station, to the
+//! simulator, to all) and the runner maps that onto its links.
 
-use crate::faults::{Faults, Reply};
+use crate::faults::{Faults, Reply, Servo};
 use crate::framing::Frame;
 use crate::mapping::{self, N_SURFACES, StateLimits};
 use crate::params::{self, ParamError, Params};
@@ -15,6 +19,33 @@ use rftca::flight_control::FlightControl;
 use std::time::{Duration, Instant};
 use tracing::{debug, info, warn};
 
+/// Where an outgoing message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// Back on the link the handled message came from (an answer).
+    Reply,
+    /// Back on that link and to the ground station (once, when it is the sender):
+    /// what the requester is told and every ground station should hear.
+    Notice,
+    /// To the ground station only: telemetry, the fault state, change notices.
+    Gcs,
+    /// To the simulator only (the surfaces to neutral on a state timeout).
+    Sim,
+    /// To every link (HEARTBEAT, the state timeout).
+    All,
+}
+
+/// An outgoing message and its route.
+#[derive(Debug, Clone)]
+pub struct Out {
+    pub route: Route,
+    pub msg: MavMessage,
+}
+
+fn push(out: &mut Vec<Out>, route: Route, msg: MavMessage) {
+    out.push(Out { route, msg });
+}
+
 #[derive(Debug, Clone)]
 pub struct Config {
     pub system_id: u8,
@@ -24,7 +55,14 @@ pub struct Config {
     /// No state for longer than this: surfaces to neutral.
     pub state_timeout: Duration,
     pub limits: StateLimits,
+    /// Ground-station telemetry (ATTITUDE, VFR_HUD, SERVO_OUTPUT_RAW,
+    /// ACTUATOR_OUTPUT_STATUS) at most once per this much simulated time (µs),
+    /// taken from the states' `time_usec`.
+    pub telemetry_period_us: u64,
 }
+
+/// 20 Hz of simulated time: every 5th state of a 100 Hz lockstep simulator.
+pub const DEFAULT_TELEMETRY_PERIOD_US: u64 = 50_000;
 
 impl Default for Config {
     fn default() -> Self {
@@ -34,6 +72,7 @@ impl Default for Config {
             trim_alpha: 0.0,
             state_timeout: Duration::from_millis(500),
             limits: StateLimits::default(),
+            telemetry_period_us: DEFAULT_TELEMETRY_PERIOD_US,
         }
     }
 }
@@ -66,6 +105,8 @@ pub struct Gateway {
     last_time_usec: u64,
     last_state: Option<Instant>,
     last_heartbeat: Option<Instant>,
+    /// `time_usec` of the state that last produced telemetry.
+    last_telemetry_usec: Option<u64>,
     timed_out: bool,
     pub stats: Stats,
 }
@@ -87,6 +128,7 @@ impl Gateway {
             last_time_usec: 0,
             last_state: None,
             last_heartbeat: None,
+            last_telemetry_usec: None,
             timed_out: false,
             stats: Stats::default(),
         }
@@ -141,59 +183,98 @@ impl Gateway {
         }
     }
 
-    fn for_us(&self, target_system: u8) -> bool {
+    fn for_system(&self, target_system: u8) -> bool {
         target_system == 0 || target_system == self.cfg.system_id
     }
 
-    fn controls(&self, time_usec: u64, out: &mut Vec<MavMessage>) {
-        let c: Vec<f32> =
-            self.last_u.iter().zip(&self.af.surfaces).map(|(u, s)| mapping::normalize(*u, s.min, s.max)).collect();
-        out.push(mapping::actuator_controls(time_usec, &c));
-        out.push(mapping::actuator_output_status(time_usec, &self.last_u));
+    /// MAVLink addressing: target system 0 or ours, and target component 0 (every
+    /// component) or ours.
+    fn for_us(&self, target_system: u8, target_component: u8) -> bool {
+        self.for_system(target_system) && (target_component == 0 || target_component == self.cfg.component_id)
+    }
+
+    fn normalized(&self) -> Vec<f32> {
+        self.last_u.iter().zip(&self.af.surfaces).map(|(u, s)| mapping::normalize(*u, s.min, s.max)).collect()
+    }
+
+    fn controls(&self, route: Route, time_usec: u64, out: &mut Vec<Out>) {
+        push(out, route, mapping::actuator_controls(time_usec, &self.normalized()));
+        push(out, route, mapping::actuator_output_status(time_usec, &self.last_u));
     }
 
     /// Answer a state with the last good command (lockstep is kept whatever happens).
-    pub fn last_command_reply(&self, time_usec: u64, out: &mut Vec<MavMessage>) {
-        self.controls(time_usec, out);
+    pub fn last_command_reply(&self, time_usec: u64, out: &mut Vec<Out>) {
+        self.controls(Route::Reply, time_usec, out);
     }
 
-    pub fn handle(&mut self, frame: &Frame, now: Instant, out: &mut Vec<MavMessage>) {
+    /// The effectiveness the allocator uses (EFF_i, 0 for a failed servo) and
+    /// the failed servos, for the ground station: NAMED_VALUE_FLOAT `EFF_1`..`EFF_7`,
+    /// NAMED_VALUE_INT `SRV_OFF` and `SRV_STUCK` (bit i−1 for servo i).
+    pub fn fault_state(&self, out: &mut Vec<Out>) {
+        let t = (self.last_time_usec / 1000) as u32;
+        let (eff, _) = self.faults.allocation_inputs(&self.params.eff, &self.af.b);
+        for (i, e) in eff.iter().enumerate() {
+            push(out, Route::Gcs, mapping::named_float(t, &format!("EFF_{}", i + 1), *e as f32));
+        }
+        let mask = |f: fn(&Servo) -> bool| {
+            self.faults.servo.iter().enumerate().filter(|(_, s)| f(s)).fold(0i32, |m, (i, _)| m | (1 << i))
+        };
+        push(out, Route::Gcs, mapping::named_int(t, "SRV_OFF", mask(|s| *s == Servo::Off)));
+        push(out, Route::Gcs, mapping::named_int(t, "SRV_STUCK", mask(|s| matches!(s, Servo::Stuck(_)))));
+    }
+
+    pub fn handle(&mut self, frame: &Frame, now: Instant, out: &mut Vec<Out>) {
         match &frame.msg {
             MavMessage::HIL_STATE_QUATERNION(m) => self.on_state(m, now, out),
             MavMessage::MANUAL_CONTROL(m) => {
-                if self.for_us(m.target) {
+                if self.for_system(m.target) {
                     self.stats.manual += 1;
                     self.manual = Some((m.x, m.y, m.r));
                 }
             }
             MavMessage::COMMAND_LONG(c) => {
-                if self.for_us(c.target_system) {
+                if self.for_us(c.target_system, c.target_component) {
                     self.on_command(c, frame, out);
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(p) => {
-                if self.for_us(p.target_system) {
+                if self.for_us(p.target_system, p.target_component) {
                     for i in 0..self.params.count() {
-                        out.push(self.param_value(i));
+                        push(out, Route::Reply, self.param_value(i));
                     }
                 }
             }
             MavMessage::PARAM_REQUEST_READ(p) => {
-                if self.for_us(p.target_system) {
+                if self.for_us(p.target_system, p.target_component) {
                     let index = if p.param_index >= 0 {
                         Some(p.param_index as usize).filter(|i| *i < self.params.count())
                     } else {
                         Params::index_of(&mapping::param_name(&p.param_id[..]))
                     };
                     match index {
-                        Some(i) => out.push(self.param_value(i)),
+                        Some(i) => push(out, Route::Reply, self.param_value(i)),
                         None => debug!("PARAM_REQUEST_READ for an unknown parameter"),
                     }
                 }
             }
             MavMessage::PARAM_SET(p) => {
-                if self.for_us(p.target_system) {
+                if self.for_us(p.target_system, p.target_component) {
                     self.on_param_set(p, out);
+                }
+            }
+            MavMessage::MISSION_REQUEST_LIST(m) => {
+                // Ground stations download the mission at connect: there is none.
+                if self.for_us(m.target_system, m.target_component) {
+                    let (sys, comp) = (frame.header.system_id.min(255) as u8, frame.header.component_id);
+                    push(out, Route::Reply, mapping::mission_count_empty(sys, comp, m.mission_type));
+                }
+            }
+            MavMessage::FILE_TRANSFER_PROTOCOL(f) => {
+                if self.for_us(f.target_system, f.target_component) {
+                    let (sys, comp) = (frame.header.system_id.min(255) as u8, frame.header.component_id);
+                    if let Some(nak) = mapping::ftp_nak(f, sys, comp) {
+                        push(out, Route::Reply, nak);
+                    }
                 }
             }
             MavMessage::HEARTBEAT(_) => {}
@@ -206,36 +287,57 @@ impl Gateway {
         mapping::param_value(params::NAMES[i.min(params::NAMES.len() - 1)], v, i as u16, self.params.count() as u16)
     }
 
-    fn on_param_set(&mut self, p: &PARAM_SET_DATA, out: &mut Vec<MavMessage>) {
+    fn on_param_set(&mut self, p: &PARAM_SET_DATA, out: &mut Vec<Out>) {
         let name = mapping::param_name(&p.param_id[..]);
         let int_type =
             !matches!(p.param_type, MavParamType::MAV_PARAM_TYPE_REAL32 | MavParamType::MAV_PARAM_TYPE_REAL64);
         let value = params::decode_value(p.param_value, int_type);
+        let before = Params::index_of(&name).and_then(|i| self.params.get(i));
         match self.params.set(&name, value) {
             Ok(i) => {
                 info!("parameter {name} = {value}");
-                out.push(self.param_value(i));
+                // The new value to the sender and, as a change notice, to the ground station.
+                push(out, Route::Notice, self.param_value(i));
+                if before != Some(value) {
+                    let was = before.map(|b| format!(" (was {})", b as f32)).unwrap_or_default();
+                    let text = format!("RFTCA: {name} = {}{was}", value as f32);
+                    push(out, Route::Gcs, mapping::statustext(MavSeverity::MAV_SEVERITY_INFO, &text));
+                    if name.starts_with("EFF_") {
+                        self.fault_state(out);
+                    }
+                }
             }
             Err(e) => {
                 self.stats.params_refused += 1;
                 warn!("PARAM_SET: {e}");
-                out.push(mapping::statustext(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()));
+                push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()));
                 if let ParamError::OutOfRange { name, .. } = e {
                     // The protocol answers with the value that stands.
                     if let Some(i) = Params::index_of(name) {
-                        out.push(self.param_value(i));
+                        push(out, Route::Reply, self.param_value(i));
                     }
                 }
             }
         }
     }
 
-    fn on_command(&mut self, c: &COMMAND_LONG_DATA, frame: &Frame, out: &mut Vec<MavMessage>) {
+    fn on_command(&mut self, c: &COMMAND_LONG_DATA, frame: &Frame, out: &mut Vec<Out>) {
         self.stats.commands += 1;
         let (sys, comp) = (frame.header.system_id.min(255) as u8, frame.header.component_id);
+        let ack = |result| mapping::command_ack(c.command, result, 0, sys, comp);
+        // What ground stations ask for first: the autopilot's version and capabilities.
+        #[allow(deprecated)] // MAVProxy and older ground stations still send it
+        let capabilities = MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES;
+        let wants_version =
+            c.command == capabilities || (c.command == MavCmd::MAV_CMD_REQUEST_MESSAGE && c.param1 == 148.0);
+        if wants_version {
+            push(out, Route::Reply, ack(MavResult::MAV_RESULT_ACCEPTED));
+            push(out, Route::Reply, mapping::autopilot_version(self.cfg.system_id));
+            return;
+        }
         if c.command != MavCmd::MAV_CMD_INJECT_FAILURE {
             debug!("command {:?} unsupported", c.command);
-            out.push(mapping::command_ack(c.command, MavResult::MAV_RESULT_UNSUPPORTED, 0, sys, comp));
+            push(out, Route::Reply, ack(MavResult::MAV_RESULT_UNSUPPORTED));
             return;
         }
         let reply = self.faults.inject(c.param1, c.param2, c.param3, &self.last_u);
@@ -253,11 +355,31 @@ impl Gateway {
                 (MavResult::MAV_RESULT_UNSUPPORTED, code, t, MavSeverity::MAV_SEVERITY_ERROR)
             }
         };
-        out.push(mapping::command_ack(c.command, result, code, sys, comp));
-        out.push(mapping::statustext(sev, &text));
+        push(out, Route::Reply, mapping::command_ack(c.command, result, code, sys, comp));
+        push(out, Route::Notice, mapping::statustext(sev, &text));
+        if result == MavResult::MAV_RESULT_ACCEPTED {
+            self.fault_state(out);
+        }
     }
 
-    fn on_state(&mut self, m: &HIL_STATE_QUATERNION_DATA, now: Instant, out: &mut Vec<MavMessage>) {
+    /// Ground-station telemetry from a good state, at most once per
+    /// `telemetry_period_us` of simulated time (a clock that goes back restarts it).
+    fn telemetry(&mut self, m: &HIL_STATE_QUATERNION_DATA, out: &mut Vec<Out>) {
+        let due = match self.last_telemetry_usec {
+            None => true,
+            Some(t) => m.time_usec < t || m.time_usec - t >= self.cfg.telemetry_period_us,
+        };
+        if !due {
+            return;
+        }
+        self.last_telemetry_usec = Some(m.time_usec);
+        push(out, Route::Gcs, mapping::attitude(m));
+        push(out, Route::Gcs, mapping::vfr_hud(m));
+        push(out, Route::Gcs, mapping::servo_output_raw(m.time_usec, &self.normalized()));
+        push(out, Route::Gcs, mapping::actuator_output_status(m.time_usec, &self.last_u));
+    }
+
+    fn on_state(&mut self, m: &HIL_STATE_QUATERNION_DATA, now: Instant, out: &mut Vec<Out>) {
         let x = match mapping::state_from_hil(m, self.cfg.trim_alpha, &self.cfg.limits) {
             Ok(x) => x,
             Err(e) => {
@@ -266,7 +388,7 @@ impl Gateway {
                 if n <= 5 || n.is_multiple_of(1000) {
                     warn!("state at t={} us ignored ({e}); {n} ignored so far, last good command stands", m.time_usec);
                 }
-                self.controls(m.time_usec, out);
+                self.controls(Route::Reply, m.time_usec, out);
                 return;
             }
         };
@@ -276,7 +398,7 @@ impl Gateway {
         if self.timed_out {
             self.timed_out = false;
             info!("state resumed");
-            out.push(mapping::statustext(MavSeverity::MAV_SEVERITY_INFO, "RFTCA: state resumed"));
+            push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_INFO, "RFTCA: state resumed"));
         }
         self.fc.rho = self.params.rho;
         self.fc.set_method(self.params.method);
@@ -302,14 +424,17 @@ impl Gateway {
                 warn!("allocation refused: {e}; last good command stands");
             }
         }
-        self.controls(m.time_usec, out);
+        self.controls(Route::Reply, m.time_usec, out);
+        self.telemetry(m, out);
     }
 
-    /// Time-driven duties: HEARTBEAT at 1 Hz, the state timeout.
-    pub fn tick(&mut self, now: Instant, out: &mut Vec<MavMessage>) {
+    /// Time-driven duties: HEARTBEAT (and the fault state to the ground
+    /// station) at 1 Hz, the state timeout.
+    pub fn tick(&mut self, now: Instant, out: &mut Vec<Out>) {
         if self.last_heartbeat.is_none_or(|t| now.duration_since(t) >= HEARTBEAT_PERIOD) {
             self.last_heartbeat = Some(now);
-            out.push(mapping::heartbeat(self.timed_out));
+            push(out, Route::All, mapping::heartbeat(self.timed_out));
+            self.fault_state(out);
         }
         let Some(last) = self.last_state else { return };
         if !self.timed_out && now.duration_since(last) > self.cfg.state_timeout {
@@ -321,11 +446,15 @@ impl Gateway {
             self.faults.apply(&mut u, &self.neutral);
             self.last_u = u;
             self.fc.reset();
-            self.controls(self.last_time_usec, out);
-            out.push(mapping::statustext(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                &format!("RFTCA: no state for {secs:.2} s, surfaces neutral"),
-            ));
+            self.controls(Route::Sim, self.last_time_usec, out);
+            push(
+                out,
+                Route::All,
+                mapping::statustext(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("RFTCA: no state for {secs:.2} s, surfaces neutral"),
+                ),
+            );
         }
     }
 }
@@ -334,6 +463,7 @@ impl Gateway {
 mod tests {
     use super::*;
     use crate::mapping::RefScales;
+    use mavlink::Message;
     use mavlink::{MavHeader, MavlinkVersion};
     use rftca::allocation::Method;
     use rftca::controller::VirtualController;
@@ -361,9 +491,9 @@ mod tests {
         })
     }
 
-    fn controls_of(out: &[MavMessage]) -> Vec<&HIL_ACTUATOR_CONTROLS_DATA> {
+    fn controls_of(out: &[Out]) -> Vec<&HIL_ACTUATOR_CONTROLS_DATA> {
         out.iter()
-            .filter_map(|m| match m {
+            .filter_map(|m| match &m.msg {
                 MavMessage::HIL_ACTUATOR_CONTROLS(c) => Some(c),
                 _ => None,
             })
@@ -420,7 +550,7 @@ mod tests {
         let c = controls_of(&out);
         assert_eq!(c.len(), 1);
         assert!(c[0].controls.iter().all(|v| *v == 0.0));
-        assert!(out.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(_))));
+        assert!(out.iter().any(|m| matches!(m.msg, MavMessage::STATUSTEXT(_))));
         assert!(g.timed_out());
         let mut out = vec![];
         g.tick(t0 + Duration::from_millis(900), &mut out);
@@ -441,7 +571,7 @@ mod tests {
         for ms in (0..3000).step_by(10) {
             let mut out = vec![];
             g.tick(t0 + Duration::from_millis(ms), &mut out);
-            n += out.iter().filter(|m| matches!(m, MavMessage::HEARTBEAT(_))).count();
+            n += out.iter().filter(|m| matches!(m.msg, MavMessage::HEARTBEAT(_))).count();
         }
         assert_eq!(n, 3);
     }
@@ -458,9 +588,9 @@ mod tests {
         })
     }
 
-    fn ack_of(out: &[MavMessage]) -> &COMMAND_ACK_DATA {
+    fn ack_of(out: &[Out]) -> &COMMAND_ACK_DATA {
         out.iter()
-            .find_map(|m| match m {
+            .find_map(|m| match &m.msg {
                 MavMessage::COMMAND_ACK(a) => Some(a),
                 _ => None,
             })
@@ -502,9 +632,9 @@ mod tests {
         })
     }
 
-    fn values_of(out: &[MavMessage]) -> Vec<(String, f32)> {
+    fn values_of(out: &[Out]) -> Vec<(String, f32)> {
         out.iter()
-            .filter_map(|m| match m {
+            .filter_map(|m| match &m.msg {
                 MavMessage::PARAM_VALUE(p) => Some((mapping::param_name(&p.param_id[..]), p.param_value)),
                 _ => None,
             })
@@ -642,6 +772,105 @@ mod tests {
             ideal.fc.rate_limits = false;
             let worst = largest_moves(&mut ideal);
             assert!((0..7).any(|i| worst[i] > 1.5 * step[i]), "{method}: ideal run {worst:?}");
+        }
+    }
+
+    #[test]
+    fn telemetry_to_the_gcs_every_period_of_simulated_time() {
+        let mut g = gw(Method::Pinv);
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut n = 0;
+        for k in 0..100u64 {
+            let mut out = vec![];
+            g.handle(&frame(state(1 + k * 10_000, 1.0, 0.01)), t0, &mut out);
+            // The simulator's answers are unchanged: controls and surfaces, as replies.
+            assert_eq!(out.iter().filter(|o| o.route == Route::Reply).count(), 2);
+            let gcs: Vec<_> = out.iter().filter(|o| o.route == Route::Gcs).collect();
+            if !gcs.is_empty() {
+                n += 1;
+                let names: Vec<_> = gcs.iter().map(|o| o.msg.message_name()).collect();
+                assert_eq!(names, ["ATTITUDE", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS"]);
+            }
+        }
+        assert_eq!(n, 20, "20 Hz of simulated time from 100 Hz states");
+        // A simulator restart (time goes back) restarts the telemetry at once.
+        let mut out = vec![];
+        g.handle(&frame(state(5, 1.0, 0.01)), t0, &mut out);
+        assert!(out.iter().any(|o| o.route == Route::Gcs));
+    }
+
+    #[test]
+    fn changes_are_announced_to_the_gcs_and_answers_go_back() {
+        let mut g = gw(Method::Pinv);
+        let mut out = vec![];
+        g.handle(&frame(param_set("EFF_7", 0.8)), Instant::now(), &mut out);
+        let routes: Vec<_> = out.iter().map(|o| (o.route, o.msg.message_name())).collect();
+        assert_eq!(routes[0], (Route::Notice, "PARAM_VALUE"));
+        assert_eq!(routes[1], (Route::Gcs, "STATUSTEXT"));
+        assert!(routes[2..].iter().all(|r| r.0 == Route::Gcs && r.1.starts_with("NAMED_VALUE")));
+        let mut out = vec![];
+        g.handle(&frame(inject(1.0, 4.0)), Instant::now(), &mut out);
+        assert_eq!((out[0].route, out[0].msg.message_name()), (Route::Reply, "COMMAND_ACK"));
+        assert_eq!((out[1].route, out[1].msg.message_name()), (Route::Notice, "STATUSTEXT"));
+        let off = out.iter().find_map(|o| match &o.msg {
+            MavMessage::NAMED_VALUE_INT(v) if v.name.to_str().ok() == Some("SRV_OFF") => Some(v.value),
+            _ => None,
+        });
+        assert_eq!(off, Some(1 << 3));
+        let eff4 = out.iter().find_map(|o| match &o.msg {
+            MavMessage::NAMED_VALUE_FLOAT(v) if v.name.to_str().ok() == Some("EFF_4") => Some(v.value),
+            _ => None,
+        });
+        assert_eq!(eff4, Some(0.0));
+        // Heartbeat to every link, the state timeout's neutral command to the simulator.
+        let t0 = Instant::now();
+        g.connected(t0);
+        let mut out = vec![];
+        g.tick(t0 + Duration::from_secs(1), &mut out);
+        assert!(out.iter().any(|o| o.route == Route::All && o.msg.message_name() == "HEARTBEAT"));
+        assert!(out.iter().any(|o| o.route == Route::Sim && o.msg.message_name() == "HIL_ACTUATOR_CONTROLS"));
+    }
+
+    #[test]
+    fn addressing_by_system_and_component() {
+        let mut g = gw(Method::Pinv);
+        for (sys, comp, answered) in
+            [(1, 1, true), (0, 0, true), (1, 0, true), (0, 1, true), (2, 1, false), (1, 50, false)]
+        {
+            let mut out = vec![];
+            let req = PARAM_REQUEST_LIST_DATA { target_system: sys, target_component: comp };
+            g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(req)), Instant::now(), &mut out);
+            assert_eq!(!out.is_empty(), answered, "{sys}:{comp}");
+        }
+        // Ground stations' first questions: version, mission, FTP.
+        let mut out = vec![];
+        let req = COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            param1: 148.0,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        };
+        g.handle(&frame(MavMessage::COMMAND_LONG(req)), Instant::now(), &mut out);
+        assert_eq!(ack_of(&out).result, MavResult::MAV_RESULT_ACCEPTED);
+        assert!(out.iter().any(|o| o.msg.message_name() == "AUTOPILOT_VERSION"));
+        let mut out = vec![];
+        let req = MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 1, ..Default::default() };
+        g.handle(&frame(MavMessage::MISSION_REQUEST_LIST(req)), Instant::now(), &mut out);
+        assert!(matches!(&out[0].msg, MavMessage::MISSION_COUNT(c) if c.count == 0 && c.target_system == 200));
+        let mut out = vec![];
+        let mut payload = [0u8; 251];
+        payload[..4].copy_from_slice(&[9, 0, 0, 4]); // seq 9, OpenFileRO
+        let req = FILE_TRANSFER_PROTOCOL_DATA { target_network: 0, target_system: 1, target_component: 1, payload };
+        g.handle(&frame(MavMessage::FILE_TRANSFER_PROTOCOL(req)), Instant::now(), &mut out);
+        match &out[0].msg {
+            MavMessage::FILE_TRANSFER_PROTOCOL(f) => {
+                assert_eq!(&f.payload[..6], &[10, 0, 0, 129, 1, 4]);
+                assert_eq!(f.payload[12], 7);
+                assert_eq!((f.target_system, f.target_component), (200, 3));
+            }
+            other => panic!("{other:?}"),
         }
     }
 }

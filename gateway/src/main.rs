@@ -25,6 +25,14 @@ struct Cli {
     /// Simulator connection: tcpout:HOST:PORT (simulator listens), udpin:HOST:PORT, udpout:HOST:PORT
     #[arg(long, default_value = "tcpout:127.0.0.1:4560")]
     sim: Endpoint,
+    /// Ground-station link (QGroundControl, MAVProxy): udpout:HOST:PORT (the ground
+    /// station listens, e.g. udpout:127.0.0.1:14550) or udpin:HOST:PORT. None by default
+    #[arg(long)]
+    gcs: Option<Endpoint>,
+    /// Ground-station telemetry rate (ATTITUDE, VFR_HUD, SERVO_OUTPUT_RAW,
+    /// ACTUATOR_OUTPUT_STATUS), Hz of simulated time
+    #[arg(long, default_value_t = 20.0)]
+    gcs_rate: f64,
     /// Airframe file (default: the built-in ADMIRE airframe)
     #[arg(long)]
     airframe: Option<PathBuf>,
@@ -113,6 +121,9 @@ fn run(cli: Cli) -> Result<(), String> {
     if !(cli.trim_alpha.is_finite() && cli.trim_alpha.abs() <= 45.0) {
         return Err(format!("--trim-alpha {} must be within ±45 deg", cli.trim_alpha));
     }
+    if !(cli.gcs_rate.is_finite() && cli.gcs_rate >= 0.1 && cli.gcs_rate <= 1000.0) {
+        return Err(format!("--gcs-rate {} must be in [0.1, 1000] Hz", cli.gcs_rate));
+    }
     let mut fc = FlightControl::new(&af, ctrl, cli.method);
     fc.rate_limits = !cli.ideal_actuators;
     let cfg = Config {
@@ -121,6 +132,7 @@ fn run(cli: Cli) -> Result<(), String> {
         trim_alpha: cli.trim_alpha,
         state_timeout: Duration::from_secs_f64(cli.state_timeout),
         limits: StateLimits::default(),
+        telemetry_period_us: (1e6 / cli.gcs_rate).round() as u64,
     };
     tracing::info!(
         "gateway {} (sys {}, comp {}), allocator {}, ρ = {}, {} actuators, airframe {}",
@@ -134,6 +146,10 @@ fn run(cli: Cli) -> Result<(), String> {
     );
     let mut gw = Gateway::new(&af, fc, params, cfg);
     let stop = Arc::new(AtomicBool::new(false));
-    Runner::new(cli.sim, cli.system_id, cli.component_id).run(&mut gw, &stop);
+    let mut runner = Runner::new(cli.sim, cli.system_id, cli.component_id);
+    if let Some(ep) = &cli.gcs {
+        runner = runner.with_gcs(ep).map_err(|e| format!("ground-station link {ep}: {e}"))?;
+    }
+    runner.run(&mut gw, &stop);
     Ok(())
 }

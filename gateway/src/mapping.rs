@@ -213,6 +213,152 @@ pub fn param_value(name: &str, value: f32, index: u16, count: u16) -> MavMessage
     })
 }
 
+/// Roll, pitch, yaw (rad, ZYX) of the body → NED quaternion q = [w, x, y, z].
+pub fn euler_from_quaternion(q: [f64; 4]) -> [f64; 3] {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if !(n.is_finite() && n > 0.0) {
+        return [0.0; 3];
+    }
+    let [w, x, y, z] = q.map(|c| c / n);
+    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    [roll, pitch, yaw]
+}
+
+/// A finite f64 as f32, 0 otherwise (telemetry never carries NaN from a bad field).
+fn finite32(v: f64) -> f32 {
+    if v.is_finite() { v as f32 } else { 0.0 }
+}
+
+/// ATTITUDE from a state; `time_boot_ms` is the simulated time.
+pub fn attitude(m: &HIL_STATE_QUATERNION_DATA) -> MavMessage {
+    let [roll, pitch, yaw] = euler_from_quaternion(m.attitude_quaternion.map(f64::from));
+    MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: (m.time_usec / 1000) as u32,
+        roll: finite32(roll),
+        pitch: finite32(pitch),
+        yaw: finite32(yaw),
+        rollspeed: finite32(f64::from(m.rollspeed)),
+        pitchspeed: finite32(f64::from(m.pitchspeed)),
+        yawspeed: finite32(f64::from(m.yawspeed)),
+    })
+}
+
+/// VFR_HUD from a state: airspeed |v| (no wind: the same velocity α and β come
+/// from), ground speed √(vN² + vE²), alt (m), climb −vD, heading the yaw in
+/// degrees 0..359, throttle 0 (the gateway drives no engine).
+pub fn vfr_hud(m: &HIL_STATE_QUATERNION_DATA) -> MavMessage {
+    let [vn, ve, vd] = [m.vx, m.vy, m.vz].map(|c| f64::from(c) / 100.0);
+    let [_, _, yaw] = euler_from_quaternion(m.attitude_quaternion.map(f64::from));
+    let heading = yaw.to_degrees().rem_euclid(360.0);
+    let heading = if heading.is_finite() { (heading.round() as i16).rem_euclid(360) } else { 0 };
+    MavMessage::VFR_HUD(VFR_HUD_DATA {
+        airspeed: finite32((vn * vn + ve * ve + vd * vd).sqrt()),
+        groundspeed: finite32((vn * vn + ve * ve).sqrt()),
+        alt: m.alt as f32 / 1000.0,
+        climb: finite32(-vd),
+        heading,
+        throttle: 0,
+    })
+}
+
+/// SERVO_OUTPUT_RAW: normalised controls c ∈ [−1, 1] as PWM 1500 + 500·c µs; channels
+/// beyond `controls` 0 (not driven).
+pub fn servo_output_raw(time_usec: u64, controls: &[f32]) -> MavMessage {
+    let mut pwm = [0u16; 16];
+    for (dst, c) in pwm.iter_mut().zip(controls) {
+        let c = if c.is_finite() { c.clamp(-1.0, 1.0) } else { 0.0 };
+        *dst = (1500.0 + 500.0 * c).round() as u16;
+    }
+    MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+        time_usec: time_usec as u32,
+        servo1_raw: pwm[0],
+        servo2_raw: pwm[1],
+        servo3_raw: pwm[2],
+        servo4_raw: pwm[3],
+        servo5_raw: pwm[4],
+        servo6_raw: pwm[5],
+        servo7_raw: pwm[6],
+        servo8_raw: pwm[7],
+        port: 0,
+        servo9_raw: pwm[8],
+        servo10_raw: pwm[9],
+        servo11_raw: pwm[10],
+        servo12_raw: pwm[11],
+        servo13_raw: pwm[12],
+        servo14_raw: pwm[13],
+        servo15_raw: pwm[14],
+        servo16_raw: pwm[15],
+    })
+}
+
+pub fn named_float(time_boot_ms: u32, name: &str, value: f32) -> MavMessage {
+    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA { time_boot_ms, value, name: name.into() })
+}
+
+pub fn named_int(time_boot_ms: u32, name: &str, value: i32) -> MavMessage {
+    MavMessage::NAMED_VALUE_INT(NAMED_VALUE_INT_DATA { time_boot_ms, value, name: name.into() })
+}
+
+/// AUTOPILOT_VERSION: MAVLink 2, parameters as C-cast floats (QGroundControl asks for it first).
+pub fn autopilot_version(system_id: u8) -> MavMessage {
+    let version = env!("CARGO_PKG_VERSION").split('.').map(|p| p.parse::<u32>().unwrap_or(0)).collect::<Vec<_>>();
+    let v = |i: usize| version.get(i).copied().unwrap_or(0).min(255);
+    MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+        // Every flag explicit: rust-mavlink's Default is the first flag, not empty.
+        capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+        // Release type 0xFF (official) in the low byte, as PX4 encodes it.
+        flight_sw_version: (v(0) << 24) | (v(1) << 16) | (v(2) << 8) | 0xFF,
+        uid: u64::from(system_id),
+        ..Default::default()
+    })
+}
+
+/// MAVLink FTP opcodes of the answers (a request never has them).
+const FTP_ACK: u8 = 128;
+const FTP_NAK: u8 = 129;
+/// MAVLink FTP error: the gateway has no file system.
+pub const FTP_ERR_UNKNOWN_COMMAND: u8 = 7;
+
+/// The answer to a MAVLink FTP request: NAK, "unknown command" (the gateway
+/// serves no files; ground stations then fall back to the parameter protocol
+/// at once instead of after their FTP timeout). None for an answer (no loops).
+pub fn ftp_nak(req: &FILE_TRANSFER_PROTOCOL_DATA, target_system: u8, target_component: u8) -> Option<MavMessage> {
+    // Payload: seq u16, session, opcode, size, req_opcode, burst_complete, padding, offset u32, data.
+    let p = &req.payload;
+    let opcode = p[3];
+    if opcode == FTP_ACK || opcode == FTP_NAK {
+        return None;
+    }
+    let seq = u16::from_le_bytes([p[0], p[1]]).wrapping_add(1);
+    let mut payload = [0u8; 251];
+    payload[..2].copy_from_slice(&seq.to_le_bytes());
+    payload[2] = p[2];
+    payload[3] = FTP_NAK;
+    payload[4] = 1;
+    payload[5] = opcode;
+    payload[12] = FTP_ERR_UNKNOWN_COMMAND;
+    Some(MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system,
+        target_component,
+        payload,
+    }))
+}
+
+/// MISSION_COUNT 0: the gateway holds no mission (ground stations ask at connect).
+pub fn mission_count_empty(target_system: u8, target_component: u8, mission_type: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 0,
+        target_system,
+        target_component,
+        mission_type,
+        opaque_id: 0,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -357,5 +503,35 @@ mod tests {
     fn param_names_are_read_up_to_nul() {
         assert_eq!(param_name(b"EFF_1\0\0\0\0\0\0\0\0\0\0\0"), "EFF_1");
         assert_eq!(param_name(b"ABCDEFGHIJKLMNOP"), "ABCDEFGHIJKLMNOP");
+    }
+
+    #[test]
+    fn telemetry_from_a_state() {
+        let (roll, pitch, yaw) = (0.3, -0.2, 2.5);
+        let q = euler(roll, pitch, yaw);
+        let e = euler_from_quaternion(q);
+        assert!((e[0] - roll).abs() < 1e-12 && (e[1] - pitch).abs() < 1e-12 && (e[2] - yaw).abs() < 1e-12);
+        let mut m = hil(q, [100.0, -50.0, 20.0], [0.1, 0.2, 0.3]);
+        m.alt = 3_000_500;
+        match vfr_hud(&m) {
+            MavMessage::VFR_HUD(v) => {
+                assert!((v.airspeed - (100f32 * 100.0 + 2500.0 + 400.0).sqrt()).abs() < 1e-3);
+                assert!((v.groundspeed - 12500f32.sqrt()).abs() < 1e-3);
+                assert_eq!((v.alt, v.climb, v.heading), (3000.5, -20.0, 143));
+            }
+            _ => unreachable!(),
+        }
+        m.attitude_quaternion = [f32::NAN; 4];
+        match attitude(&m) {
+            MavMessage::ATTITUDE(a) => assert!(a.roll == 0.0 && a.yaw == 0.0 && a.rollspeed == 0.1),
+            _ => unreachable!(),
+        }
+        match servo_output_raw(7, &[1.0, -1.0, 0.5, f32::NAN]) {
+            MavMessage::SERVO_OUTPUT_RAW(s) => {
+                assert_eq!([s.servo1_raw, s.servo2_raw, s.servo3_raw, s.servo4_raw], [2000, 1000, 1750, 1500]);
+                assert_eq!(s.servo5_raw, 0, "channels the gateway does not drive: 0");
+            }
+            _ => unreachable!(),
+        }
     }
 }

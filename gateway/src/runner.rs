@@ -1,13 +1,24 @@
 //! The I/O loop: keep a link to the simulator (reconnecting whenever it goes),
 //! feed its bytes through the framer into the gateway, and send what the
-//! gateway answers as MAVLink 2.
+//! gateway answers as MAVLink 2; optionally a ground-station link beside it.
+//!
+//! One thread does it all, in this order on every pass: read the simulator
+//! (waiting at most [`POLL`]), handle its frames and send their answers, then
+//! the ground station's pending datagrams for at most [`GCS_BUDGET`], then the
+//! timed duties. The ground-station socket is non-blocking both ways: nothing
+//! waits for it, a datagram that cannot go out is dropped and counted, and a
+//! flood of input is read through a slice at a time (the kernel drops what its
+//! socket buffer cannot hold). So a lockstep state waits for at most one budget
+//! of ground-station work plus the frame being handled; see [`GCS_BUDGET`].
 
-use crate::connection::{Endpoint, Link};
-use crate::core::Gateway;
-use crate::framing::{self, Framer};
+use crate::connection::{Endpoint, Link, POLL};
+use crate::core::{Gateway, Out, Route};
+use crate::framing::{self, Frame, Framer};
 use mavlink::MavHeader;
 use mavlink::Message;
 use mavlink::dialects::common::MavMessage;
+use std::io;
+use std::net::SocketAddr;
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,27 +27,239 @@ use tracing::{debug, error, info, warn};
 
 const RETRY: Duration = Duration::from_millis(200);
 
+/// Ground-station work per pass of the loop. After it, back to the simulator:
+/// a state that arrives meanwhile waits for the rest of the budget plus the
+/// frame in hand (its handling and answers, a few tens of µs at most: the
+/// largest answer is the 12 PARAM_VALUE of a PARAM_REQUEST_LIST).
+pub const GCS_BUDGET: Duration = Duration::from_micros(300);
+
+/// Largest datagram sent to the ground station; frames are never split.
+const GCS_DATAGRAM: usize = 1200;
+
+/// Counters of the ground-station link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GcsStats {
+    pub frames_in: u64,
+    pub messages_out: u64,
+    pub datagrams_out: u64,
+    /// Datagrams not sent: no peer yet (udpin), a full socket buffer, an ICMP error.
+    pub datagrams_dropped: u64,
+    /// Passes that ended with ground-station input still waiting.
+    pub budget_exhausted: u64,
+}
+
+struct Gcs {
+    endpoint: Endpoint,
+    link: Link,
+    framer: Framer,
+    buf: Vec<u8>,
+    bytes: Vec<u8>,
+    sequence: u8,
+    stats: GcsStats,
+    peer: Option<SocketAddr>,
+}
+
+impl Gcs {
+    fn open(endpoint: &Endpoint) -> io::Result<Gcs> {
+        if matches!(endpoint, Endpoint::TcpOut(_)) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("--gcs {endpoint}: the ground-station link is udpin:HOST:PORT or udpout:HOST:PORT"),
+            ));
+        }
+        let link = Link::open(endpoint)?;
+        link.set_nonblocking()?;
+        Ok(Gcs {
+            endpoint: endpoint.clone(),
+            link,
+            framer: Framer::new(),
+            buf: vec![0u8; 64 * 1024],
+            bytes: Vec::with_capacity(2 * GCS_DATAGRAM),
+            sequence: 0,
+            stats: GcsStats::default(),
+            peer: None,
+        })
+    }
+
+    fn send(&mut self, upto: usize) {
+        if upto == 0 {
+            return;
+        }
+        match self.link.send_datagram(&self.bytes[..upto]) {
+            Ok(true) => self.stats.datagrams_out += 1,
+            _ => self.stats.datagrams_dropped += 1,
+        }
+        self.bytes.drain(..upto);
+    }
+
+    fn queue(&mut self, header: MavHeader, msg: &MavMessage) {
+        let start = self.bytes.len();
+        framing::encode_v2(&mut self.bytes, header, msg);
+        self.sequence = self.sequence.wrapping_add(1);
+        self.stats.messages_out += 1;
+        if self.bytes.len() > GCS_DATAGRAM {
+            // What was there before this frame goes out; this frame starts the next datagram.
+            self.send(start);
+        }
+    }
+
+    fn flush(&mut self) {
+        self.send(self.bytes.len());
+    }
+
+    /// Log the peer when it appears or changes (udpin: whoever sent last).
+    fn note_peer(&mut self) {
+        let p = self.link.peer();
+        if p.is_some() && p != self.peer {
+            info!("ground station at {} ({})", p.map(|a| a.to_string()).unwrap_or_default(), self.endpoint);
+            self.peer = p;
+        }
+    }
+}
+
+/// Where the message being answered came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    Sim,
+    Gcs,
+    Timer,
+}
+
+/// (to the simulator, to the ground station) for a route and a source.
+fn destinations(route: Route, source: Source) -> (bool, bool) {
+    match (route, source) {
+        (Route::Reply | Route::Notice, Source::Gcs) => (false, true),
+        (Route::Reply, _) => (true, false),
+        (Route::Notice, _) => (true, true),
+        (Route::Gcs, _) => (false, true),
+        (Route::Sim, _) => (true, false),
+        (Route::All, _) => (true, true),
+    }
+}
+
+/// Handle one frame; a panic (a bug) drops the message but keeps the lockstep.
+fn handle_guarded(gw: &mut Gateway, frame: &Frame, now: Instant, out: &mut Vec<Out>) {
+    // Last line of defence: no input may take the gateway down.
+    let r = std::panic::catch_unwind(AssertUnwindSafe(|| gw.handle(frame, now, out)));
+    if r.is_err() {
+        error!("internal error while handling {}; message dropped", frame.msg.message_name());
+        if let MavMessage::HIL_STATE_QUATERNION(m) = &frame.msg {
+            gw.last_command_reply(m.time_usec, out);
+        }
+    }
+}
+
 pub struct Runner {
     pub endpoint: Endpoint,
     pub system_id: u8,
     pub component_id: u8,
     sequence: u8,
+    sim_bytes: Vec<u8>,
+    gcs: Option<Gcs>,
 }
 
 impl Runner {
     pub fn new(endpoint: Endpoint, system_id: u8, component_id: u8) -> Self {
-        Self { endpoint, system_id, component_id, sequence: 0 }
+        Self { endpoint, system_id, component_id, sequence: 0, sim_bytes: Vec::with_capacity(4096), gcs: None }
     }
 
-    fn encode(&mut self, msgs: &[MavMessage], bytes: &mut Vec<u8>) {
-        for m in msgs {
-            let h = MavHeader {
-                system_id: u32::from(self.system_id),
-                component_id: self.component_id,
-                sequence: self.sequence,
-            };
-            self.sequence = self.sequence.wrapping_add(1);
-            framing::encode_v2(bytes, h, m);
+    /// Add the ground-station link (`udpin:` or `udpout:`), opened now: a port
+    /// that cannot be bound is an error at start, not later.
+    pub fn with_gcs(mut self, endpoint: &Endpoint) -> io::Result<Self> {
+        self.gcs = Some(Gcs::open(endpoint)?);
+        Ok(self)
+    }
+
+    pub fn gcs_stats(&self) -> Option<GcsStats> {
+        self.gcs.as_ref().map(|g| g.stats)
+    }
+
+    fn header(system_id: u8, component_id: u8, sequence: u8) -> MavHeader {
+        MavHeader { system_id: u32::from(system_id), component_id, sequence }
+    }
+
+    /// Send `out` (drained) where each message's route and `source` say: the
+    /// simulator's share first, in one write, then the ground station's.
+    fn dispatch(&mut self, sim: Option<&mut Link>, source: Source, out: &mut Vec<Out>) -> io::Result<()> {
+        if out.is_empty() {
+            return Ok(());
+        }
+        if let Some(link) = sim {
+            self.sim_bytes.clear();
+            for o in out.iter() {
+                if destinations(o.route, source).0 {
+                    let h = Self::header(self.system_id, self.component_id, self.sequence);
+                    self.sequence = self.sequence.wrapping_add(1);
+                    framing::encode_v2(&mut self.sim_bytes, h, &o.msg);
+                }
+            }
+            if !self.sim_bytes.is_empty() {
+                link.send(&self.sim_bytes)?;
+            }
+        }
+        if let Some(g) = self.gcs.as_mut() {
+            for o in out.iter() {
+                if destinations(o.route, source).1 {
+                    let h = Self::header(self.system_id, self.component_id, g.sequence);
+                    g.queue(h, &o.msg);
+                }
+            }
+            g.flush();
+        }
+        out.clear();
+        Ok(())
+    }
+
+    /// The ground station's pending input, for at most [`GCS_BUDGET`].
+    fn poll_gcs(&mut self, gw: &mut Gateway, mut sim: Option<&mut Link>, out: &mut Vec<Out>) -> io::Result<()> {
+        let start = Instant::now();
+        loop {
+            let Some(g) = self.gcs.as_mut() else { return Ok(()) };
+            match g.framer.next_frame() {
+                Some(Ok(frame)) => {
+                    g.stats.frames_in += 1;
+                    handle_guarded(gw, &frame, Instant::now(), out);
+                    if out.len() >= 32 {
+                        self.dispatch(sim.as_deref_mut(), Source::Gcs, out)?;
+                    }
+                }
+                Some(Err(d)) => debug!("dropped ground-station input: {d:?}"),
+                None => {
+                    let n = g.link.recv(&mut g.buf).unwrap_or(0);
+                    if n == 0 {
+                        break;
+                    }
+                    g.framer.push(&g.buf[..n]);
+                    g.note_peer();
+                }
+            }
+            if start.elapsed() >= GCS_BUDGET {
+                if let Some(g) = self.gcs.as_mut() {
+                    g.stats.budget_exhausted += 1;
+                }
+                break;
+            }
+        }
+        self.dispatch(sim, Source::Gcs, out)
+    }
+
+    /// Wait `dur` without a simulator, serving the ground station meanwhile.
+    fn idle(&mut self, gw: &mut Gateway, dur: Duration) {
+        let end = Instant::now() + dur;
+        if self.gcs.is_none() {
+            std::thread::sleep(dur);
+            return;
+        }
+        let mut out: Vec<Out> = Vec::with_capacity(64);
+        loop {
+            let _ = self.poll_gcs(gw, None, &mut out);
+            gw.tick(Instant::now(), &mut out);
+            let _ = self.dispatch(None, Source::Timer, &mut out);
+            let now = Instant::now();
+            if now >= end {
+                return;
+            }
+            std::thread::sleep(POLL.min(end - now));
         }
     }
 
@@ -44,6 +267,9 @@ impl Runner {
     pub fn run(&mut self, gw: &mut Gateway, stop: &Arc<AtomicBool>) {
         let mut waiting_logged = false;
         let mut sessions = 0u64;
+        if let Some(g) = &self.gcs {
+            info!("ground-station link {}", g.endpoint);
+        }
         while !stop.load(Ordering::Relaxed) {
             let mut link = match Link::open(&self.endpoint) {
                 Ok(l) => l,
@@ -52,7 +278,7 @@ impl Runner {
                         info!("waiting for the simulator at {} ({e})", self.endpoint);
                         waiting_logged = true;
                     }
-                    std::thread::sleep(RETRY);
+                    self.idle(gw, RETRY);
                     continue;
                 }
             };
@@ -70,9 +296,15 @@ impl Runner {
                 "connection {sessions} ended ({reason}); states {} ignored {} timeouts {} commands {}",
                 s.states, s.ignored_states, s.timeouts, s.commands
             );
+            if let Some(g) = self.gcs_stats() {
+                info!(
+                    "ground station so far: {} frames in, {} messages in {} datagrams out, {} datagrams dropped",
+                    g.frames_in, g.messages_out, g.datagrams_out, g.datagrams_dropped
+                );
+            }
             if !stop.load(Ordering::Relaxed) {
                 warn!("simulator connection lost: {reason}; reconnecting");
-                std::thread::sleep(RETRY);
+                self.idle(gw, RETRY);
             }
         }
     }
@@ -80,8 +312,7 @@ impl Runner {
     fn serve(&mut self, link: &mut Link, gw: &mut Gateway, stop: &Arc<AtomicBool>) -> String {
         let mut framer = Framer::new();
         let mut buf = vec![0u8; 16 * 1024];
-        let mut out: Vec<MavMessage> = Vec::with_capacity(64);
-        let mut bytes: Vec<u8> = Vec::with_capacity(4096);
+        let mut out: Vec<Out> = Vec::with_capacity(64);
         let mut last_report = framer.stats;
         while !stop.load(Ordering::Relaxed) {
             match link.recv(&mut buf) {
@@ -91,36 +322,26 @@ impl Runner {
             let now = Instant::now();
             while let Some(item) = framer.next_frame() {
                 match item {
-                    Ok(frame) => {
-                        // Last line of defence: no input may take the gateway down.
-                        let r = std::panic::catch_unwind(AssertUnwindSafe(|| gw.handle(&frame, now, &mut out)));
-                        if r.is_err() {
-                            error!("internal error while handling {}; message dropped", frame.msg.message_name());
-                            if let MavMessage::HIL_STATE_QUATERNION(m) = &frame.msg {
-                                gw.last_command_reply(m.time_usec, &mut out);
-                            }
-                        }
-                    }
+                    Ok(frame) => handle_guarded(gw, &frame, now, &mut out),
                     Err(d) => debug!("dropped input: {d:?}"),
                 }
                 if out.len() >= 32 {
                     // A burst of requests: send as we go, memory stays bounded.
-                    bytes.clear();
-                    self.encode(&out, &mut bytes);
-                    out.clear();
-                    if let Err(e) = link.send(&bytes) {
+                    if let Err(e) = self.dispatch(Some(&mut *link), Source::Sim, &mut out) {
                         return e.to_string();
                     }
                 }
             }
+            // The lockstep answers go out before anything else is looked at.
+            if let Err(e) = self.dispatch(Some(&mut *link), Source::Sim, &mut out) {
+                return e.to_string();
+            }
+            if let Err(e) = self.poll_gcs(gw, Some(&mut *link), &mut out) {
+                return e.to_string();
+            }
             gw.tick(Instant::now(), &mut out);
-            if !out.is_empty() {
-                bytes.clear();
-                self.encode(&out, &mut bytes);
-                out.clear();
-                if let Err(e) = link.send(&bytes) {
-                    return e.to_string();
-                }
+            if let Err(e) = self.dispatch(Some(&mut *link), Source::Timer, &mut out) {
+                return e.to_string();
             }
             let st = framer.stats;
             let rejected = |s: &framing::FramerStats| s.bad_crc + s.unknown_id + s.parse_errors + s.incompatible;
@@ -134,5 +355,30 @@ impl Runner {
             }
         }
         "stopped".to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn routes_map_onto_links_by_source() {
+        use Route::*;
+        // Answers go back where the request came from; notices also reach the ground station once.
+        assert_eq!(destinations(Reply, Source::Sim), (true, false));
+        assert_eq!(destinations(Reply, Source::Gcs), (false, true));
+        assert_eq!(destinations(Notice, Source::Sim), (true, true));
+        assert_eq!(destinations(Notice, Source::Gcs), (false, true));
+        assert_eq!(destinations(Gcs, Source::Sim), (false, true));
+        assert_eq!(destinations(Sim, Source::Timer), (true, false));
+        assert_eq!(destinations(All, Source::Timer), (true, true));
+    }
+
+    #[test]
+    fn the_gcs_link_is_udp_only() {
+        assert!(Gcs::open(&"tcpout:127.0.0.1:5760".parse().unwrap()).is_err());
+        let g = Gcs::open(&"udpin:127.0.0.1:0".parse().unwrap()).unwrap();
+        assert!(g.link.peer().is_none());
     }
 }
