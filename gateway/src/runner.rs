@@ -8,8 +8,9 @@
 //! timed duties. The ground-station socket is non-blocking both ways: nothing
 //! waits for it, a datagram that cannot go out is dropped and counted, and a
 //! flood of input is read through a slice at a time (the kernel drops what its
-//! socket buffer cannot hold). So a lockstep state waits for at most one budget
-//! of ground-station work plus the frame being handled; see [`GCS_BUDGET`].
+//! socket buffer cannot hold), with a pause after every pass that used up its
+//! budget. So a lockstep state waits for at most one budget of ground-station
+//! work plus the frame being handled; see [`GCS_BUDGET`] and [`GCS_BACKOFF`].
 
 use crate::connection::{Endpoint, Link, POLL};
 use crate::core::{Gateway, Out, Route};
@@ -32,6 +33,12 @@ const RETRY: Duration = Duration::from_millis(200);
 /// frame in hand (its handling and answers, a few tens of µs at most: the
 /// largest answer is the 12 PARAM_VALUE of a PARAM_REQUEST_LIST).
 pub const GCS_BUDGET: Duration = Duration::from_micros(300);
+
+/// After a pass that used up its budget, the ground station waits this long:
+/// a flood gets at most GCS_BUDGET / (GCS_BUDGET + GCS_BACKOFF) ≈ 23 % of a
+/// core, and the rest of the time the loop sleeps in the simulator's read,
+/// leaving the CPU to the simulator.
+pub const GCS_BACKOFF: Duration = Duration::from_millis(1);
 
 /// Largest datagram sent to the ground station; frames are never split.
 const GCS_DATAGRAM: usize = 1200;
@@ -57,6 +64,8 @@ struct Gcs {
     sequence: u8,
     stats: GcsStats,
     peer: Option<SocketAddr>,
+    /// No polling before this (set after a pass that used up its budget).
+    next_poll: Option<Instant>,
 }
 
 impl Gcs {
@@ -78,6 +87,7 @@ impl Gcs {
             sequence: 0,
             stats: GcsStats::default(),
             peer: None,
+            next_poll: None,
         })
     }
 
@@ -213,6 +223,11 @@ impl Runner {
     /// The ground station's pending input, for at most [`GCS_BUDGET`].
     fn poll_gcs(&mut self, gw: &mut Gateway, mut sim: Option<&mut Link>, out: &mut Vec<Out>) -> io::Result<()> {
         let start = Instant::now();
+        match self.gcs.as_ref() {
+            None => return Ok(()),
+            Some(g) if g.next_poll.is_some_and(|t| start < t) => return Ok(()),
+            Some(_) => {}
+        }
         loop {
             let Some(g) = self.gcs.as_mut() else { return Ok(()) };
             match g.framer.next_frame() {
@@ -236,6 +251,7 @@ impl Runner {
             if start.elapsed() >= GCS_BUDGET {
                 if let Some(g) = self.gcs.as_mut() {
                     g.stats.budget_exhausted += 1;
+                    g.next_poll = Some(Instant::now() + GCS_BACKOFF);
                 }
                 break;
             }
