@@ -99,10 +99,12 @@ class Gcs:
 
 
 @contextlib.contextmanager
-def gcs_rig(tmp_path, *args):
+def gcs_rig(tmp_path, *args, state_timeout=60):
     """Simulator peer, ground station, gateway with --gcs udpout to the ground station."""
     peer, gcs = Peer(), Gcs()
-    gw = Gateway(peer.port, tmp_path, "--gcs", f"udpout:127.0.0.1:{gcs.port}", "--state-timeout", "60", *args)
+    gw = Gateway(
+        peer.port, tmp_path, "--gcs", f"udpout:127.0.0.1:{gcs.port}", "--state-timeout", str(state_timeout), *args
+    )
     try:
         peer.accept()
         hb = gcs.wait_type("HEARTBEAT", 5.0)
@@ -228,6 +230,43 @@ def test_gcs_parameters_failure_injection_and_reallocation(tmp_path):
         assert gcs.wait_type("STATUSTEXT", 3.0, lambda m: "servo 4 ok" in m.text) is not None
         assert gcs.wait_type("COMMAND_ACK", 0.3) is None, "the simulator's ACK stays on its link"
         assert gw.alive()
+
+
+def test_gcs_hears_of_the_state_timeout_and_its_end(tmp_path):
+    with gcs_rig(tmp_path, state_timeout=0.3) as (peer, gcs, gw, _):
+        for k in range(5):
+            step(peer, 1 + k, X)
+        txt = gcs.wait_type("STATUSTEXT", 3.0, lambda m: "no state" in m.text)
+        assert txt is not None and txt.severity == mav2.MAV_SEVERITY_CRITICAL
+        hb = gcs.wait_type("HEARTBEAT", 2.5, lambda m: m.system_status == mav2.MAV_STATE_CRITICAL)
+        assert hb is not None
+        assert peer.wait_type("STATUSTEXT", 1.0, lambda m: "no state" in m.text) is not None, "as before"
+        neutral = peer.wait_type("HIL_ACTUATOR_CONTROLS", 1.0)  # the surfaces to neutral, simulator only
+        assert neutral is not None and all(v == 0.0 for v in neutral.controls)
+        assert not [m for m in gcs.received if m.get_type() == "HIL_ACTUATOR_CONTROLS"]
+        step(peer, 100, X)
+        assert gcs.wait_type("STATUSTEXT", 2.0, lambda m: "resumed" in m.text) is not None
+        assert gw.alive()
+
+
+def test_gcs_is_served_while_the_simulator_is_away(tmp_path):
+    """No simulator listening: the gateway keeps retrying it and the ground station still
+    gets heartbeats and answers."""
+    gcs = Gcs()
+    nobody = free_udp_port()  # no TCP listener there either (a free UDP port is not proof; checked below)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        assert probe.connect_ex(("127.0.0.1", nobody)) != 0
+    gw = Gateway(nobody, tmp_path, "--gcs", f"udpout:127.0.0.1:{gcs.port}")
+    try:
+        assert gcs.wait_type("HEARTBEAT", 5.0) is not None
+        gcs.send(gcs.mav.param_request_read_encode(1, 1, b"CA_METHOD", -1))
+        pv = gcs.wait_type("PARAM_VALUE", 3.0, lambda m: m.param_id == "CA_METHOD")
+        assert pv is not None and pv.param_value == 0.0
+        assert gcs.wait_type("HEARTBEAT", 2.5) is not None, "heartbeats go on"
+        assert "waiting for the simulator" in gw.text() and gw.alive()
+    finally:
+        gw.stop()
+        gcs.close()
 
 
 # ---------------------------------------------------------------- the lockstep is never held up
