@@ -5,9 +5,9 @@
 //! - [`mapping`]: pure protocol mapping (state → x, MANUAL_CONTROL → r, u → controls, messages out);
 //! - [`params`]: the parameter table (EFF_i, RFTCA_RHO, CA_METHOD, REF_*);
 //! - [`faults`]: MAV_CMD_INJECT_FAILURE for servos (OK, OFF, STUCK);
-//! - [`core`]: the gateway's state machine, message in → messages out, no I/O;
-//! - [`connection`]: tcpout/udpin/udpout links with reconnection;
-//! - [`runner`]: the I/O loop that ties them together.
+//! - [`core`]: the gateway's state machine, message in → routed messages out, no I/O;
+//! - [`connection`]: tcpout/udpin/udpout links (the simulator's; the ground station's, non-blocking UDP);
+//! - [`runner`]: the I/O loop that ties them together, lockstep first, then the ground station.
 
 pub mod connection;
 pub mod core;
