@@ -160,6 +160,45 @@ class Link:
         self.server.close()
 
 
+class GcsLink:
+    """A ground station on UDP (`udpin`): the gateway, started with
+    `--gcs udpout:127.0.0.1:PORT`, sends to it, and it answers to where the gateway's
+    datagrams come from. Same send/wait interface as `Link`."""
+
+    def __init__(self, host, port):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.peer = None
+        self.mav = mav2.MAVLink(None, srcSystem=255, srcComponent=190)  # a ground station's ids
+        self.mav.robust_parsing = True
+        self.inbox = []
+        print(f"bridge: ground station listening on udp {host}:{port}", flush=True)
+
+    def _pump(self, timeout):
+        r, _, _ = select.select([self.sock], [], [], max(0.0, timeout))
+        if not r:
+            return
+        data, self.peer = self.sock.recvfrom(65536)
+        for m in self.mav.parse_buffer(data) or []:
+            if m.get_type() != "BAD_DATA":
+                self.inbox.append(m)
+
+    def send(self, msg):
+        if self.peer is None:  # nothing heard yet: wait for the gateway's first datagram
+            deadline = time.monotonic() + 5.0
+            while self.peer is None and time.monotonic() < deadline:
+                self._pump(deadline - time.monotonic())
+            if self.peer is None:
+                raise ConnectionError("no datagram from the gateway on the ground-station link")
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def wait(self, pred, timeout):
+        return Link.wait(self, pred, timeout)
+
+    def close(self):
+        self.sock.close()
+
+
 def quaternion(phi, theta, psi):
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
     cp, sp = math.cos(theta / 2), math.sin(theta / 2)
@@ -237,6 +276,8 @@ class Flight:
         self.rows = []
         self.missed = 0
         self.acks = []
+        # The link the faults are told on: the ground station's (--tell-gcs) or the simulator's.
+        self.gcs = GcsLink(args.host, args.tell_gcs) if args.tell_gcs else None
 
     def tell(self, link, kind, i, f):
         if kind in ("lost", "stuck"):
@@ -292,7 +333,7 @@ class Flight:
                         eff[i - 1] = f
                 if a.tell:
                     for _, kind, i, f in due:
-                        self.tell(link, kind, i, f)
+                        self.tell(self.gcs or link, kind, i, f)
             alpha_r, beta_r, p_r = self.refs(t)
             axes = (round(alpha_r / a.ref_alpha_max * 1000), round(p_r / a.ref_p_max * 1000),
                     round(beta_r / a.ref_beta_max * 1000))
@@ -351,6 +392,9 @@ def main(argv=None):
     ap.add_argument("--fault-time", type=float, default=6.5)
     ap.add_argument("--tell", action="store_true",
                     help="report the fault to the autopilot (INJECT_FAILURE, PARAM_SET EFF_i)")
+    ap.add_argument("--tell-gcs", type=int, default=None, metavar="PORT",
+                    help="tell on a ground-station link instead: listen on UDP PORT, as a ground station "
+                    "that the gateway reaches with --gcs udpout:127.0.0.1:PORT")
     ap.add_argument("--method", type=int, default=None, help="PARAM_SET CA_METHOD before the flight")
     ap.add_argument("--duration", type=float, default=14.0)
     ap.add_argument("--seed", type=int, default=7)
@@ -369,6 +413,8 @@ def main(argv=None):
         flight.run(link)
     finally:
         link.close()
+        if flight.gcs:
+            flight.gcs.close()
         if a.csv:
             flight.write_csv(a.csv)
     n = len(flight.rows)

@@ -47,9 +47,17 @@ def read_csv(path):
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def fly(out_dir, name, scenario="manoeuvre", fault="none", tell=False, method=None, seed=7, port=None,
-        duration=14.0, fault_time=6.5, w_variance=0.3, timeout=120.0, gateway_args=()):
-    """One flight. Returns (csv dict, bridge log text, gateway log text)."""
+        duration=14.0, fault_time=6.5, w_variance=0.3, timeout=120.0, gateway_args=(), tell_gcs=False):
+    """One flight. Returns (csv dict, bridge log text, gateway log text). tell_gcs: the
+    fault is told on the gateway's ground-station link (`--gcs udpout:…`), as a ground
+    station such as MAVProxy would, instead of on the simulator link."""
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if not GATEWAY.exists():
@@ -61,6 +69,10 @@ def fly(out_dir, name, scenario="manoeuvre", fault="none", tell=False, method=No
             "--w-variance", str(w_variance), "--csv", str(csv_path), "--accept-timeout", "30"]
     if tell:
         bcmd.append("--tell")
+    if tell and tell_gcs:
+        gcs_port = free_udp_port()
+        bcmd += ["--tell-gcs", str(gcs_port)]
+        gateway_args = (*gateway_args, "--gcs", f"udpout:127.0.0.1:{gcs_port}")
     if method is not None:
         bcmd += ["--method", str(method)]
     blog_path, glog_path = out / f"{name}.bridge.log", out / f"{name}.gateway.log"
@@ -158,6 +170,8 @@ def main():
     ap.add_argument("--fault", default="none", help="none | case1 | case2 | stuck6 | lost:4,damaged:7:0.8,…")
     ap.add_argument("--fault-time", type=float, default=6.5)
     ap.add_argument("--tell", action="store_true", help="tell the gateway (INJECT_FAILURE + EFF_i)")
+    ap.add_argument("--tell-gcs", action="store_true",
+                    help="tell it on the ground-station link (--gcs) instead of the simulator link")
     ap.add_argument("--method", type=int, default=None, help="CA_METHOD: 0 rftca, 1 pinv, 2 cgi, 3 wls, 4 rlsca")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--duration", type=float, default=14.0)
@@ -171,7 +185,7 @@ def main():
         name += "_told" if a.tell else "_untold"
     kw = dict(scenario=a.scenario, method=a.method, seed=a.seed, port=a.port, duration=a.duration,
               fault_time=a.fault_time, w_variance=a.w_variance)
-    d, btext, _ = fly(a.out, name, fault=a.fault, tell=a.tell, **kw)
+    d, btext, _ = fly(a.out, name, fault=a.fault, tell=a.tell, tell_gcs=a.tell_gcs, **kw)
     free = None
     if a.fault != "none":
         free, _, _ = fly(a.out, f"{a.scenario}_none_{method}", **kw)

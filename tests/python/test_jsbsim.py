@@ -262,6 +262,24 @@ def test_case1_told_stays_controlled_within_1_3(tmp_path_factory):
     assert np.all(ratio <= 1.3), ratio
 
 
+def test_case1_told_by_the_ground_station_stays_controlled_within_1_3(tmp_path_factory):
+    """Case 1 told on the gateway's ground-station link (--gcs udpout), as MAVProxy or
+    QGroundControl would: the bridge listens as a ground station and sends INJECT_FAILURE
+    OFF servo 4 and PARAM_SET EFF_7 = 0.8 there; the simulator link carries only the flight."""
+    free, _, _ = flight(tmp_path_factory, "free7")
+    d, btext, gtext = flight(tmp_path_factory, "gcs7", fault="case1", tell=True, tell_gcs=True)
+    assert_controlled(d)
+    assert "ground station listening on udp" in btext
+    assert "told INJECT_FAILURE lost servo 4: result 0" in btext, btext[-2000:]
+    assert "PARAM_SET EFF_7 = 0.8: answered 0.8" in btext
+    assert "failure injected: servo 4 off" in gtext
+    k0 = int(np.searchsorted(d["t"], FAULT_T))
+    assert np.all(d["u_rie"][k0 + 30:] == 0.0), "the gateway did not take δrie to neutral"
+    ratio = fly.post_fault_ratio(d, free, FAULT_T)
+    print(f"\ncase 1 told by the ground station: post-fault RMS ratio (α, β, p) = {np.round(ratio, 3)}")
+    assert np.all(ratio <= 1.3), ratio
+
+
 def test_stuck_surface_told_stays_controlled_within_1_3(tmp_path_factory):
     free, _, _ = flight(tmp_path_factory, "free7")
     d, _, gtext = flight(tmp_path_factory, "stuck7", fault="stuck6", tell=True)
