@@ -13,6 +13,7 @@ pub mod airframe;
 pub mod allocation;
 pub mod bench;
 pub mod controller;
+pub mod fdi;
 pub mod flight_control;
 pub mod fmi;
 pub mod plots;

@@ -95,3 +95,50 @@ pub fn figures(
     panels(&p2, &format!("Control surfaces — {title}"), &surface_names(af), &surfaces, None, Some(&bounds), 2)?;
     Ok(vec![p1.display().to_string(), p2.display().to_string()])
 }
+
+/// The estimator's declarations in a run: time, delay after the fault onset
+/// (the paper case's or the extra surface fault's), surface, estimate.
+pub fn fdi_report(af: &Airframe, cfg: &crate::simulation::closed_loop::SimConfig, tr: &Trajectory) -> String {
+    let onset = cfg.surface_fault.map(|f| f.onset).or(cfg.case.fault().map(|f| f.0));
+    let mut out = String::new();
+    let mut flags = 0u32;
+    for s in &tr.samples {
+        let new = s.fault_flags & !flags;
+        for i in (0..af.n_surfaces()).filter(|i| new & (1 << i) != 0) {
+            let delay = onset.map(|o| format!(", {:.2} s after the onset", s.t - o)).unwrap_or_default();
+            out.push_str(&format!(
+                "FDI: {} declared faulty at t = {:.2} s{delay}, eff_hat {:.3}\n",
+                af.surfaces[i].name, s.t, s.eff_hat[i]
+            ));
+        }
+        flags = s.fault_flags;
+    }
+    if out.is_empty() {
+        out.push_str("FDI: no surface declared faulty\n");
+    }
+    if let Some(last) = tr.samples.last() {
+        let e: Vec<String> = last.eff_hat.iter().map(|v| format!("{v:.3}")).collect();
+        out.push_str(&format!("FDI: eff_hat at t = {:.2} s: [{}]\n", last.t, e.join(", ")));
+    }
+    out
+}
+
+/// eff_hat per surface against the true effectiveness.
+pub fn eff_hat_figure(af: &Airframe, path: &std::path::Path, title: &str, tr: &Trajectory) -> Result<(), String> {
+    let m = af.n_surfaces();
+    let t: Vec<f64> = tr.samples.iter().map(|s| s.t).collect();
+    let est = crate::plots::Series {
+        label: "eff_hat",
+        t: t.clone(),
+        channels: (0..m)
+            .map(|i| tr.samples.iter().map(|s| s.eff_hat.get(i).copied().unwrap_or(f64::NAN)).collect())
+            .collect(),
+    };
+    let truth = crate::plots::Series {
+        label: "true",
+        t,
+        channels: (0..m).map(|i| tr.samples.iter().map(|s| s.eff[i]).collect()).collect(),
+    };
+    let names: Vec<String> = af.surfaces.iter().map(|s| format!("eff {}", s.name)).collect();
+    crate::plots::panels(path, title, &names, &[est], Some(&truth), None, 2)
+}

@@ -63,6 +63,9 @@ pub struct Actuators {
     u_max: DVector<f64>,
     neutral: DVector<f64>,
     delta: DVector<f64>,
+    /// Surfaces that ignore their command and stay at this angle (a stuck
+    /// servo, issue 11); empty: none.
+    stuck: Vec<Option<f64>>,
 }
 
 impl Actuators {
@@ -77,6 +80,16 @@ impl Actuators {
             u_max: af.u_max(),
             delta: neutral.clone(),
             neutral,
+            stuck: Vec::new(),
+        }
+    }
+
+    /// Stick surface `i` at `at` deg (within its limits) from the next step on,
+    /// or free it (None).
+    pub fn set_stuck(&mut self, i: usize, at: Option<f64>) {
+        if i < self.delta.len() {
+            self.stuck.resize(self.delta.len(), None);
+            self.stuck[i] = at.map(|v| v.clamp(self.u_min[i], self.u_max[i]));
         }
     }
 
@@ -118,6 +131,9 @@ impl Actuators {
                 d = d.clamp(prev - self.rate_step[i], prev + self.rate_step[i]);
             }
             self.delta[i] = d.clamp(self.u_min[i], self.u_max[i]);
+            if let Some(Some(at)) = self.stuck.get(i) {
+                self.delta[i] = *at;
+            }
         }
         &self.delta
     }

@@ -7,12 +7,13 @@
 //! rate window) by default; [`SimConfig::paper_ideal`] is the paper's mode.
 
 use super::actuators::ActuatorModel;
-use super::faults::FaultCase;
+use super::faults::{FaultCase, SurfaceFault};
 use super::plant::Plant;
 use super::scenario::Scenario;
 use crate::airframe::Airframe;
 use crate::allocation::{Method, Status};
 use crate::controller::VirtualController;
+use crate::fdi::FdiConfig;
 use crate::flight_control::FlightControl;
 use nalgebra::DVector;
 use serde::Serialize;
@@ -36,6 +37,11 @@ pub struct SimConfig {
     pub w_variance: f64,
     /// ρ given to the allocator.
     pub rho: f64,
+    /// On-board fault detection (issue 11): the allocator gets the estimate,
+    /// not the truth (`reconfigure` is then ignored).
+    pub fdi: Option<FdiConfig>,
+    /// An extra single-surface fault (partial loss or stuck), on top of `case`.
+    pub surface_fault: Option<SurfaceFault>,
 }
 
 impl SimConfig {
@@ -61,6 +67,8 @@ impl SimConfig {
             theta: vec![0.0; af.b_unc.len()],
             w_variance: 0.3,
             rho: af.rho,
+            fdi: None,
+            surface_fault: None,
         }
     }
 }
@@ -78,6 +86,10 @@ pub struct Sample {
     /// Empty when read from a CSV without the `delta_*` columns.
     pub delta: Vec<f64>,
     pub eff: Vec<f64>,
+    /// The estimator's effectiveness per surface (empty without FDI).
+    pub eff_hat: Vec<f64>,
+    /// Bit i: surface i declared faulty (0 without FDI).
+    pub fault_flags: u32,
     pub lambda: f64,
     pub status: Status,
     pub iterations: u32,
@@ -114,15 +126,37 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
     let mut fc = FlightControl::new(af, ctrl.clone(), cfg.method);
     fc.rho = cfg.rho;
     fc.rate_limits = cfg.actuators.rate_limits;
+    if let Some(f) = &cfg.fdi {
+        let mut f = f.clone();
+        f.actuators = cfg.actuators;
+        fc.enable_fdi(f);
+    }
+    let none: Vec<Option<f64>> = vec![None; af.n_surfaces()];
     let m = af.n_surfaces();
     let steps = (cfg.duration / af.ts).round() as u64;
     let mut samples = Vec::with_capacity(steps as usize + 1);
     for k in 0..=steps {
         let t = k as f64 * af.ts;
-        let eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
-        let eff_used = if cfg.reconfigure { eff_true.clone() } else { DVector::from_element(m, 1.0) };
+        let mut eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
+        let mut stuck_offset = None;
+        if let Some(sf) = cfg.surface_fault.filter(|f| f.active(k, af.ts) && f.surface < m) {
+            eff_true[sf.surface] = sf.eff;
+            if let Some(at) = sf.stuck_at {
+                plant.actuators.set_stuck(sf.surface, Some(at));
+                // Told (reconfigure): the stuck surface's moment is known.
+                eff_true[sf.surface] = 0.0;
+                stuck_offset = Some(af.b.column(sf.surface) * (sf.eff * at));
+            }
+        }
         let r = DVector::from_row_slice(&cfg.scenario.reference(t));
-        let out = fc.step(&plant.x, &r, &eff_used).map_err(|e| format!("t = {t:.2} s: {e}"))?;
+        let out = if cfg.fdi.is_some() {
+            fc.step_fdi(&plant.x, &r, &none, None)
+        } else {
+            let eff_used = if cfg.reconfigure { eff_true.clone() } else { DVector::from_element(m, 1.0) };
+            let off = if cfg.reconfigure { stuck_offset.as_ref() } else { None };
+            fc.step_with_offset(&plant.x, &r, &eff_used, off)
+        }
+        .map_err(|e| format!("t = {t:.2} s: {e}"))?;
         let a = &out.allocation;
         samples.push(Sample {
             t,
@@ -132,13 +166,22 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
             u: a.u.iter().copied().collect(),
             delta: plant.delta().iter().copied().collect(),
             eff: eff_true.iter().copied().collect(),
+            eff_hat: fc.fdi().map(|f| f.eff_hat().iter().copied().collect()).unwrap_or_default(),
+            fault_flags: fc.fdi().map(|f| f.fault_flags()).unwrap_or(0),
             lambda: a.lambda,
             status: a.status,
             iterations: a.iterations,
             solve_us: a.solve_us,
         });
         if k < steps {
-            plant.step(&a.u, &eff_true);
+            // A stuck surface's effectiveness is its own (the plant applies
+            // eff · δ with δ held).
+            let mut eff_plant = eff_true.clone();
+            if let Some(sf) = cfg.surface_fault.filter(|f| f.active(k, af.ts) && f.stuck_at.is_some() && f.surface < m)
+            {
+                eff_plant[sf.surface] = sf.eff;
+            }
+            plant.step(&a.u, &eff_plant);
         }
     }
     Ok(Trajectory { config: cfg.clone(), samples })
@@ -204,6 +247,8 @@ impl Trajectory {
         let u = cols(af.surfaces.iter().map(|s| format!("u_{}", s.name)).collect())?;
         let eff = cols(af.surfaces.iter().map(|s| format!("eff_{}", s.name)).collect())?;
         let delta = cols(af.surfaces.iter().map(|s| format!("delta_{}", s.name)).collect()).unwrap_or_default();
+        let eff_hat = cols(af.surfaces.iter().map(|s| format!("eff_hat_{}", s.name)).collect()).unwrap_or_default();
+        let flags = col("fault_flags").ok();
         let (lam, st, it, us) = (col("lambda")?, col("alloc_status")?, col("iterations")?, col("solve_us")?);
         let mut samples = Vec::new();
         for (n, line) in lines.enumerate() {
@@ -224,6 +269,8 @@ impl Trajectory {
                 u: pick(&u),
                 delta: pick(&delta),
                 eff: pick(&eff),
+                eff_hat: pick(&eff_hat),
+                fault_flags: flags.map(|c| f[c] as u32).unwrap_or(0),
                 lambda: f[lam],
                 status: match f[st] as i64 {
                     0 => Status::Optimal,
@@ -250,6 +297,11 @@ impl Trajectory {
         if with_delta {
             head.extend(af.surfaces.iter().map(|s| format!("delta_{}", s.name)));
         }
+        let with_fdi = !self.samples.is_empty() && self.samples.iter().all(|s| s.eff_hat.len() == af.n_surfaces());
+        if with_fdi {
+            head.extend(af.surfaces.iter().map(|s| format!("eff_hat_{}", s.name)));
+            head.push("fault_flags".into());
+        }
         head.extend(["lambda", "alloc_status", "iterations", "solve_us"].map(String::from));
         let mut out = head.join(",");
         out.push('\n');
@@ -260,6 +312,10 @@ impl Trajectory {
             }
             for v in s.delta.iter().filter(|_| with_delta) {
                 row.push(format!("{v:.17e}"));
+            }
+            if with_fdi {
+                row.extend(s.eff_hat.iter().map(|v| format!("{v:.17e}")));
+                row.push(s.fault_flags.to_string());
             }
             row.push(format!("{:.17e}", s.lambda));
             row.push(s.status.code().to_string());

@@ -56,6 +56,26 @@ impl FaultCase {
     }
 }
 
+/// A single-surface fault beyond the paper's cases (issue 11's acceptance
+/// tests): from sample `onset / ts` on (the same rule as
+/// [`FaultCase::effectiveness`]), surface `surface` (0-based) has
+/// effectiveness `eff`, and, if `stuck_at` is given, ignores its command and
+/// stays at that angle (deg).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SurfaceFault {
+    pub surface: usize,
+    pub onset: f64,
+    pub eff: f64,
+    pub stuck_at: Option<f64>,
+}
+
+impl SurfaceFault {
+    /// Whether the fault is active at sample k.
+    pub fn active(&self, k: u64, ts: f64) -> bool {
+        k > (self.onset / ts).round() as u64
+    }
+}
+
 impl FromStr for FaultCase {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

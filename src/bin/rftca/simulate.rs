@@ -1,10 +1,12 @@
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
+use rftca::fdi::FdiConfig;
+use rftca::report::{eff_hat_figure, fdi_report};
 use rftca::report::{figures, summary_table};
 use rftca::simulation::actuators::ActuatorModel;
 use rftca::simulation::closed_loop::{SimConfig, run as run_loop};
-use rftca::simulation::faults::FaultCase;
+use rftca::simulation::faults::{FaultCase, SurfaceFault};
 use rftca::simulation::scenario::Scenario;
 use std::path::PathBuf;
 
@@ -42,6 +44,14 @@ pub struct Args {
     /// Disturbance variance.
     #[arg(long, default_value_t = 0.3)]
     w_variance: f64,
+    /// On-board fault detection and effectiveness estimation (issue 11): the
+    /// allocator is told nothing, it gets the estimator's eff_hat.
+    #[arg(long)]
+    fdi: bool,
+    /// An extra stuck surface: SURFACE,DEG,ONSET (surface 1..7; it ignores its
+    /// command and stays at DEG from ONSET s on).
+    #[arg(long, value_delimiter = ',')]
+    stuck: Option<Vec<f64>>,
     /// Output folder.
     #[arg(long, default_value = "out/simulate")]
     out: PathBuf,
@@ -63,11 +73,26 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     if let Some(theta) = a.theta {
         cfg.theta = theta;
     }
+    if a.fdi {
+        cfg.fdi = Some(FdiConfig::for_airframe(af));
+    }
+    if let Some(s) = &a.stuck {
+        if s.len() != 3 {
+            return Err("--stuck takes SURFACE,DEG,ONSET".into());
+        }
+        let i = s[0].round() as usize;
+        if !(1..=af.n_surfaces()).contains(&i) {
+            return Err(format!("--stuck: surface {} is not in 1..{}", s[0], af.n_surfaces()));
+        }
+        cfg.surface_fault = Some(SurfaceFault { surface: i - 1, onset: s[2], eff: 1.0, stuck_at: Some(s[1]) });
+    }
+    let faulty = a.case != FaultCase::None || cfg.surface_fault.is_some();
     // The fault-free run with the same settings is the comparison line of the figures.
     let mut runs = vec![];
-    if a.case != FaultCase::None {
+    if faulty {
         let mut free = cfg.clone();
         free.case = FaultCase::None;
+        free.surface_fault = None;
         runs.push(("Fault free".to_string(), run_loop(af, &ctrl, &free)?));
     }
     let tag = format!(
@@ -77,17 +102,20 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
             c => format!("case{}", c as u8),
         },
         a.allocator,
-        if a.no_reconfig { "_noreconfig" } else { "" }
+        if a.fdi {
+            "_fdi"
+        } else if a.no_reconfig {
+            "_noreconfig"
+        } else {
+            ""
+        }
     );
-    let label =
-        if a.case == FaultCase::None { "Fault free".to_string() } else { format!("Fault ({})", a.case.label()) };
+    let tag = if a.stuck.is_some() { format!("{tag}_stuck") } else { tag };
+    let label = if faulty { format!("Fault ({})", a.case.label()) } else { "Fault free".to_string() };
     runs.push((label, run_loop(af, &ctrl, &cfg)?));
     let mut summaries = Vec::new();
     for (label, tr) in &runs {
-        let file = a.out.join(format!(
-            "{tag}{}.csv",
-            if label == "Fault free" && a.case != FaultCase::None { "_faultfree" } else { "" }
-        ));
+        let file = a.out.join(format!("{tag}{}.csv", if label == "Fault free" && faulty { "_faultfree" } else { "" }));
         std::fs::write(&file, tr.to_csv(af)).map_err(|e| format!("{}: {e}", file.display()))?;
         eprintln!("wrote {}", file.display());
         summaries.push(
@@ -103,6 +131,14 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
     );
     for f in figures(af, &a.out, &tag, &title, &refs)? {
         eprintln!("wrote {f}");
+    }
+    if a.fdi
+        && let Some((_, tr)) = runs.last()
+    {
+        print!("{}", fdi_report(af, &cfg, tr));
+        let file = a.out.join(format!("{tag}_eff_hat.png"));
+        eff_hat_figure(af, &file, &format!("{title}: eff_hat (solid) against the truth (dashed)"), tr)?;
+        eprintln!("wrote {}", file.display());
     }
     let table = summary_table(af, &summaries);
     if summaries.len() == 2 {

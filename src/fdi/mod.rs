@@ -1,0 +1,578 @@
+//! On-board fault detection, isolation and effectiveness estimation (issue 11).
+//!
+//! What the flight computer has at sample k: the measured state x(k), its own
+//! commands u(k−1) and the servo model, from which it predicts the surface
+//! positions δ̂(k) exactly ([`Actuators`], the same code as the plant's servos;
+//! the rate-limited allocation keeps the physical rate clamp idle). The model
+//!
+//!   x(k) − A x(k−1) = Bv B diag(φ) δ(k) + Bv B c + Bd w(k−1)
+//!
+//! gives the achieved moment m̂(k) = Bv⁺ (x(k) − A x(k−1)) (Bv has full column
+//! rank 3) with noise g·w, g = Bv⁺ Bd, and the regression
+//!
+//!   m̂(k) = [B diag(δ̂(k))  B] [φ; c] + v(k),   R = σ² g gᵀ + r₀ I,
+//!
+//! φ the effectiveness per surface (relative to the nominal B, so it also
+//! absorbs the true uncertainty 1 + θᵢ) and c a position offset per surface
+//! (deg): a stuck surface is φᵢ = 0, cᵢ = its position; a lost one φᵢ = 0, cᵢ = 0.
+//! r₀ is a floor for model error (the disturbance of this model enters through
+//! one column only, so σ² g gᵀ alone would be singular and trust the other two
+//! moment directions exactly).
+//!
+//! Three parts, the "adaptive filter + change detector + reset" scheme of
+//! Gustafsson, *Adaptive Filtering and Change Detection* (Wiley 2000), ch. 5
+//! and 9 (the filter, its innovations as residuals, a stopping rule on them and
+//! a covariance reset on alarm):
+//!
+//! 1. **A Kalman filter on the parameters** [φ; c] with a random-walk model
+//!    (Gustafsson §5.2; the random walk rather than exponential forgetting
+//!    (Ljung & Söderström 1983, §5.4) so that the covariance does not wind up
+//!    where the data carry no information: it grows by q per sample only). It
+//!    tracks slowly (q small): it absorbs the uncertainty θ but not a fault.
+//!    Offsets of healthy surfaces are pinned at 0: only their moment sum B c
+//!    is observable (3 equations for 7 offsets). φ is kept in [0, 1 + ρ]
+//!    (the physical range of the true effectiveness); the allocator gets it
+//!    clipped to [0, 1].
+//! 2. **A bank of GLR tests** (Willsky & Jones 1976; Basseville & Nikiforov,
+//!    *Detection of Abrupt Changes*, 1993, §2.4 and §7.2), one per surface, on
+//!    the filter's innovations e(k) (covariance S(k) = H P Hᵀ + R): hypothesis
+//!    i is "surface i changed": e(k) = bᵢ (a δ̂ᵢ(k) + c) + v with unknown (a, c)
+//!    over a sliding window of N samples. The generalised likelihood ratio is
+//!    the weighted LS fit's explained sum of squares, χ²(2) under no change:
+//!    P(GLR > h) = exp(−h/2) in closed form. GLR and not CUSUM because the size
+//!    of the change is unknown (a partial loss, a loss, a surface stuck
+//!    anywhere): CUSUM needs the post-change parameter, GLR maximises over it.
+//!    Isolation is the largest GLR (equal dimensions, so maximum likelihood).
+//! 3. **A gate against the uncertainty**: a change is only declared a fault
+//!    when the fitted effectiveness φ̂ᵢ + a, plus z of its standard deviations,
+//!    is below `fault_eff` (< 1 − ρ): a 10 % effectiveness error (‖θ‖ ≤ ρ) is
+//!    not a fault, however significant. On declaration the filter is reset for
+//!    that surface (its φ and c freed, started at the GLR fit), and tracks it
+//!    faster from then on; the allocator gets φ̂ᵢ and the moment B cᵢ of its
+//!    offset (a stuck surface's moment, subtracted from d_des).
+//!
+//! Identifiability. One sample gives 3 equations for 7 gains, so φ is only
+//! identifiable over time, with δ̂ varying in enough directions. The allocation
+//! is a function of the 3 desired moments, so a closed loop that moves slowly
+//! uses the surfaces in nearly fixed ratios (the symmetric pairs move
+//! together): then only B diag(δ̂) φ, 3 combinations, is determined. The
+//! filter then keeps its prior (healthy) in the undetermined directions: its
+//! covariance says so, and the gate (which uses it) cannot declare a fault
+//! there. To make every surface identifiable the [`Fdi::excitation`] adds a
+//! small multisine projected on the null space of B diag(φ̂) (no moment under
+//! the estimate; the servos are identical and linear, so δ keeps it), bounded
+//! by the rate window. A surface's offset is never identifiable separately
+//! from the others' unless it is declared (then it is the only free offset).
+
+use crate::airframe::Airframe;
+use crate::simulation::actuators::{ActuatorModel, Actuators};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
+
+/// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
+/// and their variances.
+struct Fit {
+    glr: f64,
+    coef: Vector4<f64>,
+    var: Vector4<f64>,
+}
+
+/// Tuning of the estimator and detector.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FdiConfig {
+    /// Disturbance variance σ² assumed (SPEC: 0.3).
+    pub w_variance: f64,
+    /// Model-error floor r₀ on the moment noise covariance (moment units²).
+    pub r_floor: f64,
+    /// Prior variance of each φ (the uncertainty: ρ²).
+    pub p0_eff: f64,
+    /// Random-walk variance of φ per sample, healthy surfaces.
+    pub q_eff: f64,
+    /// Random-walk variance of φ and c (deg²) per sample, declared surfaces.
+    pub q_eff_faulty: f64,
+    pub q_offset_faulty: f64,
+    /// GLR window, samples.
+    pub window: usize,
+    /// GLR threshold h (χ²(2): false alarm probability exp(−h/2) per test).
+    pub glr_threshold: f64,
+    /// Declare a fault when the fitted effectiveness (+ z σ) is below this.
+    pub fault_eff: f64,
+    /// A pair of changes must explain this much more than the best single one.
+    pub pair_margin: f64,
+    /// z of the gate.
+    pub gate_z: f64,
+    /// The best hypothesis must pass for this many consecutive samples.
+    pub confirm: usize,
+    /// Excitation amplitude (deg per surface before projection); 0: none.
+    pub excitation: f64,
+    /// The servo model used to predict δ from the commands.
+    pub actuators: ActuatorModel,
+}
+
+impl FdiConfig {
+    pub fn for_airframe(af: &Airframe) -> Self {
+        Self {
+            w_variance: 0.3,
+            r_floor: 0.02,
+            p0_eff: af.rho.max(0.05).powi(2),
+            q_eff: 1e-7,
+            q_eff_faulty: 1e-5,
+            q_offset_faulty: 1e-4,
+            window: 50,
+            glr_threshold: 40.0,
+            fault_eff: 0.6,
+            pair_margin: 30.0,
+            gate_z: 3.0,
+            confirm: 5,
+            excitation: 0.5,
+            actuators: ActuatorModel::PHYSICAL,
+        }
+    }
+}
+
+/// A fault declaration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// Surface index (0-based).
+    pub surface: usize,
+    /// Sample index of the measurement that decided it.
+    pub sample: u64,
+    /// Fitted effectiveness and offset (deg) at declaration.
+    pub eff: f64,
+    pub offset: f64,
+    /// The GLR statistic.
+    pub glr: f64,
+}
+
+/// The estimator and detector state. One per loop; no global state.
+pub struct Fdi {
+    pub cfg: FdiConfig,
+    m: usize,
+    b: DMatrix<f64>,
+    bv_pinv: DMatrix<f64>,
+    a: DMatrix<f64>,
+    r: Matrix3<f64>,
+    rho: f64,
+    neutral: DVector<f64>,
+    u_min: DVector<f64>,
+    u_max: DVector<f64>,
+    rate_step: DVector<f64>,
+    /// Predicted servo positions.
+    servo: Actuators,
+    /// Position δ̂ that moved the state into the last measurement.
+    delta_hat: DVector<f64>,
+    x_prev: Option<DVector<f64>>,
+    u_last: DVector<f64>,
+    /// Parameters [φ; c] and their covariance.
+    p: DVector<f64>,
+    cov: DMatrix<f64>,
+    declared: Vec<bool>,
+    /// GLR window, per sample: S⁻¹ (3×3), S⁻¹e, δ̂.
+    ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
+    ring_len: usize,
+    ring_pos: usize,
+    best: Option<(Vec<usize>, usize)>,
+    /// Measurements processed.
+    pub samples: u64,
+    /// Every declaration so far, in order.
+    pub detections: Vec<Detection>,
+    /// The last GLR statistic per surface.
+    pub glr: Vec<f64>,
+    excite_k: u64,
+}
+
+const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
+
+impl Fdi {
+    pub fn new(af: &Airframe, cfg: FdiConfig) -> Self {
+        let m = af.n_surfaces();
+        let bv = &af.bv;
+        let bv_pinv = (bv.transpose() * bv).try_inverse().map(|i| i * bv.transpose()).unwrap_or_else(|| {
+            bv.clone().pseudo_inverse(1e-15).unwrap_or_else(|_| DMatrix::zeros(bv.ncols(), bv.nrows()))
+        });
+        let g = &bv_pinv * &af.bd;
+        let mut r = Matrix3::identity() * cfg.r_floor;
+        for j in 0..g.ncols() {
+            let gj = Vector3::new(g[(0, j)], g[(1, j)], g[(2, j)]);
+            r += gj * gj.transpose() * cfg.w_variance;
+        }
+        let mut s = Self {
+            m,
+            b: af.b.clone(),
+            bv_pinv,
+            a: af.a.clone(),
+            r,
+            rho: af.rho,
+            neutral: af.u_neutral(),
+            u_min: af.u_min(),
+            u_max: af.u_max(),
+            rate_step: af.rate() * af.ts,
+            servo: Actuators::new(af, cfg.actuators),
+            delta_hat: af.u_neutral(),
+            x_prev: None,
+            u_last: af.u_neutral(),
+            p: DVector::zeros(2 * m),
+            cov: DMatrix::zeros(2 * m, 2 * m),
+            declared: vec![false; m],
+            ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
+            ring_len: 0,
+            ring_pos: 0,
+            best: None,
+            samples: 0,
+            detections: Vec::new(),
+            glr: vec![0.0; m],
+            excite_k: 0,
+            cfg,
+        };
+        s.restart();
+        s
+    }
+
+    /// Back to the prior: every surface healthy, nothing measured.
+    pub fn restart(&mut self) {
+        let m = self.m;
+        self.p.fill(0.0);
+        self.p.rows_mut(0, m).fill(1.0);
+        self.cov.fill(0.0);
+        for i in 0..m {
+            self.cov[(i, i)] = self.cfg.p0_eff;
+        }
+        self.declared.iter_mut().for_each(|d| *d = false);
+        self.detections.clear();
+        self.glr.iter_mut().for_each(|g| *g = 0.0);
+        self.ring_len = 0;
+        self.ring_pos = 0;
+        self.best = None;
+        self.samples = 0;
+        self.reset_link();
+    }
+
+    /// The surfaces were sent to neutral and the measurement chain restarts
+    /// (the estimates are kept).
+    pub fn reset_link(&mut self) {
+        self.servo.reset();
+        self.delta_hat.copy_from(&self.neutral);
+        self.u_last.copy_from(&self.neutral);
+        self.x_prev = None;
+    }
+
+    pub fn n_surfaces(&self) -> usize {
+        self.m
+    }
+
+    /// The command actually sent at this sample (after any excitation,
+    /// failure emulation or clamping downstream).
+    pub fn commanded(&mut self, u: &DVector<f64>) {
+        if u.len() == self.m && u.iter().all(|v| v.is_finite()) {
+            self.u_last.copy_from(u);
+        }
+    }
+
+    /// Effectiveness estimate per surface, clipped to [0, 1].
+    pub fn eff_hat(&self) -> DVector<f64> {
+        DVector::from_fn(self.m, |i, _| self.p[i].clamp(0.0, 1.0))
+    }
+
+    /// The raw estimate φ̂ (in [0, 1 + ρ]).
+    pub fn eff_raw(&self) -> DVector<f64> {
+        self.p.rows(0, self.m).into_owned()
+    }
+
+    /// Standard deviation of φ̂ per surface (from the filter's covariance).
+    pub fn eff_sigma(&self) -> DVector<f64> {
+        DVector::from_fn(self.m, |i, _| self.cov[(i, i)].max(0.0).sqrt())
+    }
+
+    /// Bit i set when surface i (0-based) is declared faulty.
+    pub fn fault_flags(&self) -> u32 {
+        self.declared.iter().enumerate().filter(|(_, d)| **d).fold(0, |f, (i, _)| f | (1 << i))
+    }
+
+    pub fn declared(&self) -> &[bool] {
+        &self.declared
+    }
+
+    /// Estimated position (deg) of a declared surface: φ̂ δ̂ + ĉ, its position
+    /// in nominal-effectiveness degrees (a stuck surface's angle; ≈ 0 for a
+    /// lost one, which produces no moment). None while it is healthy.
+    pub fn position_estimate(&self, i: usize) -> Option<f64> {
+        (i < self.m && self.declared[i]).then(|| self.p[i] * self.delta_hat[i] + self.p[self.m + i])
+    }
+
+    /// Offset ĉ (deg) per surface (0 for undeclared surfaces).
+    pub fn offset(&self, i: usize) -> f64 {
+        if i < self.m { self.p[self.m + i] } else { 0.0 }
+    }
+
+    /// The moment B ĉ of the declared surfaces' offsets (3).
+    pub fn offset_moment(&self) -> DVector<f64> {
+        let c = self.p.rows(self.m, self.m).into_owned();
+        &self.b * c
+    }
+
+    /// One measurement x(k); uses x(k−1) and the last command. Returns a
+    /// declaration made at this sample, if any.
+    pub fn observe(&mut self, x: &DVector<f64>) -> Option<Detection> {
+        if x.len() != self.a.nrows() || !x.iter().all(|v| v.is_finite()) {
+            // A refused measurement breaks the chain of differences.
+            self.x_prev = None;
+            return None;
+        }
+        let prev = self.x_prev.replace(x.clone());
+        // δ̂(k): the servo after u(k−1).
+        let d = self.servo.step(&self.u_last).clone();
+        self.delta_hat.copy_from(&d);
+        let xp = prev?;
+        let dx = x - &self.a * xp;
+        let y = &self.bv_pinv * dx;
+        let y = Vector3::new(y[0], y[1], y[2]);
+        self.samples += 1;
+        self.update(&y)
+    }
+
+    fn regressor(&self) -> DMatrix<f64> {
+        let m = self.m;
+        let mut h = DMatrix::zeros(3, 2 * m);
+        for i in 0..m {
+            for r in 0..3 {
+                h[(r, i)] = self.b[(r, i)] * self.delta_hat[i];
+                if self.declared[i] {
+                    h[(r, m + i)] = self.b[(r, i)];
+                }
+            }
+        }
+        h
+    }
+
+    fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
+        let m = self.m;
+        // Predict: random walk.
+        for i in 0..m {
+            if self.declared[i] {
+                self.cov[(i, i)] += self.cfg.q_eff_faulty;
+                self.cov[(m + i, m + i)] += self.cfg.q_offset_faulty;
+            } else {
+                self.cov[(i, i)] += self.cfg.q_eff;
+            }
+            // Covariance bound: never more uncertain than the prior range.
+            let cap = if self.declared[i] { 1.0 } else { self.cfg.p0_eff };
+            if self.cov[(i, i)] > cap {
+                let s = (cap / self.cov[(i, i)]).sqrt();
+                for j in 0..2 * m {
+                    self.cov[(i, j)] *= s;
+                    self.cov[(j, i)] *= s;
+                }
+            }
+        }
+        let h = self.regressor();
+        let pred = &h * &self.p;
+        let e = y - Vector3::new(pred[0], pred[1], pred[2]);
+        let ph = &self.cov * h.transpose(); // 2m × 3
+        let hph = &h * &ph;
+        let s = Matrix3::from_fn(|r, c| hph[(r, c)]) + self.r;
+        let s_inv = s.try_inverse()?;
+        // GLR bank statistics for this sample, before the update.
+        let win = self.cfg.window.max(1);
+        let slot = &mut self.ring[self.ring_pos];
+        slot.0 = s_inv;
+        slot.1 = s_inv * e;
+        slot.2.copy_from(&self.delta_hat);
+        self.ring_pos = (self.ring_pos + 1) % win;
+        self.ring_len = (self.ring_len + 1).min(win);
+        // Update.
+        let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
+        let k = &ph * &s_inv_d; // 2m × 3
+        let ed = DVector::from_column_slice(e.as_slice());
+        self.p += &k * ed;
+        self.cov -= &k * ph.transpose();
+        self.cov = (&self.cov + self.cov.transpose()) * 0.5;
+        for i in 0..m {
+            self.p[i] = self.p[i].clamp(0.0, 1.0 + self.rho);
+            // A declared surface that the data show healthy again (a wrong
+            // isolation, or a recovery) is undeclared: its offset pinned at 0.
+            if self.declared[i]
+                && self.p[i] >= 1.0 - self.rho
+                && self.p[m + i].abs() < 1.0
+                && self.cov[(i, i)].sqrt() < self.rho / 2.0
+            {
+                self.declared[i] = false;
+                self.p[i] = self.p[i].min(1.0);
+                self.cov[(i, i)] = self.cov[(i, i)].min(self.cfg.p0_eff);
+            }
+            if !self.declared[i] {
+                self.p[m + i] = 0.0;
+                for j in 0..2 * m {
+                    self.cov[(m + i, j)] = 0.0;
+                    self.cov[(j, m + i)] = 0.0;
+                }
+            }
+        }
+        self.detect()
+    }
+
+    /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
+    /// changed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
+    /// time (the last L samples of the window, L = N, N − N/5, …, ≥ N/5:
+    /// Willsky & Jones's GLR; samples before the change are H0 under both
+    /// hypotheses, so the explained sum of squares of the last L samples is the
+    /// log likelihood ratio for the whole window and fits of different L
+    /// compare). χ²(2·|set|) under no change.
+    fn fit(&self, set: &[usize]) -> Option<Fit> {
+        let win = self.cfg.window.max(1);
+        let step = (win / 5).max(1);
+        let dim = 2 * set.len();
+        if dim == 0 || dim > 4 {
+            return None;
+        }
+        let mut n: Matrix4<f64> = Matrix4::zeros();
+        let mut g: Vector4<f64> = Vector4::zeros();
+        let mut best: Option<Fit> = None;
+        let mut v = [Vector3::zeros(); 4];
+        for l in 1..=self.ring_len {
+            // Newest first.
+            let (s_inv, s_e, d) = &self.ring[(self.ring_pos + win - l) % win];
+            for (k, &i) in set.iter().enumerate() {
+                let bi = Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
+                v[2 * k] = bi * d[i];
+                v[2 * k + 1] = bi;
+            }
+            for k in 0..dim {
+                let u = s_inv * v[k];
+                for j in 0..dim {
+                    n[(k, j)] += v[j].dot(&u);
+                }
+                g[k] += v[k].dot(s_e);
+            }
+            if l % step != 0 {
+                continue;
+            }
+            let mut ns = n;
+            let tr = (0..dim).map(|k| ns[(k, k)]).sum::<f64>();
+            for k in 0..4 {
+                // Unused dimensions: identity; tiny ridge: with δ̂ constant a and c are confounded.
+                ns[(k, k)] += if k < dim { 1e-9 * tr + 1e-12 } else { 1.0 };
+            }
+            let Some(ni) = ns.try_inverse() else { continue };
+            let theta = ni * g;
+            let glr = g.dot(&theta);
+            if best.as_ref().is_none_or(|b| glr > b.glr) {
+                best = Some(Fit { glr, coef: theta, var: ni.diagonal() });
+            }
+        }
+        best
+    }
+
+    fn detect(&mut self) -> Option<Detection> {
+        let m = self.m;
+        if self.ring_len < self.cfg.window.max(1) {
+            return None;
+        }
+        let free: Vec<usize> = (0..m).filter(|&i| !self.declared[i]).collect();
+        let mut single: Option<(Vec<usize>, Fit)> = None;
+        for &i in &free {
+            let Some(f) = self.fit(&[i]) else { continue };
+            self.glr[i] = f.glr;
+            if single.as_ref().is_none_or(|b| f.glr > b.1.glr) {
+                single = Some((vec![i], f));
+            }
+        }
+        let (mut set, mut fit) = single?;
+        // Two simultaneous changes (a loss and a damaged rudder, say) only when
+        // they explain clearly more than the best single one.
+        for (x, &i) in free.iter().enumerate() {
+            for &j in &free[x + 1..] {
+                if let Some(f) = self.fit(&[i, j])
+                    && f.glr > fit.glr + self.cfg.pair_margin
+                    && (set.len() == 1 || f.glr > fit.glr)
+                {
+                    set = vec![i, j];
+                    fit = f;
+                }
+            }
+        }
+        let pass: Vec<(usize, f64, f64, f64, f64)> = set
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]))
+            .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
+            .collect();
+        if fit.glr <= self.cfg.glr_threshold || pass.is_empty() {
+            self.best = None;
+            return None;
+        }
+        let key: Vec<usize> = pass.iter().map(|p| p.0).collect();
+        let count = match &self.best {
+            Some((k, n)) if *k == key => n + 1,
+            _ => 1,
+        };
+        self.best = Some((key, count));
+        if count < self.cfg.confirm.max(1) {
+            return None;
+        }
+        let mut first = None;
+        for (i, eff, c, va, vc) in pass {
+            // Declare: reset surface i's parameters to the fit.
+            self.declared[i] = true;
+            for j in 0..2 * m {
+                for idx in [i, m + i] {
+                    self.cov[(idx, j)] = 0.0;
+                    self.cov[(j, idx)] = 0.0;
+                }
+            }
+            self.p[i] = eff.clamp(0.0, 1.0 + self.rho);
+            self.p[m + i] = c;
+            self.cov[(i, i)] = va.clamp(1e-4, 1.0);
+            self.cov[(m + i, m + i)] = vc.clamp(1e-2, 25.0);
+            let det = Detection { surface: i, sample: self.samples, eff, offset: c, glr: fit.glr };
+            self.detections.push(det.clone());
+            first.get_or_insert(det);
+        }
+        self.ring_len = 0;
+        self.ring_pos = 0;
+        self.best = None;
+        first
+    }
+
+    /// The excitation to add to the command at sample `k`: a multisine
+    /// projected on the null space of B diag(eff) (zero moment under `eff`).
+    /// Zero when off or when B diag(eff) has lost rank.
+    pub fn excitation(&mut self, eff: &DVector<f64>) -> DVector<f64> {
+        let k = self.excite_k;
+        self.excite_k += 1;
+        let m = self.m;
+        if self.cfg.excitation <= 0.0 || eff.len() != m {
+            return DVector::zeros(m);
+        }
+        let t = k as f64 * 0.01;
+        let s = DVector::from_fn(m, |i, _| {
+            let f = EXCITE_HZ[i % EXCITE_HZ.len()] * (1.0 + 0.1 * (i / EXCITE_HZ.len()) as f64);
+            self.cfg.excitation * (std::f64::consts::TAU * f * t + i as f64).sin()
+        });
+        let mut bw = self.b.clone();
+        for i in 0..m {
+            bw.column_mut(i).scale_mut(eff[i]);
+        }
+        let mmt = &bw * bw.transpose();
+        if mmt.determinant().abs() < 1e-6 {
+            return DVector::zeros(m);
+        }
+        let Some(inv) = mmt.try_inverse() else { return DVector::zeros(m) };
+        let proj = bw.transpose() * (inv * (&bw * &s));
+        s - proj
+    }
+
+    /// Add the excitation to an allocated command, then clamp to the rate
+    /// window around `u_prev` (when given) and the position limits.
+    pub fn excite(&mut self, u: &mut DVector<f64>, eff: &DVector<f64>, u_prev: Option<&DVector<f64>>) {
+        let e = self.excitation(eff);
+        for i in 0..self.m.min(u.len()) {
+            let mut v = u[i] + e[i];
+            if let Some(p) = u_prev {
+                v = v.clamp(p[i] - self.rate_step[i], p[i] + self.rate_step[i]);
+            }
+            u[i] = v.clamp(self.u_min[i], self.u_max[i]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
