@@ -145,6 +145,42 @@
     <ScalarVariable name="rate_limits" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="rate-limited allocation: u(k) within u(k-1) ± rate·Ts (u(-1) = neutral); false: the paper's ideal actuators">
       <Boolean start="true"/>
     </ScalarVariable>
+    <!-- index 32 -->
+    <ScalarVariable name="eff_hat[1]" valueReference="28" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the right canard δrc, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 33 -->
+    <ScalarVariable name="eff_hat[2]" valueReference="29" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the left canard δlc, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 34 -->
+    <ScalarVariable name="eff_hat[3]" valueReference="30" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the right outer elevon δroe, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 35 -->
+    <ScalarVariable name="eff_hat[4]" valueReference="31" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the right inner elevon δrie, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 36 -->
+    <ScalarVariable name="eff_hat[5]" valueReference="32" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the left inner elevon δlie, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 37 -->
+    <ScalarVariable name="eff_hat[6]" valueReference="33" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the left outer elevon δloe, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 38 -->
+    <ScalarVariable name="eff_hat[7]" valueReference="34" causality="output" variability="discrete" initial="calculated" description="on-board estimate of the effectiveness of the rudder δr, in [0, 1] (1 with fdi off)">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 39 -->
+    <ScalarVariable name="fault_flags" valueReference="2" causality="output" variability="discrete" initial="calculated" description="bit i-1 set when surface i is declared faulty by the on-board detector (0 with fdi off)">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 40 -->
+    <ScalarVariable name="fdi" valueReference="1" causality="parameter" variability="fixed" initial="exact" description="on-board fault detection and effectiveness estimation: the eff[i] inputs are ignored and the allocator gets eff_hat and the declared surfaces' offsets; false: the allocator gets eff[i]">
+      <Boolean start="false"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -160,6 +196,14 @@
       <Unknown index="25" dependencies=""/>
       <Unknown index="26" dependencies=""/>
       <Unknown index="29" dependencies=""/>
+      <Unknown index="32" dependencies=""/>
+      <Unknown index="33" dependencies=""/>
+      <Unknown index="34" dependencies=""/>
+      <Unknown index="35" dependencies=""/>
+      <Unknown index="36" dependencies=""/>
+      <Unknown index="37" dependencies=""/>
+      <Unknown index="38" dependencies=""/>
+      <Unknown index="39" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="16" dependencies=""/>
@@ -174,6 +218,14 @@
       <Unknown index="25" dependencies=""/>
       <Unknown index="26" dependencies=""/>
       <Unknown index="29" dependencies=""/>
+      <Unknown index="32" dependencies=""/>
+      <Unknown index="33" dependencies=""/>
+      <Unknown index="34" dependencies=""/>
+      <Unknown index="35" dependencies=""/>
+      <Unknown index="36" dependencies=""/>
+      <Unknown index="37" dependencies=""/>
+      <Unknown index="38" dependencies=""/>
+      <Unknown index="39" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

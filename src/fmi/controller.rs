@@ -9,6 +9,7 @@ use super::{Check, Model, ModelInfo, Notes, Store, model_info};
 use crate::airframe::Airframe;
 use crate::allocation::{Method, Status};
 use crate::controller::VirtualController;
+use crate::fdi::FdiConfig;
 use crate::flight_control::FlightControl;
 use nalgebra::DVector;
 
@@ -41,6 +42,20 @@ impl ControllerModel {
         store.set_reals(&v::D_DES, d_des.as_slice());
         store.reals[v::LAMBDA as usize] = lambda;
         store.integers[v::ALLOC_STATUS as usize] = status.code();
+    }
+
+    /// eff_hat and fault_flags: the estimator's, or 1 and 0 with fdi off.
+    fn write_fdi(store: &mut Store, fc: &FlightControl) {
+        match fc.fdi() {
+            Some(f) => {
+                store.set_reals(&v::EFF_HAT, f.eff_hat().as_slice());
+                store.integers[v::FAULT_FLAGS as usize] = f.fault_flags() as i32;
+            }
+            None => {
+                store.set_reals(&v::EFF_HAT, &[1.0; 7]);
+                store.integers[v::FAULT_FLAGS as usize] = 0;
+            }
+        }
     }
 }
 
@@ -90,6 +105,14 @@ impl Model for ControllerModel {
         let mut fc = FlightControl::new(&self.af, ctrl, method);
         fc.rho = store.real(v::RHO);
         fc.rate_limits = store.booleans[v::RATE_LIMITS as usize];
+        if store.booleans[v::FDI as usize] {
+            let mut cfg = FdiConfig::for_airframe(&self.af);
+            if !fc.rate_limits {
+                cfg.actuators = crate::simulation::actuators::ActuatorModel::IDEAL;
+            }
+            fc.enable_fdi(cfg);
+        }
+        Self::write_fdi(store, &fc);
         self.fc = Some(fc);
         self.u_last = self.af.u_neutral();
         Self::write_outputs(store, &self.u_last, &DVector::zeros(3), 0.0, Status::Optimal);
@@ -113,8 +136,10 @@ impl Model for ControllerModel {
                 notes.push(text);
             }
         };
+        let none = [None; 7];
         for _ in 0..n {
-            match fc.step(&x, &r, &eff) {
+            let res = if fc.fdi().is_some() { fc.step_fdi(&x, &r, &none, None) } else { fc.step(&x, &r, &eff) };
+            match res {
                 Ok(out) => {
                     let a = &out.allocation;
                     if a.status == Status::Fallback {
@@ -130,6 +155,7 @@ impl Model for ControllerModel {
                     Self::write_outputs(store, &self.u_last.clone(), &d, lambda, Status::Fallback);
                 }
             }
+            Self::write_fdi(store, fc);
         }
         Ok(notes)
     }

@@ -478,3 +478,50 @@ def test_reset_returns_to_a_fresh_instance(plant_fmu):
     assert np.array_equal(p.real(STATES), first)
     assert not np.allclose(first, 0.0)
     p.free()
+
+
+def test_fdi_parameter_estimates_and_flags_the_fault_told_nothing(controller_fmu, plant_fmu, tmp_path):
+    """Issue 11: with `fdi` on, the controller FMU ignores its eff inputs (fed 0.3 here, a
+    wrong value), estimates the effectiveness itself and equals `rftca simulate --case 1
+    --fdi` (the same code); fault_flags gets bit 3 (δrie) within 2 s of the 6.5 s onset,
+    and eff_hat[4] ends near the plant's true 0."""
+    from conftest import RFTCA, read_csv
+    subprocess.run([str(RFTCA), "simulate", "--case", "1", "--fdi", "--duration", "12", "--out", str(tmp_path)],
+                   check=True, capture_output=True)
+    native = read_csv(tmp_path / "case1_rftca_fdi.csv")
+    ctrl = Fmu(controller_fmu, "controller")
+    plant = Fmu(plant_fmu, "plant")
+    plant.start({"fault_case": 1, "seed": 1, "w_variance": 0.3})
+    ctrl.start({"fdi": True})
+    n = len(native["t"])
+    in_vrs = ctrl.vrs(STATES + ["alpha_ref", "beta_ref", "p_ref"] + names("eff", 7))
+    u_vrs = ctrl.vrs(names("u", 7))
+    hat_vrs = ctrl.vrs(names("eff_hat", 7))
+    flags_vr = [ctrl.vr["fault_flags"]]
+    us, flags, hats, effs = [], [], [], []
+    for k in range(n):
+        t = k * TS
+        x = plant.real(STATES)
+        effs.append(plant.real(names("eff", 7)))
+        r = [native["alpha_ref"][k], native["beta_ref"][k], native["p_ref"][k]]
+        ctrl.fmu.setReal(in_vrs, list(x) + r + [0.3] * 7)
+        ctrl.fmu.doStep(t, TS)
+        u = np.array(ctrl.fmu.getReal(u_vrs))
+        us.append(u)
+        hats.append(ctrl.fmu.getReal(hat_vrs))
+        flags.append(ctrl.fmu.getInteger(flags_vr)[0])
+        if k < n - 1:
+            plant.fmu.setReal(plant.vrs(names("u", 7)), list(u))
+            plant.fmu.doStep(t, TS)
+    ctrl.free()
+    plant.free()
+    surf = [s["name"] for s in AIRFRAME["surfaces"]]
+    nu = np.column_stack([native[f"u_{s}"] for s in surf])
+    assert np.max(np.abs(np.array(us) - nu)) <= 1e-9
+    flags = np.array(flags)
+    assert np.all(flags[native["t"] <= 6.5] == 0)
+    first = native["t"][np.argmax(flags & (1 << 3) != 0)]
+    assert flags[-1] & (1 << 3) and 6.5 < first <= 8.5, first
+    assert np.array_equal(flags, native["fault_flags"].astype(int))
+    # The plant's truth (its eff output): δrie lost.
+    assert effs[-1][3] == 0.0 and hats[-1][3] < 0.15
