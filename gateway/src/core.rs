@@ -11,7 +11,9 @@ use mavlink::dialects::common::*;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::Status;
+use rftca::fdi::FdiConfig;
 use rftca::flight_control::FlightControl;
+use rftca::simulation::actuators::ActuatorModel;
 use std::time::{Duration, Instant};
 use tracing::{debug, info, warn};
 
@@ -67,13 +69,23 @@ pub struct Gateway {
     last_state: Option<Instant>,
     last_heartbeat: Option<Instant>,
     timed_out: bool,
+    /// Fault flags already reported by STATUSTEXT.
+    fdi_flags: u32,
     pub stats: Stats,
 }
 
 const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
 
 impl Gateway {
-    pub fn new(af: &Airframe, fc: FlightControl, params: Params, cfg: Config) -> Self {
+    pub fn new(af: &Airframe, mut fc: FlightControl, params: Params, cfg: Config) -> Self {
+        if fc.fdi().is_none() {
+            // On-board fault detection (issue 11), used while FDI = 1.
+            let mut f = FdiConfig::for_airframe(af);
+            if !fc.rate_limits {
+                f.actuators = ActuatorModel::IDEAL;
+            }
+            fc.enable_fdi(f);
+        }
         let neutral: Vec<f64> = af.u_neutral().iter().copied().collect();
         Self {
             cfg,
@@ -88,6 +100,7 @@ impl Gateway {
             last_state: None,
             last_heartbeat: None,
             timed_out: false,
+            fdi_flags: 0,
             stats: Stats::default(),
         }
     }
@@ -283,7 +296,16 @@ impl Gateway {
         let (eff, offset) = self.faults.allocation_inputs(&self.params.eff, &self.af.b);
         let xv = DVector::from_column_slice(&x);
         let rv = DVector::from_column_slice(&self.references());
-        match self.fc.step_with_offset(&xv, &rv, &eff, offset.as_ref()) {
+        let result = if self.params.fdi {
+            // Told values (EFF_i set, a servo failure injected) override the estimate.
+            let overrides: Vec<Option<f64>> = (0..N_SURFACES)
+                .map(|i| (self.params.told[i] || self.faults.servo[i] != crate::faults::Servo::Ok).then_some(eff[i]))
+                .collect();
+            self.fc.step_fdi(&xv, &rv, &overrides, offset.as_ref())
+        } else {
+            self.fc.step_with_offset(&xv, &rv, &eff, offset.as_ref())
+        };
+        match result {
             Ok(o) if o.allocation.u.len() == N_SURFACES && o.allocation.u.iter().all(|v| v.is_finite()) => {
                 if o.allocation.status == Status::Fallback {
                     self.stats.fallbacks += 1;
@@ -291,7 +313,9 @@ impl Gateway {
                 let mut u: Vec<f64> = o.allocation.u.iter().copied().collect();
                 self.faults.apply(&mut u, &self.neutral);
                 self.rate_limit(&mut u);
+                self.fc.commanded(&DVector::from_column_slice(&u));
                 self.last_u = u;
+                self.report_fdi(out);
             }
             Ok(_) => {
                 self.stats.allocation_errors += 1;
@@ -303,6 +327,24 @@ impl Gateway {
             }
         }
         self.controls(m.time_usec, out);
+    }
+
+    /// Mirror the estimates into EFF_HAT_i and announce new declarations.
+    fn report_fdi(&mut self, out: &mut Vec<MavMessage>) {
+        let Some(f) = self.fc.fdi() else { return };
+        let hat = f.eff_hat();
+        for (p, h) in self.params.eff_hat.iter_mut().zip(hat.iter()) {
+            *p = *h;
+        }
+        let flags = if self.params.fdi { f.fault_flags() } else { 0 };
+        let new = flags & !self.fdi_flags;
+        for i in (0..N_SURFACES).filter(|i| new & (1 << i) != 0) {
+            let pos = f.position_estimate(i).map(|p| format!(", at {p:.1} deg")).unwrap_or_default();
+            let text = format!("RFTCA FDI: servo {} fault, eff {:.2}{pos}", i + 1, hat[i]);
+            warn!("{text}");
+            out.push(mapping::statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text));
+        }
+        self.fdi_flags = flags;
     }
 
     /// Time-driven duties: HEARTBEAT at 1 Hz, the state timeout.
@@ -516,9 +558,15 @@ mod tests {
         let mut g = gw(Method::Pinv);
         let mut out = vec![];
         g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default())), Instant::now(), &mut out);
-        assert_eq!(values_of(&out).len(), 12);
+        assert_eq!(values_of(&out).len(), params::NAMES.len());
+        assert!(values_of(&out).contains(&("FDI".to_string(), 1.0)), "FDI on by default");
+        let mut out = vec![];
+        g.handle(&frame(param_set("EFF_HAT_4", 0.5)), Instant::now(), &mut out);
+        assert_eq!(values_of(&out), vec![("EFF_HAT_4".to_string(), 1.0)], "read-only: refused");
+        assert!(!g.params.told[3]);
         let mut out = vec![];
         g.handle(&frame(param_set("EFF_4", 0.5)), Instant::now(), &mut out);
+        assert!(g.params.told[3], "a set EFF_i overrides the estimate");
         assert_eq!(values_of(&out), vec![("EFF_4".to_string(), 0.5)]);
         let mut out = vec![];
         g.handle(&frame(param_set("EFF_4", 2.0)), Instant::now(), &mut out);

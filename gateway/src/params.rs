@@ -2,12 +2,14 @@
 //! RFTCA_RHO, CA_METHOD (the FMU's `allocator` numbering) and the reference
 //! scales REF_ALPHA_MAX, REF_P_MAX, REF_BETA_MAX. All are reported as REAL32;
 //! CA_METHOD holds an integral value. Out-of-range values are refused and the
-//! old value kept.
+//! old value kept. Issue 11: FDI (1 on-board fault detection, the default; 0
+//! off) and the read-only estimates EFF_HAT_1..EFF_HAT_7. An EFF_i that has
+//! been set is "told" and overrides the estimate for that surface.
 
 use crate::mapping::{N_SURFACES, RefScales};
 use rftca::allocation::Method;
 
-pub const NAMES: [&str; 12] = [
+pub const NAMES: [&str; 20] = [
     "EFF_1",
     "EFF_2",
     "EFF_3",
@@ -20,7 +22,18 @@ pub const NAMES: [&str; 12] = [
     "REF_ALPHA_MAX",
     "REF_P_MAX",
     "REF_BETA_MAX",
+    "FDI",
+    "EFF_HAT_1",
+    "EFF_HAT_2",
+    "EFF_HAT_3",
+    "EFF_HAT_4",
+    "EFF_HAT_5",
+    "EFF_HAT_6",
+    "EFF_HAT_7",
 ];
+
+/// Index of EFF_HAT_1.
+pub const EFF_HAT_0: usize = 13;
 
 /// Accepted ranges (inclusive).
 pub const RHO_MAX: f64 = 1.0;
@@ -34,6 +47,12 @@ pub struct Params {
     pub rho: f64,
     pub method: Method,
     pub scales: RefScales,
+    /// EFF_i was set (by PARAM_SET): the told value overrides the estimate.
+    pub told: [bool; N_SURFACES],
+    /// On-board fault detection on (FDI = 1).
+    pub fdi: bool,
+    /// The estimates, mirrored from the estimator each state (read-only).
+    pub eff_hat: [f64; N_SURFACES],
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -66,7 +85,15 @@ pub fn decode_value(value: f32, int_type: bool) -> f64 {
 
 impl Params {
     pub fn new(rho: f64, method: Method, scales: RefScales) -> Self {
-        Self { eff: [1.0; N_SURFACES], rho, method, scales }
+        Self {
+            eff: [1.0; N_SURFACES],
+            rho,
+            method,
+            scales,
+            told: [false; N_SURFACES],
+            fdi: true,
+            eff_hat: [1.0; N_SURFACES],
+        }
     }
 
     pub fn count(&self) -> usize {
@@ -86,6 +113,8 @@ impl Params {
             9 => self.scales.alpha,
             10 => self.scales.p,
             11 => self.scales.beta,
+            12 => f64::from(u8::from(self.fdi)),
+            13..=19 => self.eff_hat[index - EFF_HAT_0],
             _ => return None,
         })
     }
@@ -102,6 +131,7 @@ impl Params {
                     return Err(refuse("[0, 1]"));
                 }
                 self.eff[index] = value;
+                self.told[index] = true;
             }
             7 => {
                 if !within((0.0, RHO_MAX)) {
@@ -128,12 +158,19 @@ impl Params {
                 }
                 self.scales.p = value;
             }
-            _ => {
+            11 => {
                 if !within(REF_BETA_RANGE) {
                     return Err(refuse("[0.1, 20] deg"));
                 }
                 self.scales.beta = value;
             }
+            12 => {
+                if value != 0.0 && value != 1.0 {
+                    return Err(refuse("0 off, 1 on"));
+                }
+                self.fdi = value == 1.0;
+            }
+            _ => return Err(refuse("read-only (the on-board estimate)")),
         }
         Ok(index)
     }

@@ -306,11 +306,13 @@ FAULT_T = 6.5
 SEED = 7
 
 
-def closed_loop(peer, fault=None, tell_gateway=True, method=None, ideal=False, duration=DURATION, deltas=None):
+def closed_loop(peer, fault=None, tell_gateway=True, method=None, ideal=False, duration=DURATION, deltas=None,
+                statustexts=None):
     """Fly `duration` seconds in lockstep. fault: None | "case1" (δrie lost, δr 20 % damaged)
     | "stuck6" (δloe stuck where it is). ideal: the plant applies u itself (the paper's
     actuators), else ADMIRE's servos with rate and position limits (their positions are
-    appended to `deltas` when given). Returns the tracking errors y − r (steps × 3),
+    appended to `deltas` when given; STATUSTEXTs received by the answer to state k are moved
+    to `statustexts` as (k, text) when given). Returns the tracking errors y − r (steps × 3),
     the controls received, and the step at which the fault began."""
     rng = np.random.default_rng(SEED)
     if method is not None:
@@ -339,6 +341,9 @@ def closed_loop(peer, fault=None, tell_gateway=True, method=None, ideal=False, d
         axes, r_q = manual_axes(t)
         peer.send(peer.mav.manual_control_encode(1, axes[0], axes[1], 0, axes[2], 0))
         ctl = step(peer, 1 + k * 10_000, x)
+        if statustexts is not None:
+            statustexts.extend((k, m.text) for m in peer.inbox if m.get_type() == "STATUSTEXT")
+            peer.inbox[:] = [m for m in peer.inbox if m.get_type() != "STATUSTEXT"]
         c = np.array(ctl.controls[:7], dtype=float)
         assert np.all(np.abs(c) <= 1.0 + 1e-6)
         assert all(v == 0.0 for v in ctl.controls[7:])
@@ -443,6 +448,8 @@ def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
     the worst axis' post-fault RMS ratio, several times its spread over seeds."""
     peer, gw = rig
     free_errors, _ = fault_free
+    pv = set_param(peer, "FDI", 0.0)  # not told and no on-board estimator (issue 11)
+    assert pv is not None and pv.param_value == 0.0
     errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1)
     untold = post_fault_ratio(errors, free_errors, k0)
     (tmp_path / "told").mkdir()
@@ -450,6 +457,30 @@ def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
         errors2, _, k2 = closed_loop(peer2, fault="case1")
     told = post_fault_ratio(errors2, free_errors, k2)
     assert np.max(untold) > np.max(told) + 0.02, f"pinv not told {untold}, RFTCA told {told}"
+
+
+def test_told_nothing_the_onboard_estimator_isolates_and_reallocates(rig, fault_free):
+    """Issue 11: the plant loses δrie and the rudder is 80 % effective at 6.5 s; the
+    gateway is told nothing (FDI on by default). It declares servo 4 faulty by STATUSTEXT
+    within 2 s, publishes EFF_HAT_4 near the plant's 0, and tracks with a post-fault RMS
+    ratio ≤ 1.3 against the fault-free flight."""
+    peer, gw = rig
+    free_errors, _ = fault_free
+    texts = []
+    errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, statustexts=texts)
+    ratio = post_fault_ratio(errors, free_errors, k0)
+    assert np.all(ratio <= 1.3), f"post-fault RMS ratio (α, β, p) = {ratio}"
+    faults = [(k, t) for k, t in texts if "FDI" in t]
+    assert faults and "servo 4 fault" in faults[0][1], texts
+    delay = (faults[0][0] - k0) * TS
+    print(f"gateway: servo 4 declared {delay:.2f} s after the onset; post-fault RMS ratio {ratio}")
+    assert 0 <= delay <= 2.0, delay
+    assert all("servo 4" in t for _, t in faults), faults
+    peer.send(peer.mav.param_request_read_encode(1, 1, b"EFF_HAT_4", -1))
+    pv = peer.wait_type("PARAM_VALUE", 5.0, lambda m: m.param_id == "EFF_HAT_4")
+    assert pv is not None and pv.param_value < 0.15, pv
+    assert "RFTCA FDI: servo 4 fault" in gw.text()
+    assert gw.alive()
 
 
 @pytest.mark.parametrize("fault", ["case1", "stuck6"])
