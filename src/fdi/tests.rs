@@ -1,1 +1,128 @@
+//! The estimator and the detector against their theory, on open-loop data with
+//! a known excitation: the filter against a batch Bayesian least-squares
+//! solution computed here, and the GLR's false-alarm rate against the χ²(2)
+//! closed form.
 
+use super::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+/// The moment noise covariance, recomputed independently: g = (BvᵀBv)⁻¹Bvᵀ Bd by
+/// solving the normal equations with a Cholesky factorisation.
+fn noise_cov(af: &Airframe, cfg: &FdiConfig) -> Matrix3<f64> {
+    let bv = &af.bv;
+    let n = (bv.transpose() * bv).cholesky().unwrap();
+    let g = n.solve(&(bv.transpose() * &af.bd));
+    let g = Vector3::new(g[0], g[1], g[2]);
+    g * g.transpose() * cfg.w_variance + Matrix3::identity() * cfg.r_floor
+}
+
+/// Drive `fdi` with `n` samples: u uniform in ±3 deg (ideal actuators: δ = u),
+/// y = B diag(φ) u + v, v ~ N(0, R). Returns the (H, y) pairs.
+fn drive(
+    af: &Airframe,
+    fdi: &mut Fdi,
+    phi: &[f64],
+    r: &Matrix3<f64>,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+    mut each: impl FnMut(&Fdi, usize),
+) -> Vec<(DMatrix<f64>, Vector3<f64>)> {
+    let l = r.cholesky().unwrap().l();
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let uni = rand_distr::Uniform::new(-3.0, 3.0).unwrap();
+    let mut x = DVector::zeros(5);
+    fdi.observe(&x);
+    let mut data = vec![];
+    for k in 0..n {
+        let u = DVector::from_fn(7, |_, _| uni.sample(rng));
+        fdi.commanded(&u);
+        let h = DMatrix::from_fn(3, 7, |i, j| af.b[(i, j)] * u[j]);
+        let clean = &h * DVector::from_column_slice(phi);
+        let z = Vector3::new(unit.sample(rng), unit.sample(rng), unit.sample(rng));
+        let y = Vector3::new(clean[0], clean[1], clean[2]) + l * z;
+        x = &af.a * &x + &af.bv * DVector::from_column_slice(y.as_slice());
+        fdi.observe(&x);
+        each(fdi, k);
+        data.push((h, y));
+    }
+    data
+}
+
+fn quiet_cfg(af: &Airframe) -> FdiConfig {
+    let mut cfg = FdiConfig::for_airframe(af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.q_eff = 0.0;
+    cfg.excitation = 0.0;
+    cfg.fault_eff = -10.0; // never declare
+    cfg
+}
+
+#[test]
+fn filter_equals_batch_least_squares_and_errors_lie_within_its_covariance() {
+    let af = Airframe::admire();
+    let cfg = quiet_cfg(&af);
+    let r = noise_cov(&af, &cfg);
+    let phi = [0.95, 1.04, 0.9, 1.0, 0.92, 1.03, 0.97];
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut fdi = Fdi::new(&af, cfg.clone());
+    let data = drive(&af, &mut fdi, &phi, &r, 600, &mut rng, |_, _| {});
+    // Batch: P⁻¹ = P0⁻¹ I + Σ Hᵀ R⁻¹ H, φ = P (P0⁻¹ 1 + Σ Hᵀ R⁻¹ y).
+    let ri = DMatrix::from_fn(3, 3, |i, j| r.try_inverse().unwrap()[(i, j)]);
+    let mut info = DMatrix::identity(7, 7) / cfg.p0_eff;
+    let mut rhs = DVector::from_element(7, 1.0 / cfg.p0_eff);
+    for (h, y) in &data {
+        info += h.transpose() * &ri * h;
+        rhs += h.transpose() * &ri * DVector::from_column_slice(y.as_slice());
+    }
+    let p = info.try_inverse().unwrap();
+    let batch = &p * rhs;
+    let est = fdi.eff_raw();
+    for i in 0..7 {
+        let sd = p[(i, i)].sqrt();
+        assert!((est[i] - batch[i]).abs() < 1e-6, "surface {i}: filter {} batch {}", est[i], batch[i]);
+        assert!((fdi.eff_sigma()[i] - sd).abs() < 1e-6 * sd.max(1e-3) + 1e-9);
+        assert!((batch[i] - phi[i]).abs() < 4.0 * sd, "surface {i}: error {} vs σ {sd}", batch[i] - phi[i]);
+        assert!(sd < 0.01, "600 excited samples should pin φ to 1 %: σ = {sd}");
+    }
+}
+
+#[test]
+fn glr_false_alarm_rate_matches_the_chi2_closed_form() {
+    // No change, S ≈ R (prior variance tiny): each window's fit over a fixed span is
+    // χ²(2), P(> h) = exp(−h/2); the maximum over the 5 change times lies between
+    // that and 5·exp(−h/2) (Bonferroni).
+    let af = Airframe::admire();
+    let mut cfg = quiet_cfg(&af);
+    cfg.p0_eff = 1e-12;
+    let r = noise_cov(&af, &cfg);
+    let h = 6.0;
+    let (mut hits, mut total) = (0usize, 0usize);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for _ in 0..30 {
+        let mut fdi = Fdi::new(&af, cfg.clone());
+        let win = cfg.window;
+        drive(&af, &mut fdi, &[1.0; 7], &r, 600, &mut rng, |f, k| {
+            // Non-overlapping windows: every `win` samples once the first is full.
+            if k + 1 >= win && (k + 1) % win == 0 {
+                for g in &f.glr {
+                    total += 1;
+                    hits += usize::from(*g > h);
+                }
+            }
+        });
+    }
+    let rate = hits as f64 / total as f64;
+    let (lo, hi) = ((-h / 2.0f64).exp(), 5.0 * (-h / 2.0f64).exp());
+    println!("GLR > {h}: {hits}/{total} = {rate:.4}, closed form [{lo:.4}, {hi:.4}]");
+    assert!(rate > lo * 0.6 && rate < hi, "rate {rate}");
+    // The shipped threshold: exp(−h/2) per test, 5 change times, 7 surfaces + 21
+    // pairs (χ²(4) tail (1 + h/2) exp(−h/2)), every sample of 100 runs × 5000.
+    let h0 = FdiConfig::for_airframe(&af).glr_threshold;
+    let per_sample = 5.0 * (7.0 * (-h0 / 2.0).exp() + 21.0 * (1.0 + h0 / 2.0) * (-h0 / 2.0).exp());
+    // Not small enough by itself over 100 × 5000 samples (a loose bound: the sliding
+    // windows overlap): the declaration also needs the gate and `confirm` samples.
+    println!("shipped threshold {h0}: Bonferroni bound on the alarm rate of the GLR alone {per_sample:.2e} per sample");
+    assert!(per_sample < 1e-5);
+}
