@@ -121,6 +121,7 @@ def test_gcs_heartbeat_telemetry_at_20hz_of_simulated_time_and_servo_outputs(tmp
         assert hb.type == mav2.MAV_TYPE_FIXED_WING
         assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1, "the vehicle is 1:1 (autopilot)"
         assert hb.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED
+        no_estimator(gcs)
         controls = {}
         n = 300  # 3 s of simulated time at 100 Hz, run as fast as the lockstep goes
         for k in range(n):
@@ -173,8 +174,23 @@ def gcs_set(gcs, name, value, target=(1, 1), timeout=5.0):
     return gcs.wait_type("PARAM_VALUE", timeout, lambda m: m.param_id == name)
 
 
+def no_estimator(gcs):
+    """FDI = 0 from the ground station. These tests send synthetic states (a constant X, no
+    plant behind it), which the on-board estimator (issue 11) rightly reads as surfaces
+    that do nothing and declares faulty; the tests here are about the link."""
+    pv = gcs_set(gcs, "FDI", 0.0)
+    assert pv is not None and pv.param_value == 0.0
+    gcs.received.clear()
+
+
+# The parameters: EFF_1..7, RFTCA_RHO, CA_METHOD, REF_ALPHA_MAX, REF_P_MAX, REF_BETA_MAX,
+# FDI and the read-only estimates EFF_HAT_1..7.
+N_PARAMS = 20
+
+
 def test_gcs_parameters_failure_injection_and_reallocation(tmp_path):
     with gcs_rig(tmp_path) as (peer, gcs, gw, _):
+        no_estimator(gcs)
         for k in range(40):
             before = step(peer, 1 + k, X)
         before = np.array(before.controls[:7])
@@ -182,11 +198,11 @@ def test_gcs_parameters_failure_injection_and_reallocation(tmp_path):
         # The full list, each parameter once, with its index and the count.
         gcs.send(gcs.mav.param_request_list_encode(1, 0))
         values = {}
-        for _ in range(12):
+        for _ in range(N_PARAMS):
             pv = gcs.wait_type("PARAM_VALUE", 3.0)
-            assert pv is not None and pv.param_count == 12
+            assert pv is not None and pv.param_count == N_PARAMS
             values[pv.param_index] = pv.param_id
-        assert sorted(values) == list(range(12)) and values[6] == "EFF_7"
+        assert sorted(values) == list(range(N_PARAMS)) and values[6] == "EFF_7"
         # Set EFF_7 and read it back, from the ground station; the simulator's link reads the same.
         pv = gcs_set(gcs, "EFF_7", 0.8)
         assert pv is not None and pv.param_value == pytest.approx(0.8)
@@ -333,7 +349,7 @@ def run_turnaround(tmp_path, n, *args, flood_port=None):
 def test_absent_slow_and_flooding_ground_stations_do_not_hold_up_the_lockstep(tmp_path):
     """Every state is answered, in order (step() checks it), and the turnaround with an
     absent ground station (udpout to a port nobody reads) or a flooding one (udpin, a
-    process sending as fast as it can: PARAM_REQUEST_LIST, which the gateway answers with 12
+    process sending as fast as it can: PARAM_REQUEST_LIST, which the gateway answers with 20
     PARAM_VALUE into a socket never read, HEARTBEAT, COMMAND_LONG, PARAM_REQUEST_READ and
     garbage) stays within a bound of the turnaround without one.
 
@@ -446,7 +462,7 @@ def test_mavproxy_sees_the_vehicle_fetches_sets_and_injects(tmp_path):
         # All parameters (MAVProxy tries MAVLink FTP first; the gateway's NAK sends it to
         # the parameter protocol at once).
         got = mp.expect(r"Received (\d+) parameters", 30.0)
-        assert got and int(got.group(1)) == 12, mp.seen
+        assert got and int(got.group(1)) == N_PARAMS, mp.seen
         # EFF_7 = 0.8, read back by MAVProxy and on the simulator's link.
         mp.cmd("param set EFF_7 0.8")
         assert mp.expect(r"RFTCA: EFF_7 = 0\.8"), mp.seen
