@@ -689,7 +689,7 @@ mod tests {
         let mut out = vec![];
         g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default())), Instant::now(), &mut out);
         assert_eq!(values_of(&out).len(), params::NAMES.len());
-        assert!(values_of(&out).contains(&("FDI".to_string(), 1.0)), "FDI on by default");
+        assert!(values_of(&out).contains(&("FDI".to_string(), 0.0)), "FDI off by default (--fdi or FDI = 1)");
         let mut out = vec![];
         g.handle(&frame(param_set("EFF_HAT_4", 0.5)), Instant::now(), &mut out);
         assert_eq!(values_of(&out), vec![("EFF_HAT_4".to_string(), 1.0)], "read-only: refused");
