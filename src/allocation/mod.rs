@@ -13,6 +13,7 @@ pub mod pinv;
 pub mod rftca;
 pub mod rftca_fast;
 pub mod rlsca;
+pub mod sym3;
 pub mod wls;
 pub mod worst_case;
 

@@ -9,8 +9,9 @@
 //! zⱼ = sⱼnⱼ/(μ − sⱼ²) with μ ≥ max sⱼ², n = VᵀN, and μ solves the secular
 //! equation Σ zⱼ² = 1 (or the hard case μ = max sⱼ²).
 
+use super::sym3::sym_eigen3;
 use crate::airframe::Airframe;
-use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// The nominal effectiveness B and the uncertainty directions Bⱼ.
 #[derive(Debug, Clone)]
@@ -39,15 +40,42 @@ impl Effectiveness {
         &self.b * eff.component_mul(u) - d
     }
 
-    /// r²(u) = max_{‖θ‖≤ρ} ‖B(Θ)Wu − d‖².
+    /// r²(u) = max_{‖θ‖≤ρ} ‖B(Θ)Wu − d‖² (no heap allocation).
     pub fn squared_residual(&self, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
-        let m = self.m_matrix(eff, u) * rho;
-        let n = self.n_vector(eff, u, d);
-        max_over_ball(&m, &Vector3::new(n[0], n[1], n[2]))
+        residual(&self.b, &self.b_unc, eff, rho, u, d)
     }
 }
 
-/// r²(u) for explicit B and Bⱼ.
+/// r²(u) from B, Bⱼ: N = BWu − d and G = ρ² Σⱼ (BⱼWu)(BⱼWu)ᵀ accumulated column by
+/// column in fixed-size 3-vectors, then [`max_over_gram`]: no heap allocation.
+fn residual(
+    b: &DMatrix<f64>,
+    b_unc: &[DMatrix<f64>],
+    eff: &DVector<f64>,
+    rho: f64,
+    u: &DVector<f64>,
+    d: &DVector<f64>,
+) -> f64 {
+    let col = |m: &DMatrix<f64>, i: usize| Vector3::new(m[(0, i)], m[(1, i)], m[(2, i)]);
+    let mut n = -Vector3::new(d[0], d[1], d[2]);
+    for i in 0..b.ncols() {
+        n += col(b, i) * (eff[i] * u[i]);
+    }
+    let mut g = Matrix3::zeros();
+    for bj in b_unc {
+        let mut mj = Vector3::zeros();
+        for i in 0..bj.ncols() {
+            let wu = eff[i] * u[i];
+            if wu != 0.0 {
+                mj += col(bj, i) * wu;
+            }
+        }
+        g += mj * mj.transpose();
+    }
+    max_over_gram(&(g * (rho * rho)), &n)
+}
+
+/// r²(u) for explicit B and Bⱼ (no heap allocation).
 pub fn squared_residual_of(
     b: &DMatrix<f64>,
     b_unc: &[DMatrix<f64>],
@@ -56,12 +84,12 @@ pub fn squared_residual_of(
     u: &DVector<f64>,
     d: &DVector<f64>,
 ) -> f64 {
-    Effectiveness { b: b.clone(), b_unc: b_unc.to_vec() }.squared_residual(eff, rho, u, d)
+    residual(b, b_unc, eff, rho, u, d)
 }
 
-/// r²(u) for the airframe's uncertainty structure.
+/// r²(u) for the airframe's uncertainty structure (no heap allocation).
 pub fn squared_residual(af: &Airframe, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
-    Effectiveness::of(af).squared_residual(eff, rho, u, d)
+    residual(&af.b, &af.b_unc, eff, rho, u, d)
 }
 
 /// max_{‖θ‖≤1} ‖n + Pθ‖² for P (3×q).
@@ -71,10 +99,15 @@ pub fn max_over_ball(p: &DMatrix<f64>, n: &Vector3<f64>) -> f64 {
 }
 
 /// max_{‖θ‖≤1} ‖n + Pθ‖² given only the Gram matrix G = P Pᵀ (3×3): no heap allocation.
+///
+/// G = V diag(s²) Vᵀ by the closed-form [`sym_eigen3`]; the secular equation
+/// ‖z(μ)‖ = 1 is solved by Newton's method on ψ(μ) = 1/‖z(μ)‖ − 1, which is nearly
+/// linear in μ (Reinsch 1971; Moré & Sorensen, "Computing a trust region step",
+/// SIAM J. Sci. Stat. Comput. 4, 1983), safeguarded by bisection on the bracket.
 pub fn max_over_gram(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
-    let eig = SymmetricEigen::new(*g);
-    let s2: Vector3<f64> = eig.eigenvalues.map(|v| v.max(0.0));
-    let nv: Vector3<f64> = eig.eigenvectors.transpose() * n;
+    let (values, vectors) = sym_eigen3(g);
+    let s2: Vector3<f64> = values.map(|v| v.max(0.0));
+    let nv: Vector3<f64> = vectors.transpose() * n;
     let smax2 = s2.max();
     let scale = smax2.max(n.norm_squared()).max(1e-300);
     if smax2 <= 1e-15 * scale {
@@ -97,25 +130,48 @@ pub fn max_over_gram(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
         best = value(&z);
     }
     // Regular case: φ(μ) = ‖z(μ)‖² decreases from +∞ (or φ_at_top) to 0 on (smax², ∞).
-    let phi = |mu: f64| z_of(mu).norm_squared();
+    let phi = |mu: f64| -> (f64, f64) {
+        let (mut p, mut dp) = (0.0, 0.0);
+        for j in 0..3 {
+            let w = 1.0 / (mu - s2[j]);
+            let a = s2[j] * nv[j] * nv[j] * w * w;
+            p += a;
+            dp -= 2.0 * a * w;
+        }
+        (p, dp)
+    };
     let mut lo = smax2;
     let mut hi = smax2 + s2.iter().sum::<f64>().sqrt() * nv.norm() + smax2 + 1e-300;
-    while phi(hi) > 1.0 {
+    while phi(hi).0 > 1.0 {
         hi = smax2 + 2.0 * (hi - smax2);
     }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
+    let mut mu = hi;
+    for _ in 0..100 {
+        let (p, dp) = phi(mu);
+        if !(p > 0.0 && p.is_finite()) {
             break;
         }
-        if phi(mid) > 1.0 {
-            lo = mid;
+        if p > 1.0 {
+            lo = mu;
         } else {
-            hi = mid;
+            hi = mu;
         }
+        // ψ = φ^{-1/2} − 1, ψ' = −½ φ^{-3/2} φ'.
+        let r = 1.0 / p.sqrt();
+        let psi = r - 1.0;
+        let dpsi = -0.5 * r * r * r * dp;
+        let mut next = mu - psi / dpsi;
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        if (next - mu).abs() <= 4.0 * f64::EPSILON * mu || hi - lo <= 4.0 * f64::EPSILON * hi {
+            mu = next;
+            break;
+        }
+        mu = next;
     }
-    if phi(hi).is_finite() {
-        let z = z_of(hi);
+    if phi(mu).0.is_finite() {
+        let z = z_of(mu);
         let nz = z.norm();
         if nz > 0.0 {
             best = best.max(value(&(z / nz)));
