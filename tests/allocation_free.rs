@@ -1,11 +1,16 @@
 //! The fast RFTCA solver makes no heap allocation per call in the steady state
-//! (issue 5): counted by a global allocator over many different requests.
+//! (issue 5), cold and warm-started, and neither do `Wls`, `Pinv` and the λ certificate
+//! (issue 12): counted by a global allocator over many different requests.
 
 mod common;
 
+use nalgebra::DVector;
 use rftca::airframe::Airframe;
+use rftca::allocation::pinv::Pinv;
 use rftca::allocation::rftca_fast::RftcaFast;
-use rftca::allocation::{Allocation, Allocator, Bounds, Status};
+use rftca::allocation::wls::Wls;
+use rftca::allocation::worst_case::{Effectiveness, squared_residual};
+use rftca::allocation::{Allocation, Allocator, Bounds, Request, Status};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -13,17 +18,27 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Allocations made by this thread (the test harness allocates on its own threads).
+    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn note() {
+    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    let _ = MINE.try_with(|c| c.set(c.get() + 1));
+}
+
 // SAFETY: forwards to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        note();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        note();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -31,29 +46,107 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The counter is global: the tests take turns.
+static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Heap allocations made by `f`.
+fn count(f: impl FnOnce()) -> usize {
+    let before = MINE.with(|c| c.get());
+    f();
+    MINE.with(|c| c.get()) - before
+}
+
 #[test]
 fn solve_into_allocates_nothing_per_call() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let af = Airframe::admire();
     let mut rng = common::rng(99);
     let requests: Vec<_> = (0..500).map(|_| common::random_request(&af, &mut rng)).collect();
-    let mut solver = RftcaFast::new(&af);
+    // Cold solves, so that the answers are reproducible call by call.
+    let mut solver = RftcaFast::new(&af).with_warm_start(false);
     let mut bounds = Bounds::new(&af, &requests[0]);
     let mut out = solver.allocate(&af, &requests[0]).unwrap();
     // Expected answers, computed through the ordinary trait path.
     let expected: Vec<Allocation> = requests.iter().map(|r| solver.allocate(&af, r).unwrap()).collect();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
     let mut solved = 0;
-    for (req, exp) in requests.iter().zip(&expected) {
-        bounds.update(&af, req);
-        if bounds.all_lost() || exp.status == Status::Fallback {
-            continue;
+    let during = count(|| {
+        for (req, exp) in requests.iter().zip(&expected) {
+            bounds.update(&af, req);
+            if bounds.all_lost() || exp.status == Status::Fallback {
+                continue;
+            }
+            solver.solve_into(req, &bounds, &mut out);
+            assert_eq!(out.u, exp.u);
+            assert_eq!(out.lambda, exp.lambda);
+            solved += 1;
         }
-        solver.solve_into(req, &bounds, &mut out);
-        assert_eq!(out.u, exp.u);
-        assert_eq!(out.lambda, exp.lambda);
-        solved += 1;
-    }
-    let during = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    });
     assert!(solved > 400, "only {solved} requests exercised the Newton path");
     assert_eq!(during, 0, "{during} heap allocations over {solved} calls");
+}
+
+/// The warm-started solver (the default) in a loop of nearby requests, the rate window
+/// following the last answer: no heap allocation either.
+#[test]
+fn warm_started_solve_into_allocates_nothing() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let af = Airframe::admire();
+    let mut solver = RftcaFast::new(&af);
+    let mut req = Request::healthy(&af, DVector::from_vec(vec![1.0, -2.0, 0.5]));
+    req.u_prev = Some(af.u_neutral());
+    let mut bounds = Bounds::new(&af, &req);
+    let mut out = solver.allocate(&af, &req).unwrap();
+    let mut warm_steps = 0;
+    let during = count(|| {
+        for k in 0..1000 {
+            let t = k as f64 * 0.01;
+            req.d_des[0] = 20.0 * (0.7 * t).sin();
+            req.d_des[1] = -8.0 * (1.3 * t).cos();
+            req.d_des[2] = 3.0 * (0.4 * t).sin();
+            if let Some(up) = req.u_prev.as_mut() {
+                up.copy_from(&out.u);
+            }
+            bounds.update(&af, &req);
+            solver.solve_into(&req, &bounds, &mut out);
+            assert_eq!(out.status, Status::Optimal);
+            warm_steps += out.iterations;
+        }
+    });
+    assert!(warm_steps > 0);
+    assert_eq!(during, 0, "{during} heap allocations over 1000 warm-started calls");
+}
+
+/// `Wls::solve_into`, `Pinv::solve_into` and the λ certificate make no heap allocation;
+/// their answers equal the trait path's.
+#[test]
+fn wls_pinv_and_worst_case_allocate_nothing() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let af = Airframe::admire();
+    let mut rng = common::rng(98);
+    let requests: Vec<_> = (0..500).map(|_| common::random_request(&af, &mut rng)).collect();
+    let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
+    let exp_w: Vec<Allocation> = requests.iter().map(|r| wls.allocate(&af, r).unwrap()).collect();
+    let exp_p: Vec<Allocation> = requests.iter().map(|r| pinv.allocate(&af, r).unwrap()).collect();
+    let e = Effectiveness::of(&af);
+    let mut bounds = Bounds::new(&af, &requests[0]);
+    let (mut out_w, mut out_p) = (exp_w[0].clone(), exp_p[0].clone());
+    let mut lambdas = 0.0;
+    let mut solved = 0;
+    let during = count(|| {
+        for ((req, ew), ep) in requests.iter().zip(&exp_w).zip(&exp_p) {
+            bounds.update(&af, req);
+            if bounds.all_lost() {
+                continue;
+            }
+            wls.solve_into(req, &bounds, &mut out_w);
+            pinv.solve_into(req, &bounds, &mut out_p);
+            assert_eq!(out_w.u, ew.u);
+            assert_eq!(out_p.u, ep.u);
+            lambdas += e.squared_residual(&req.eff, req.rho, &out_w.u, &req.d_des);
+            lambdas += squared_residual(&af, &req.eff, req.rho, &out_p.u, &req.d_des);
+            solved += 1;
+        }
+    });
+    assert!(solved > 400 && lambdas.is_finite());
+    assert_eq!(during, 0, "{during} heap allocations over {solved} calls of each");
 }

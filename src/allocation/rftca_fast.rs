@@ -52,9 +52,10 @@
 
 use super::attainable::Generator;
 use super::rftca::{DEFAULT_SPEED_WEIGHT, scaled_demand, speed_weights};
+use super::sym3::sym_eigen3;
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
-use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// Default uniqueness weight ε, the same as the SDP's.
 pub use super::rftca::DEFAULT_EPSILON;
@@ -67,6 +68,14 @@ const GAP_REL: f64 = 1e-9;
 const GAP_ABS: f64 = 1e-11;
 /// Barrier reduction per outer step.
 const MU_FACTOR: f64 = 0.05;
+/// Warm start: the previous optimum (its place in its box) is pulled this fraction of each
+/// box width inside,
+/// and the path starts at μ₀ = min(μ_cold, WARM_MU · its final μ): a barrier method is not
+/// near-central from the old optimum for a μ much smaller (measured in the paper loop).
+const WARM_MARGIN: f64 = 1e-4;
+const WARM_MU: f64 = 1e7;
+/// Newton steps per μ after which a warm start gives way to the cold one.
+const WARM_INNER_MAX: usize = 8;
 
 /// Work arrays, sized for m surfaces and q uncertainty directions at construction.
 struct Workspace {
@@ -113,6 +122,8 @@ struct Workspace {
     t_gap: f64,
     /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
     sigma: f64,
+    /// The final μ of the last solve.
+    mu: f64,
 }
 
 impl Workspace {
@@ -145,6 +156,7 @@ impl Workspace {
             aty: vec![0.0; m * q],
             sa: vec![Vector3::zeros(); m * q],
             sigma: 1.0,
+            mu: 0.0,
             p: vec![0.0; q],
             t_gap: 1.0,
         }
@@ -166,6 +178,33 @@ struct Point {
     t: f64,
 }
 
+/// The previous optimal point, kept for the warm start of the next solve.
+struct WarmState {
+    valid: bool,
+    /// The free set, the point x = (u_free, τ), the final μ and τ − ρ²λ_max, the scale σ.
+    free: Vec<usize>,
+    x: Vec<f64>,
+    /// Where each uₖ sat in its box, (uₖ − loₖ)/(hiₖ − loₖ).
+    frac: Vec<f64>,
+    mu: f64,
+    t_gap: f64,
+    sigma: f64,
+}
+
+impl WarmState {
+    fn new(m: usize) -> Self {
+        Self {
+            valid: false,
+            free: Vec::with_capacity(m),
+            x: vec![0.0; m + 1],
+            frac: vec![0.0; m],
+            mu: 0.0,
+            t_gap: 1.0,
+            sigma: 1.0,
+        }
+    }
+}
+
 /// Fast exact RFTCA (see the module documentation).
 pub struct RftcaFast {
     b: DMatrix<f64>,
@@ -185,6 +224,9 @@ pub struct RftcaFast {
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
     fallback: super::pinv::Pinv,
+    /// Start each solve from the previous answer (default true; see [`RftcaFast::with_warm_start`]).
+    warm_start: bool,
+    warm: WarmState,
 }
 
 impl RftcaFast {
@@ -205,6 +247,8 @@ impl RftcaFast {
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
+            warm_start: true,
+            warm: WarmState::new(m),
         }
     }
 
@@ -235,6 +279,20 @@ impl RftcaFast {
     /// The paper's method exactly: ε = 0 and no scaling of d_des.
     pub fn paper(af: &Airframe) -> Self {
         Self::new(af).with_epsilon(0.0).with_speed_weight(0.0).with_direction_preservation(false)
+    }
+
+    /// Warm start across calls (default on): start from the previous optimum when the free
+    /// set and scale are the same, with a μ₀ near its final μ; the same stopping rule on the
+    /// gap bound ν μ as a cold start, and a cold start if the warm one does not end optimal.
+    pub fn with_warm_start(mut self, on: bool) -> Self {
+        self.warm_start = on;
+        self.warm.valid = false;
+        self
+    }
+
+    /// Forget the previous optimum: the next solve starts cold.
+    pub fn reset_warm_start(&mut self) {
+        self.warm.valid = false;
     }
 
     /// Set the bound on Newton steps.
@@ -329,9 +387,7 @@ impl RftcaFast {
         for mj in &ws.m {
             g += mj * mj.transpose();
         }
-        let eig = SymmetricEigen::new(g * (rho * rho));
-        let a = eig.eigenvalues;
-        let v = eig.eigenvectors;
+        let (a, v) = sym_eigen3(&(g * (rho * rho)));
         let a_max = a.max();
         let nk = v.transpose() * n;
         let d = a.map(|ak| a_max - ak);
@@ -473,14 +529,68 @@ impl RftcaFast {
     }
 
     /// Solve the reduced problem; leaves u_free in `ws.x` and returns (λ, status, Newton steps).
+    ///
+    /// With the warm start on and a previous optimum over the same free set (and scale σ),
+    /// the path following starts there ([`Self::centre_path`] with `warm`); if that does
+    /// not end [`Status::Optimal`], the cold start answers (its steps are counted too).
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
-        let rho = req.rho;
+        let warm = self.warm_start
+            && self.warm.valid
+            && self.warm.sigma == self.ws.sigma
+            && self.warm.free.as_slice() == self.ws.free.as_slice();
+        let mut spent = 0;
+        if warm {
+            let out = self.centre_path(req.rho, true);
+            if out.1 == Status::Optimal {
+                self.remember(out.1);
+                return out;
+            }
+            spent = out.2;
+        }
+        let out = self.centre_path(req.rho, false);
+        self.remember(out.1);
+        (out.0, out.1, out.2 + spent)
+    }
+
+    /// Keep the current point for the next warm start (only an optimal one).
+    fn remember(&mut self, status: Status) {
+        let (ws, w) = (&self.ws, &mut self.warm);
+        w.valid = status == Status::Optimal;
+        if w.valid {
+            let n = ws.free.len() + 1;
+            w.free.clear();
+            w.free.extend_from_slice(&ws.free);
+            w.x[..n].copy_from_slice(&ws.x[..n]);
+            for k in 0..n - 1 {
+                w.frac[k] = (ws.x[k] - ws.lo[k]) / (ws.hi[k] - ws.lo[k]);
+            }
+            w.mu = ws.mu;
+            w.t_gap = ws.t_gap;
+            w.sigma = ws.sigma;
+        }
+    }
+
+    /// Path following from the cold start (the nominal minimum-norm point) or, with `warm`,
+    /// from the previous optimum pulled [`WARM_MARGIN`] into the box, at
+    /// μ₀ = min(μ_cold, [`WARM_MU`]·μ_prev). The stopping rule is the same either way.
+    fn centre_path(&mut self, rho: f64, warm: bool) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
-        // Start: the nominal minimum-norm solution u₀ + Cᵀ(CCᵀ)⁻¹(d_des − BWu₀) (C = BW on
-        // the free surfaces), pulled into the box interior.
-        {
+        if warm {
+            let (ws, w) = (&mut self.ws, &self.warm);
+            for k in 0..nf {
+                let (lo, hi) = (ws.lo[k], ws.hi[k]);
+                // The same place in the new box: a surface at a bound (the active set) stays at
+                // it, and in a rate window u_prev ± rate·Ts that moved with the last answer this is
+                // the linear extrapolation u(k−1) + (u(k−1) − u(k−2)).
+                let frac = w.frac[k].clamp(WARM_MARGIN, 1.0 - WARM_MARGIN);
+                ws.x[k] = lo + frac * (hi - lo);
+            }
+            ws.t_gap = w.t_gap;
+        } else {
+            // Start: the nominal minimum-norm solution u₀ + Cᵀ(CCᵀ)⁻¹(d_des − BWu₀) (C = BW on
+            // the free surfaces), pulled into the box interior.
             let ws = &mut self.ws;
             let mut r = -ws.n0;
             let mut cct = Matrix3::zeros();
@@ -505,6 +615,9 @@ impl RftcaFast {
         };
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
+        if warm {
+            mu = mu.min(WARM_MU * self.warm.mu);
+        }
         loop {
             let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
                 return (f64::NAN, Status::Fallback, iters);
@@ -515,7 +628,9 @@ impl RftcaFast {
             // Centre for this μ: Newton on ψ(u) = min_τ Φ(u, τ) (the joint Newton step's
             // u part, since ∂Φ/∂τ = 0 at τ*), line search with τ re-centred.
             let mut centred = false;
-            for _ in 0..50 {
+            // A warm start that needs many steps for one μ met a jump: the cold start answers.
+            let inner_max = if warm { WARM_INNER_MAX } else { 50 };
+            for _ in 0..inner_max {
                 if iters >= self.max_iter {
                     return (pt.f, Status::Inaccurate, iters);
                 }
@@ -560,6 +675,10 @@ impl RftcaFast {
                 }
                 let Some(p) = accepted else {
                     // No decrease at working precision: as centred as it gets.
+                    if warm {
+                        // A warm start that stalls is not trusted: the cold start answers.
+                        return (pt.f, Status::Inaccurate, iters);
+                    }
                     centred = true;
                     break;
                 };
@@ -578,6 +697,7 @@ impl RftcaFast {
                 // ρM = 0 at the answer: the LMI holds with τ → 0, λ = ‖N‖² exactly.
                 let no_m = rho == 0.0 || self.ws.m.iter().all(|c| *c == Vector3::zeros());
                 let lambda = if no_m { pt.n.norm_squared() } else { pt.f };
+                self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
             mu = (mu * MU_FACTOR).max(tol / nu);
