@@ -85,13 +85,13 @@ fn solve_into_allocates_nothing_per_call() {
     assert_eq!(during, 0, "{during} heap allocations over {solved} calls");
 }
 
-/// The warm-started solver (the default) in a loop of nearby requests, the rate window
+/// The warm-started solver in a loop of nearby requests, the rate window
 /// following the last answer: no heap allocation either.
 #[test]
 fn warm_started_solve_into_allocates_nothing() {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let af = Airframe::admire();
-    let mut solver = RftcaFast::new(&af);
+    let mut solver = RftcaFast::new(&af).with_warm_start(true);
     let mut req = Request::healthy(&af, DVector::from_vec(vec![1.0, -2.0, 0.5]));
     req.u_prev = Some(af.u_neutral());
     let mut bounds = Bounds::new(&af, &req);

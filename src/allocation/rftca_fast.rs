@@ -43,6 +43,11 @@
 //! certificate: an upper bound on r²(u), tight at the optimum.
 //!
 //! The Newton iterations allocate nothing: all work arrays are sized at
+//! S⁻¹ and log det S come from the closed-form eigendecomposition of ρ²M Mᵀ
+//! ([`super::sym3`]: Smith 1961 / Kopp 2008 eigenvalues, Eberly 2014 vectors, one Jacobi
+//! sweep). [`RftcaFast::with_warm_start`] starts from the previous optimum, with the same
+//! stopping rule (off by default, see there).
+//!
 //! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
 //! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
 //! `allocate` builds both afresh, and the pseudo-inverse fallback allocates.
@@ -224,7 +229,7 @@ pub struct RftcaFast {
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
     fallback: super::pinv::Pinv,
-    /// Start each solve from the previous answer (default true; see [`RftcaFast::with_warm_start`]).
+    /// Start each solve from the previous answer (default false; see [`RftcaFast::with_warm_start`]).
     warm_start: bool,
     warm: WarmState,
 }
@@ -247,7 +252,7 @@ impl RftcaFast {
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
-            warm_start: true,
+            warm_start: false,
             warm: WarmState::new(m),
         }
     }
@@ -281,9 +286,13 @@ impl RftcaFast {
         Self::new(af).with_epsilon(0.0).with_speed_weight(0.0).with_direction_preservation(false)
     }
 
-    /// Warm start across calls (default on): start from the previous optimum when the free
-    /// set and scale are the same, with a μ₀ near its final μ; the same stopping rule on the
-    /// gap bound ν μ as a cold start, and a cold start if the warm one does not end optimal.
+    /// Warm start across calls: start from the previous optimum (its place in its box) when the
+    /// free set and scale are the same, at μ₀ = min(μ_cold, 1e7·μ_prev); the same stopping rule
+    /// on the gap bound ν μ as a cold start, and a cold start if the warm one does not end
+    /// optimal within 8 Newton steps per μ. Off by default: in the paper loop it saves 1.3 of
+    /// 21 Newton steps on average but the restarts after jumps cost more (callgrind: +8 %
+    /// instructions per solve), since a barrier method is not near-central at a small μ
+    /// from the previous optimum (issue 12; `tests/rftca_warm_start.rs`, `benches/peer.rs`).
     pub fn with_warm_start(mut self, on: bool) -> Self {
         self.warm_start = on;
         self.warm.valid = false;

@@ -1,0 +1,247 @@
+//! The allocation benchmark against the peer crate `wls-alloc` 0.4 (issue 12), in one run
+//! on identical problems, and the fixed-count driver of `scripts/bench-callgrind`.
+//!
+//! ```sh
+//! cargo bench --bench peer                                 # table: median / p99 per class
+//! target/release/deps/peer-… solve wls 2000               # 2000 solves of one method (scripts/bench-callgrind)
+//! ```
+//!
+//! Problems: the bench classes of `rftca::bench` (inside, saturating, unattainable,
+//! rate-limited), and for the in-loop RFTCA rows the requests of the paper's closed loop
+//! (fault case 1, physical actuators, rate windows), solved in order cold and warm.
+//!
+//! The peer is posed as the project's `wls` poses its problem: min ‖A u − b‖², A = [√γ BW; I],
+//! b = [√γ d_des; u_h] with γ = 1e6 and u_h the held position, over all 7 surfaces with
+//! umin = umax = u_h for those that are not free (lost or pinned). `wls-alloc` works in f32.
+//! Its answer is checked against the project's: the same active set, and u within f32 accuracy.
+
+use nalgebra::DVector;
+use rftca::airframe::Airframe;
+use rftca::allocation::pinv::Pinv;
+use rftca::allocation::rftca_fast::RftcaFast;
+use rftca::allocation::wls::{DEFAULT_GAMMA, Wls};
+use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request};
+use rftca::bench::Class;
+use std::hint::black_box;
+use std::time::Instant;
+use wls_alloc::{MatA, VecN};
+
+const NU: usize = 7;
+const NC: usize = 10;
+
+/// The peer's problem data for one request.
+struct Peer {
+    a: MatA<NC, NU>,
+    b: VecN<NC>,
+    umin: VecN<NU>,
+    umax: VecN<NU>,
+    us: VecN<NU>,
+    ws: [i8; NU],
+}
+
+fn pose_peer(af: &Airframe, req: &Request, bounds: &Bounds) -> Peer {
+    let g = DEFAULT_GAMMA.sqrt();
+    let mut a = MatA::<NC, NU>::zeros();
+    let mut b = VecN::<NC>::zeros();
+    for r in 0..3 {
+        for i in 0..NU {
+            a[(r, i)] = (g * af.b[(r, i)] * req.eff[i]) as f32;
+        }
+        b[r] = (g * req.d_des[r]) as f32;
+    }
+    for i in 0..NU {
+        a[(3 + i, i)] = 1.0;
+        b[3 + i] = bounds.hold[i] as f32;
+    }
+    let umin = VecN::<NU>::from_fn(|i, _| if bounds.free[i] { bounds.lo[i] } else { bounds.hold[i] } as f32);
+    let umax = VecN::<NU>::from_fn(|i, _| if bounds.free[i] { bounds.hi[i] } else { bounds.hold[i] } as f32);
+    let us = VecN::<NU>::from_fn(|i, _| bounds.hold[i] as f32);
+    Peer { a, b, umin, umax, us, ws: [0; NU] }
+}
+
+/// One peer solve from the same start as the project's `wls` (u = u_h, nothing active).
+fn solve_peer(af: &Airframe, req: &Request, bounds: &Bounds) -> Peer {
+    let mut p = pose_peer(af, req, bounds);
+    let stats = wls_alloc::raw::solve_cls::<NU, NC>(&p.a, &p.b, &p.umin, &p.umax, &mut p.us, &mut p.ws, 100);
+    black_box(stats);
+    p
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// The requests of the paper loop (fault case 1, physical actuators), replayed in order.
+fn paper_loop(af: &Airframe) -> Vec<Request> {
+    use rftca::controller::VirtualController;
+    use rftca::simulation::actuators::ActuatorModel;
+    use rftca::simulation::closed_loop::{SimConfig, run};
+    use rftca::simulation::faults::FaultCase;
+    let ctrl = VirtualController::from_airframe(af).expect("controller");
+    let mut cfg = SimConfig::paper_with(af, FaultCase::Case1, Method::Rftca, ActuatorModel::PHYSICAL);
+    cfg.duration = 20.0;
+    let traj = run(af, &ctrl, &cfg).expect("paper loop");
+    let mut prev = af.u_neutral();
+    traj.samples
+        .iter()
+        .map(|s| {
+            let r = Request {
+                d_des: DVector::from_vec(s.d_des.clone()),
+                eff: DVector::from_vec(s.eff.clone()),
+                rho: cfg.rho,
+                u_prev: Some(prev.clone()),
+            };
+            prev = DVector::from_vec(s.u.clone());
+            r
+        })
+        .collect()
+}
+
+fn main() {
+    let af = Airframe::admire();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let problems = rftca::bench::classified_problems(&af, 400, 7);
+    if args.first().map(String::as_str) == Some("solve") {
+        // Fixed-count driver for callgrind: `solve <method> <count>`.
+        let method = args.get(1).map_or("rftca", String::as_str);
+        let count: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
+        let class = args.get(3).cloned();
+        let set: Vec<&Request> =
+            problems.iter().filter(|(c, _)| class.as_deref().is_none_or(|n| n == c.name())).map(|(_, r)| r).collect();
+        let lp = if method.starts_with("loop") { paper_loop(&af) } else { Vec::new() };
+        let mut out = Allocation {
+            u: af.u_neutral(),
+            lambda: 0.0,
+            status: rftca::allocation::Status::Optimal,
+            iterations: 0,
+            solve_us: 0.0,
+        };
+        let mut bounds = Bounds::new(&af, set[0]);
+        let (mut cold, mut warm) =
+            (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
+        let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
+        for k in 0..count {
+            let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
+            bounds.update(&af, req);
+            match method {
+                "rftca" | "loop-cold" => cold.solve_into(req, &bounds, &mut out),
+                "loop-warm" => warm.solve_into(req, &bounds, &mut out),
+                "wls" => wls.solve_into(req, &bounds, &mut out),
+                "pinv" => pinv.solve_into(req, &bounds, &mut out),
+                "wls-alloc" => {
+                    black_box(solve_peer(&af, req, &bounds).us);
+                }
+                other => panic!("unknown method {other}"),
+            }
+            black_box(&out);
+        }
+        return;
+    }
+    let repeats = 5;
+    let names = ["rftca", "wls", "pinv", "wls-alloc"];
+    let mut times: Vec<Vec<(Class, f64)>> = vec![Vec::new(); names.len()];
+    let mut out = Allocation {
+        u: af.u_neutral(),
+        lambda: 0.0,
+        status: rftca::allocation::Status::Optimal,
+        iterations: 0,
+        solve_us: 0.0,
+    };
+    let mut rftca = RftcaFast::new(&af).with_warm_start(false);
+    let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
+    let mut bounds = Bounds::new(&af, &problems[0].1);
+    let (mut max_du, mut same_set, mut total) = (0.0f64, 0usize, 0usize);
+    for rep in 0..repeats + 1 {
+        for (class, req) in &problems {
+            // Methods interleaved per problem; the first pass warms the caches and is not kept.
+            for (m, name) in names.iter().enumerate() {
+                let t0 = Instant::now();
+                bounds.update(&af, req);
+                match *name {
+                    "rftca" => rftca.solve_into(req, &bounds, &mut out),
+                    "wls" => wls.solve_into(req, &bounds, &mut out),
+                    "pinv" => pinv.solve_into(req, &bounds, &mut out),
+                    _ => {
+                        black_box(solve_peer(&af, req, &bounds).us);
+                    }
+                }
+                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                black_box(&out);
+                if rep > 0 {
+                    times[m].push((*class, dt));
+                }
+            }
+            if rep == 0 {
+                bounds.update(&af, req);
+                if bounds.all_lost() {
+                    continue;
+                }
+                let ours = wls.allocate(&af, req).expect("wls");
+                let peer = solve_peer(&af, req, &bounds);
+                let du = (0..NU).map(|i| (ours.u[i] - peer.us[i] as f64).abs()).fold(0.0, f64::max);
+                max_du = max_du.max(du);
+                let active = |u: f64, i: usize| {
+                    let tol = 1e-4 * (1.0 + bounds.hi[i] - bounds.lo[i]);
+                    if !bounds.free[i] {
+                        0
+                    } else if u <= bounds.lo[i] + tol {
+                        -1
+                    } else if u >= bounds.hi[i] - tol {
+                        1
+                    } else {
+                        0
+                    }
+                };
+                same_set += (0..NU).all(|i| active(ours.u[i], i) == active(peer.us[i] as f64, i)) as usize;
+                total += 1;
+            }
+        }
+    }
+    // In-loop RFTCA: the paper loop's requests in order, cold and warm.
+    let lp = paper_loop(&af);
+    let mut loop_rows = Vec::new();
+    for warm in [false, true] {
+        let mut s = RftcaFast::new(&af).with_warm_start(warm);
+        let mut t = Vec::new();
+        let mut steps = Vec::new();
+        for rep in 0..repeats {
+            s.reset_warm_start();
+            for req in &lp {
+                let t0 = Instant::now();
+                bounds.update(&af, req);
+                s.solve_into(req, &bounds, &mut out);
+                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                t.push(dt);
+                if rep == 0 {
+                    steps.push(out.iterations as f64);
+                }
+            }
+        }
+        let mean_steps = steps.iter().sum::<f64>() / steps.len() as f64;
+        let max_steps = steps.iter().copied().fold(0.0, f64::max);
+        loop_rows.push((warm, pct(&mut t, 0.5), pct(&mut t, 0.99), mean_steps, max_steps));
+    }
+    println!("| method | inside | saturating | unattainable | rate-limited | all (median / p99 µs) |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for (m, name) in names.iter().enumerate() {
+        let mut row = format!("| {name} |");
+        for class in Class::PROBLEMS {
+            let mut v: Vec<f64> = times[m].iter().filter(|(c, _)| *c == class).map(|(_, t)| *t).collect();
+            row += &format!(" {:.2} / {:.2} |", pct(&mut v, 0.5), pct(&mut v, 0.99));
+        }
+        let mut v: Vec<f64> = times[m].iter().map(|(_, t)| *t).collect();
+        row += &format!(" {:.2} / {:.2} |", pct(&mut v, 0.5), pct(&mut v, 0.99));
+        println!("{row}");
+    }
+    println!();
+    println!("| RFTCA in the paper loop ({} requests) | median µs | p99 µs | Newton steps mean | max |", lp.len());
+    println!("|---|---:|---:|---:|---:|");
+    for (warm, med, p99, ms, xs) in loop_rows {
+        println!("| {} | {med:.2} | {p99:.2} | {ms:.2} | {xs} |", if warm { "warm" } else { "cold" });
+    }
+    println!();
+    println!(
+        "wls vs wls-alloc on {total} problems: same active set on {same_set}, max |u − u_peer| = {max_du:.2e} deg (peer in f32)"
+    );
+}
