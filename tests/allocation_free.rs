@@ -46,7 +46,7 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The counter is global: the tests take turns.
+/// The tests take turns, so that one test's set-up cannot overlap another's counted calls.
 static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Heap allocations made by `f`.
