@@ -180,6 +180,11 @@ pub struct Fdi {
     excite_k: u64,
 }
 
+/// Tolerance on a fitted or estimated offset beyond the surface's limits, deg.
+const OFFSET_MARGIN: f64 = 2.0;
+/// At most this many surfaces declared at once (see `detect`).
+const MAX_DECLARED: usize = 2;
+
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
 impl Fdi {
@@ -387,6 +392,8 @@ impl Fdi {
         self.cov = (&self.cov + self.cov.transpose()) * 0.5;
         for i in 0..m {
             self.p[i] = self.p[i].clamp(0.0, 1.0 + self.rho);
+            // Plausibility: a surface's offset (its stuck position) lies within its limits.
+            self.p[m + i] = self.p[m + i].clamp(self.u_min[i] - OFFSET_MARGIN, self.u_max[i] + OFFSET_MARGIN);
             // A declared surface that the data show healthy again (a wrong
             // isolation, or a recovery) is undeclared: its offset pinned at 0.
             if self.declared[i]
@@ -494,7 +501,17 @@ impl Fdi {
             .enumerate()
             .map(|(k, &i)| (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]))
             .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
+            // Plausibility: a fitted position outside the surface's limits is model error.
+            .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
             .collect();
+        // Plausibility: more than MAX_DECLARED surfaces failed at once is far likelier
+        // to be model error (an unmodelled coupling) than a real multiple failure, and
+        // declaring them would cascade: the allocation would drop healthy surfaces.
+        let already = self.declared.iter().filter(|&&d| d).count();
+        if already + pass.len() > MAX_DECLARED {
+            self.best = None;
+            return None;
+        }
         if fit.glr <= self.cfg.glr_threshold || pass.is_empty() {
             self.best = None;
             return None;

@@ -126,3 +126,30 @@ fn glr_false_alarm_rate_matches_the_chi2_closed_form() {
     println!("shipped threshold {h0}: Bonferroni bound on the alarm rate of the GLR alone {per_sample:.2e} per sample");
     assert!(per_sample < 1e-5);
 }
+
+#[test]
+fn never_more_than_max_declared_and_offsets_within_the_limits() {
+    // Three surfaces lost at once, on open-loop data with a rich excitation: the
+    // detector declares some of them (the data are clear), but never more than
+    // MAX_DECLARED at once, and every offset estimate stays within its surface's limits
+    // (plus the margin): an implausible multiple failure is not allowed to cascade.
+    let af = Airframe::admire();
+    let mut cfg = FdiConfig::for_airframe(&af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.excitation = 0.0;
+    let r = noise_cov(&af, &cfg);
+    let mut fdi = Fdi::new(&af, cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let phi = [1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+    let mut most = 0;
+    drive(&af, &mut fdi, &phi, &r, 3000, &mut rng, |f, _| {
+        let n = f.declared().iter().filter(|&&d| d).count();
+        most = most.max(n);
+        assert!(n <= MAX_DECLARED, "{n} surfaces declared at once");
+        for (i, s) in af.surfaces.iter().enumerate() {
+            let c = f.offset(i);
+            assert!(c >= s.min - OFFSET_MARGIN && c <= s.max + OFFSET_MARGIN, "offset {c} of surface {i}");
+        }
+    });
+    assert!(most >= 1, "nothing declared: a weak test");
+}
