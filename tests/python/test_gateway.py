@@ -412,6 +412,7 @@ def test_closed_loop_fault_free_tracks(fault_free):
     # gives about √(τ/2T): 0.3 for α and p (T ≈ 6–10 s), 0.4 for β (its step comes 2 s
     # before the end), with τ ≈ 0.6 s (prefilter 0.3 s plus the loop's response).
     ratio = rms(errors) / reference_rms()
+    print(f"\nfault-free: RMS error / RMS reference (α, β, p) = {np.round(ratio, 3)}")
     assert np.all(ratio < 0.6), ratio
     assert np.max(np.abs(controls)) > 0.005, "surfaces never moved"
 
@@ -425,6 +426,7 @@ def test_closed_loop_case1_failure_acknowledged_and_reallocated(rig, fault_free)
     assert np.all(controls[k0:, 3] == 0.0)
     assert np.max(np.abs(controls[k0:] - free_controls[k0:])) > 1e-3
     ratio = post_fault_ratio(errors, free_errors, k0)
+    print(f"\ncase 1 told: post-fault RMS ratio (α, β, p) = {np.round(ratio, 3)}")
     assert np.all(ratio <= 1.25), f"post-fault RMS ratio (α, β, p) = {ratio}"
     assert "failure injected: servo 4 off" in gw.text()
     assert gw.alive()
@@ -438,6 +440,7 @@ def test_closed_loop_stuck_surface_is_held_and_compensated(rig, fault_free):
     assert np.all(held == held[0]), "stuck servo moved"
     assert held[0] != 0.0, "stuck at neutral makes a weak test: the fault should hit a deflected surface"
     ratio = post_fault_ratio(errors, free_errors, k0)
+    print(f"\nδloe stuck: post-fault RMS ratio (α, β, p) = {np.round(ratio, 3)}")
     assert np.all(ratio <= 1.25), f"post-fault RMS ratio (α, β, p) = {ratio}"
     assert gw.alive()
 
@@ -456,6 +459,7 @@ def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
     with make_rig(tmp_path / "told") as (peer2, _):
         errors2, _, k2 = closed_loop(peer2, fault="case1")
     told = post_fault_ratio(errors2, free_errors, k2)
+    print(f"\nnot told, pinv: {np.round(untold, 3)}; told, RFTCA: {np.round(told, 3)}")
     assert np.max(untold) > np.max(told) + 0.02, f"pinv not told {untold}, RFTCA told {told}"
 
 
@@ -472,6 +476,7 @@ def test_told_nothing_the_onboard_estimator_isolates_and_reallocates(rig, fault_
     texts = []
     errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, statustexts=texts)
     ratio = post_fault_ratio(errors, free_errors, k0)
+    print(f"\ntold nothing, FDI on: post-fault RMS ratio (α, β, p) = {np.round(ratio, 3)}")
     assert np.all(ratio <= 1.3), f"post-fault RMS ratio (α, β, p) = {ratio}"
     faults = [(k, t) for k, t in texts if "FDI" in t]
     assert faults and "servo 4 fault" in faults[0][1], texts
