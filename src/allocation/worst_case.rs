@@ -42,13 +42,13 @@ impl Effectiveness {
 
     /// r²(u) = max_{‖θ‖≤ρ} ‖B(Θ)Wu − d‖² (no heap allocation).
     pub fn squared_residual(&self, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
-        residual(&self.b, &self.b_unc, eff, rho, u, d)
+        squared_residual_of(&self.b, &self.b_unc, eff, rho, u, d)
     }
 }
 
-/// r²(u) from B, Bⱼ: N = BWu − d and G = ρ² Σⱼ (BⱼWu)(BⱼWu)ᵀ accumulated column by
-/// column in fixed-size 3-vectors, then [`max_over_gram`]: no heap allocation.
-fn residual(
+/// r²(u) for explicit B and Bⱼ: N = BWu − d and G = ρ² Σⱼ (BⱼWu)(BⱼWu)ᵀ accumulated
+/// column by column in fixed-size 3-vectors, then [`max_over_gram`]: no heap allocation.
+pub fn squared_residual_of(
     b: &DMatrix<f64>,
     b_unc: &[DMatrix<f64>],
     eff: &DVector<f64>,
@@ -75,21 +75,9 @@ fn residual(
     max_over_gram(&(g * (rho * rho)), &n)
 }
 
-/// r²(u) for explicit B and Bⱼ (no heap allocation).
-pub fn squared_residual_of(
-    b: &DMatrix<f64>,
-    b_unc: &[DMatrix<f64>],
-    eff: &DVector<f64>,
-    rho: f64,
-    u: &DVector<f64>,
-    d: &DVector<f64>,
-) -> f64 {
-    residual(b, b_unc, eff, rho, u, d)
-}
-
 /// r²(u) for the airframe's uncertainty structure (no heap allocation).
 pub fn squared_residual(af: &Airframe, eff: &DVector<f64>, rho: f64, u: &DVector<f64>, d: &DVector<f64>) -> f64 {
-    residual(&af.b, &af.b_unc, eff, rho, u, d)
+    squared_residual_of(&af.b, &af.b_unc, eff, rho, u, d)
 }
 
 /// max_{‖θ‖≤1} ‖n + Pθ‖² for P (3×q).
