@@ -105,17 +105,6 @@ Q = quat(ROLL, PITCH, YAW)
 R_BN = dcm(Q)
 
 
-def trapezoid(t, t0, t1, amp, ramp):
-    """amp over [t0 + ramp, t1], rising over [t0, t0 + ramp], falling over [t1, t1 + ramp]."""
-    if t < t0 or t > t1 + ramp:
-        return 0.0
-    if t < t0 + ramp:
-        return amp * (t - t0) / ramp
-    if t <= t1:
-        return amp
-    return amp * (1 - (t - t1) / ramp)
-
-
 def references(t):
     """Stick steps, as a pilot gives them (the project's "steps" scenario, README):
     α 4° from 1 s, p 3°/s over 4–10 s (the fault at 6.5 s inside it), β −1.5° from 12 s."""
