@@ -59,19 +59,6 @@ fn far_demand(rng: &mut impl rand::Rng) -> DVector<f64> {
     &dir / dir.norm() * rng.random_range(300.0..3000.0)
 }
 
-fn random_faults(af: &Airframe, rng: &mut impl rand::Rng) -> DVector<f64> {
-    let m = af.n_surfaces();
-    let mut eff = DVector::from_element(m, 1.0);
-    for _ in 0..rng.random_range(0..3) {
-        eff[rng.random_range(0..m)] = 0.0;
-    }
-    for _ in 0..rng.random_range(0..3) {
-        let j = rng.random_range(0..m);
-        eff[j] *= rng.random_range(0.2..1.0);
-    }
-    eff
-}
-
 /// Axes whose demand is significant: |d_j| ≥ 0.1·max|d|. Below that the axis is at
 /// the level of the robust residual of a boundary demand: the robust optimum shrinks
 /// each surface's share by up to ρ ≤ 0.3 relative, and the cross-axis part of that
@@ -87,7 +74,7 @@ fn unattainable_demands_keep_their_sign_and_are_scaled_exactly() {
     let mut sdp = RftcaSdp::new(&af).with_direction_preservation(false).with_tolerance(1e-10);
     let mut checked_axes = 0;
     for case in 0..300 {
-        let eff = if case % 3 == 0 { DVector::from_element(7, 1.0) } else { random_faults(&af, &mut rng) };
+        let eff = if case % 3 == 0 { DVector::from_element(7, 1.0) } else { common::random_faults(&af, &mut rng) };
         let req = Request { d_des: far_demand(&mut rng), eff, rho: rng.random_range(0.01..0.3), u_prev: None };
         let bounds = Bounds::new(&af, &req);
         if bounds.all_lost() {

@@ -39,21 +39,20 @@ def read_csv(path):
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
+def simulate_in_parallel(out, arg_lists):
+    """`rftca simulate ARGS --out OUT` for each argument list, all at once; each must succeed."""
+    procs = [subprocess.Popen([str(RFTCA), "simulate", *a, "--out", str(out)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for a in arg_lists]
+    for p in procs:
+        assert p.wait() == 0
+
+
 @pytest.fixture(scope="session")
 def native_runs(tmp_path_factory):
     """`rftca simulate --ideal-actuators` (the paper's mode, in which the shipped gains
     track) for cases 1 and 2 (each also runs the fault-free case), in parallel."""
     out = tmp_path_factory.mktemp("native")
-    procs = [
-        subprocess.Popen(
-            [str(RFTCA), "simulate", "--case", c, "--ideal-actuators", "--out", str(out)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        for c in ("1", "2")
-    ]
-    for p in procs:
-        assert p.wait() == 0
+    simulate_in_parallel(out, [["--case", c, "--ideal-actuators"] for c in ("1", "2")])
     return {
         0: read_csv(out / "case1_rftca_faultfree.csv"),
         1: read_csv(out / "case1_rftca.csv"),
@@ -69,10 +68,7 @@ def native_physical(tmp_path_factory):
     pseudo-inverse not told (--allocator pinv --no-reconfig)."""
     out = tmp_path_factory.mktemp("native-physical")
     runs = [["--case", c] + extra for c in ("1", "2") for extra in ([], ["--allocator", "pinv", "--no-reconfig"])]
-    procs = [subprocess.Popen([str(RFTCA), "simulate", "--scenario", "steps", *a, "--out", str(out)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for a in runs]
-    for p in procs:
-        assert p.wait() == 0
+    simulate_in_parallel(out, [["--scenario", "steps", *a] for a in runs])
     return {
         0: read_csv(out / "case1_rftca_faultfree.csv"),
         1: read_csv(out / "case1_rftca.csv"),
