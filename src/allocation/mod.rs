@@ -31,7 +31,9 @@ pub use bounds::Bounds;
 pub enum Status {
     /// Solved to full accuracy.
     Optimal = 0,
-    /// The solver stopped at reduced accuracy; u is inside the bounds.
+    /// The solver stopped at reduced accuracy; u is inside the bounds. For `pinv`: the
+    /// pseudo-inverse answer had to be clipped, so u is inside the bounds but not its
+    /// method's exact or least-squares answer.
     Inaccurate = 1,
     /// The method could not answer: u is the bounded pseudo-inverse, or neutral
     /// when every surface is lost.
