@@ -121,6 +121,13 @@ fn main() {
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
         let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
+        // `lambda`: the λ certificate alone, on the wls answers (computed whatever the count).
+        let certificate = rftca::allocation::worst_case::Effectiveness::of(&af);
+        let wls_u: Vec<DVector<f64>> = if method == "lambda" {
+            set.iter().map(|r| wls.allocate(&af, r).map_or_else(|_| af.u_neutral(), |a| a.u)).collect()
+        } else {
+            Vec::new()
+        };
         for k in 0..count {
             let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
             bounds.update(&af, req);
@@ -129,6 +136,9 @@ fn main() {
                 "loop-warm" => warm.solve_into(req, &bounds, &mut out),
                 "wls" => wls.solve_into(req, &bounds, &mut out),
                 "pinv" => pinv.solve_into(req, &bounds, &mut out),
+                "lambda" => {
+                    out.lambda = certificate.squared_residual(&req.eff, req.rho, &wls_u[k % set.len()], &req.d_des)
+                }
                 "wls-alloc" => {
                     black_box(solve_peer(&af, req, &bounds).us);
                 }
