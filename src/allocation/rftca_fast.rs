@@ -36,7 +36,12 @@
 //! −log det S is convex (S is matrix-concave in (u, τ)) and keeps the iterates in
 //! the domain of f, also in the "hard case" where the optimal τ lies on
 //! τ = ρ²λ_max(M Mᵀ). Each μ is followed by damped Newton steps with exact
-//! gradient and Hessian (formulas at [`RftcaFast::derivatives`]); μ shrinks until
+//! gradient and Hessian (formulas at [`RftcaFast::derivatives`]; for the per-surface
+//! structure the rank-2 form of ∂S/∂uₖ, [`RftcaFast::derivatives_single`]). The box
+//! enters primal–dual (Wächter & Biegler 2006): the Hessian's box term is z/s, with bound
+//! duals z updated by their own Newton step, instead of the primal μ/s²; the Newton
+//! direction is still a descent direction of the barrier function, whose line search is
+//! unchanged. μ shrinks until
 //! the central-path gap bound ν μ (ν = 3 + 2·#free) is below the tolerance. Every
 //! iterate is strictly feasible, so at any stop (also at the iteration bound, status
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
@@ -95,6 +100,12 @@ struct Workspace {
     a_nz: Vec<bool>,
     nz: Vec<usize>,
     nz_off: Vec<usize>,
+    /// Exactly one j per free surface, no two the same (the per-surface structure Bᵢ = B ξᵢξᵢᵀ):
+    /// [`RftcaFast::derivatives`] then uses the rank-2 form of S_k.
+    single: bool,
+    /// S⁻¹a_k and S⁻¹M_{j_k} of that case.
+    pa: Vec<Vector3<f64>>,
+    pm: Vec<Vector3<f64>>,
     /// Constant parts M₀ (q columns) and N₀ from the held surfaces and d_des.
     m0: Vec<Vector3<f64>>,
     n0: Vector3<f64>,
@@ -103,6 +114,12 @@ struct Workspace {
     u0: Vec<f64>,
     /// εᵢ/σ² of each free surface.
     eps: Vec<f64>,
+    /// Dual variables of the lower and upper bound of each free surface and their steps
+    /// (primal–dual barrier: the Hessian's box term is z/s instead of the primal μ/s²).
+    zl: Vec<f64>,
+    zh: Vec<f64>,
+    dzl: Vec<f64>,
+    dzh: Vec<f64>,
     /// Current point x = (u_free, τ), Newton step, trial point.
     x: Vec<f64>,
     dx: Vec<f64>,
@@ -141,12 +158,19 @@ impl Workspace {
             a_nz: vec![false; m * q],
             nz: Vec::with_capacity(m * q),
             nz_off: Vec::with_capacity(m + 1),
+            single: false,
+            pa: vec![Vector3::zeros(); m],
+            pm: vec![Vector3::zeros(); m],
             m0: vec![Vector3::zeros(); q],
             n0: Vector3::zeros(),
             lo: vec![0.0; m],
             hi: vec![0.0; m],
             u0: vec![0.0; m],
             eps: vec![0.0; m],
+            zl: vec![0.0; m],
+            zh: vec![0.0; m],
+            dzl: vec![0.0; m],
+            dzh: vec![0.0; m],
             x: vec![0.0; n],
             dx: vec![0.0; n],
             xt: vec![0.0; n],
@@ -332,6 +356,7 @@ impl RftcaFast {
         ws.nz.clear();
         ws.nz_off.clear();
         ws.nz_off.push(0);
+        ws.single = true;
         for i in 0..m {
             let w = req.eff[i];
             let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * (w * inv);
@@ -347,6 +372,10 @@ impl RftcaFast {
                     }
                 }
                 ws.nz_off.push(ws.nz.len());
+                let k0 = ws.nz_off[k];
+                if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
+                    ws.single = false;
+                }
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
                 ws.u0[k] = self.neutral[i];
@@ -376,16 +405,27 @@ impl RftcaFast {
         let mut barrier = 0.0;
         let mut reg = 0.0;
         let mut n = ws.n0;
+        // Σ log sᵢ as log of partial products, one log per few slacks (a log is ~50
+        // instructions); a product is flushed before it could leave [1e-150, 1e150].
+        let mut prod = 1.0;
         for k in 0..nf {
             let u = x[k];
             let (a, b) = (u - ws.lo[k], ws.hi[k] - u);
             if !(a > 0.0 && b > 0.0) {
                 return None;
             }
-            barrier -= a.ln() + b.ln();
+            let ab = a * b;
+            let next = prod * ab;
+            if (1e-150..=1e150).contains(&next) && (1e-150..=1e150).contains(&ab) {
+                prod = next;
+            } else {
+                barrier -= prod.ln() + a.ln() + b.ln();
+                prod = 1.0;
+            }
             reg += ws.eps[k] * (u - ws.u0[k]).powi(2);
             n += ws.c[k] * u;
         }
+        barrier -= prod.ln();
         ws.m.copy_from_slice(&ws.m0);
         for k in 0..nf {
             for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
@@ -413,7 +453,9 @@ impl RftcaFast {
         let s_inv = v * Matrix3::from_diagonal(&inv) * v.transpose();
         let y = v * nk.component_mul(&inv);
         let h: f64 = (0..3).map(|k| nk[k] * nk[k] * inv[k]).sum();
-        let logdet: f64 = inv.iter().map(|w| -w.ln()).sum();
+        // log det S = −log Π wₖ: one log, unless the product leaves f64's normal range.
+        let w3 = inv[0] * inv[1] * inv[2];
+        let logdet: f64 = if (1e-300..=1e300).contains(&w3) { -w3.ln() } else { inv.iter().map(|w| -w.ln()).sum() };
         let f = tau * (1.0 + h);
         if !(f.is_finite() && logdet.is_finite()) {
             return None;
@@ -431,6 +473,10 @@ impl RftcaFast {
     /// S_k = −ρ²Σⱼ(A_{i,j}Mⱼᵀ + MⱼA_{i,j}ᵀ), S_kl = −ρ²Σⱼ(A_{i,j}A_{l,j}ᵀ + A_{l,j}A_{i,j}ᵀ);
     /// for τ, S_τ = I and N_τ = 0.
     fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
+        if self.ws.single {
+            self.derivatives_single(pt, rho, mu);
+            return;
+        }
         let q = self.q();
         let ws = &mut self.ws;
         let nf = ws.free.len();
@@ -508,7 +554,121 @@ impl RftcaFast {
                 let mut val = fkl - mu * (tr_skl - tt);
                 if k == l && k < nf {
                     let u = ws.x[k];
-                    val += 2.0 * ws.eps[k] + mu / (u - ws.lo[k]).powi(2) + mu / (ws.hi[k] - u).powi(2);
+                    val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
+                }
+                ws.hess[k * n + l] = val;
+                ws.hess[l * n + k] = val;
+            }
+        }
+    }
+
+    /// The bound duals after a primal step α·dx from `x` to `xt`: the Newton step of
+    /// s z = μ linearised at the old point, dz = μ/s − z − (z/s) ds, to 0.99 of the
+    /// boundary, then kept within [μ/(κ s), κ μ/s] of the new slack (κ = 1e10; Wächter &
+    /// Biegler 2006, IPOPT Eq. 16), so that the primal–dual Hessian stays near the barrier's.
+    fn update_duals(&mut self, mu: f64, alpha: f64) {
+        const KAPPA: f64 = 1e10;
+        let ws = &mut self.ws;
+        let nf = ws.free.len();
+        let mut alpha_z: f64 = 1.0;
+        for k in 0..nf {
+            let du = alpha * ws.dx[k];
+            let (sl, sh) = (ws.x[k] - ws.lo[k], ws.hi[k] - ws.x[k]);
+            let dzl = mu / sl - ws.zl[k] - ws.zl[k] / sl * du;
+            let dzh = mu / sh - ws.zh[k] + ws.zh[k] / sh * du;
+            ws.dzl[k] = dzl;
+            ws.dzh[k] = dzh;
+            if dzl < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * ws.zl[k] / dzl);
+            }
+            if dzh < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * ws.zh[k] / dzh);
+            }
+        }
+        for k in 0..nf {
+            let (sl, sh) = (ws.xt[k] - ws.lo[k], ws.hi[k] - ws.xt[k]);
+            let zl = ws.zl[k] + alpha_z * ws.dzl[k];
+            let zh = ws.zh[k] + alpha_z * ws.dzh[k];
+            ws.zl[k] = zl.clamp(mu / (KAPPA * sl), KAPPA * mu / sl);
+            ws.zh[k] = zh.clamp(mu / (KAPPA * sh), KAPPA * mu / sh);
+        }
+    }
+
+    /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
+    /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
+    /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
+    /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
+    /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
+    /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
+    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64) {
+        let q = self.q();
+        let ws = &mut self.ws;
+        let nf = ws.free.len();
+        let n = nf + 1;
+        let tau = ws.x[nf];
+        let r2 = rho * rho;
+        let p = &pt.s_inv;
+        let y = pt.y;
+        let h = pt.n.dot(&y);
+        for k in 0..nf {
+            let j = ws.nz[ws.nz_off[k]];
+            let (a, m) = (ws.a[k * q + j], ws.m[j]);
+            let aty = a.dot(&y);
+            ws.aty[k] = aty;
+            let sky = (a * m.dot(&y) + m * aty) * -r2;
+            ws.v[k] = ws.c[k] - sky;
+            ws.sv[k] = p * ws.v[k];
+            ws.pa[k] = p * a;
+            ws.pm[k] = p * m;
+            ws.hk[k] = (ws.v[k] + ws.c[k]).dot(&y);
+            // tr(S⁻¹S_k), kept in `p` (the q-vector of the general path, unused here).
+            ws.p[k] = -2.0 * r2 * m.dot(&ws.pa[k]);
+        }
+        ws.v[nf] = -y;
+        ws.sv[nf] = p * ws.v[nf];
+        ws.hk[nf] = ws.v[nf].dot(&y);
+        let tr_p = p.trace();
+        for k in 0..n {
+            let mut g = tau * ws.hk[k];
+            if k == nf {
+                g += 1.0 + h - mu * tr_p;
+            } else {
+                let u = ws.x[k];
+                g += 2.0 * ws.eps[k] * (u - ws.u0[k]) - mu * ws.p[k] - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
+            }
+            ws.grad[k] = g;
+        }
+        let r4 = r2 * r2;
+        for k in 0..n {
+            for l in 0..=k {
+                let mut hkl = 2.0 * ws.v[k].dot(&ws.sv[l]);
+                // l ≤ k: both surfaces, τ and a surface, or τ twice.
+                let mut tr_skl = 0.0;
+                let tt = if k < nf {
+                    let (jk, jl) = (ws.nz[ws.nz_off[k]], ws.nz[ws.nz_off[l]]);
+                    let (ak, mk, ml) = (ws.a[k * q + jk], ws.m[jk], ws.m[jl]);
+                    if k == l {
+                        hkl += 2.0 * r2 * ws.aty[k] * ws.aty[k];
+                        tr_skl = -2.0 * r2 * ak.dot(&ws.pa[k]);
+                    }
+                    2.0 * r4 * (mk.dot(&ws.pa[l]) * ml.dot(&ws.pa[k]) + mk.dot(&ws.pm[l]) * ak.dot(&ws.pa[l]))
+                } else if l < nf {
+                    // k = τ: tr(S⁻¹ S⁻¹S_l).
+                    -2.0 * r2 * ws.pm[l].dot(&ws.pa[l])
+                } else {
+                    p.norm_squared()
+                };
+                let mut fkl = tau * hkl;
+                if k == nf {
+                    fkl += ws.hk[l];
+                }
+                if l == nf {
+                    fkl += ws.hk[k];
+                }
+                let mut val = fkl - mu * (tr_skl - tt);
+                if k == l && k < nf {
+                    let u = ws.x[k];
+                    val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
                 }
                 ws.hess[k * n + l] = val;
                 ws.hess[l * n + k] = val;
@@ -627,6 +787,13 @@ impl RftcaFast {
         if warm {
             mu = mu.min(WARM_MU * self.warm.mu);
         }
+        {
+            let ws = &mut self.ws;
+            for k in 0..nf {
+                ws.zl[k] = mu / (ws.x[k] - ws.lo[k]);
+                ws.zh[k] = mu / (ws.hi[k] - ws.x[k]);
+            }
+        }
         loop {
             let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
                 return (f64::NAN, Status::Fallback, iters);
@@ -691,6 +858,7 @@ impl RftcaFast {
                     centred = true;
                     break;
                 };
+                self.update_duals(mu, alpha);
                 std::mem::swap(&mut self.ws.x, &mut self.ws.xt);
                 self.ws.t_gap = p.t;
                 pt = p;
@@ -889,10 +1057,27 @@ mod tests {
     use super::*;
     use crate::airframe::Airframe;
 
-    /// Gradient and Hessian of objective + μ·barrier against central differences of the value.
+    /// Gradient and Hessian of objective + μ·barrier against central differences of the value:
+    /// the per-surface structure (the rank-2 path, [`RftcaFast::derivatives_single`]).
     #[test]
     fn derivatives_match_finite_differences() {
-        let af = Airframe::admire();
+        check_derivatives(&Airframe::admire(), true);
+    }
+
+    /// The same for dense explicit Bⱼ (q = 2, every A_{k,j} ≠ 0: the general path).
+    #[test]
+    fn general_derivatives_match_finite_differences() {
+        let mut af = Airframe::admire();
+        let m = af.n_surfaces();
+        let scale = af.b.amax();
+        af.b_unc = (0..2)
+            .map(|j| DMatrix::from_fn(3, m, |r, c| scale * (0.3 * ((r * 7 + c * 3 + j * 5) as f64).sin() + 0.05)))
+            .collect();
+        check_derivatives(&af, false);
+    }
+
+    fn check_derivatives(af: &Airframe, single: bool) {
+        let af = af.clone();
         let mut s = RftcaFast::new(&af);
         let mut eff = DVector::from_element(7, 1.0);
         eff[0] = 0.2;
@@ -901,6 +1086,7 @@ mod tests {
         let bounds = Bounds::new(&af, &req);
         let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         s.setup(&req, &bounds, &d);
+        assert_eq!(s.ws.single, single);
         let nf = s.ws.free.len();
         let n = nf + 1;
         let x0: Vec<f64> = (0..nf).map(|k| 3.0 - k as f64).chain([0.0]).collect();
@@ -911,6 +1097,12 @@ mod tests {
         let pt = s.evaluate(req.rho, None, false).unwrap();
         x0[nf] = s.ws.x[nf];
         let mu = 0.3;
+        // Bound duals on the central path, z = μ/s: the primal–dual Hessian is then the
+        // barrier's exact Hessian.
+        for k in 0..nf {
+            s.ws.zl[k] = mu / (s.ws.x[k] - s.ws.lo[k]);
+            s.ws.zh[k] = mu / (s.ws.hi[k] - s.ws.x[k]);
+        }
         s.derivatives(&pt, req.rho, mu);
         let grad = s.ws.grad[..n].to_vec();
         let hess = s.ws.hess[..n * n].to_vec();
