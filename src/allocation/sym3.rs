@@ -47,17 +47,31 @@ pub fn sym_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
         let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
         let c = 1.0 / (t * t + 1.0).sqrt();
         let sn = t * c;
-        let mut j = Matrix3::identity();
-        j[(p, p)] = c;
-        j[(q, q)] = c;
-        j[(p, q)] = sn;
-        j[(q, p)] = -sn;
-        d = j.transpose() * d * j;
-        v *= j;
+        // D ← JᵀDJ and V ← VJ for the rotation J (c at (p,p), (q,q); s at (p,q), −s at (q,p)),
+        // written out (Golub & Van Loan, Alg. 8.5.2): only rows/columns p and q change.
+        let r = 3 - p - q;
+        let (drp, drq) = (d[(r, p)], d[(r, q)]);
+        d[(p, p)] -= t * apq;
+        d[(q, q)] += t * apq;
+        d[(p, q)] = 0.0;
+        d[(q, p)] = 0.0;
+        d[(r, p)] = c * drp - sn * drq;
+        d[(p, r)] = d[(r, p)];
+        d[(r, q)] = sn * drp + c * drq;
+        d[(q, r)] = d[(r, q)];
+        for i in 0..3 {
+            let (vp, vq) = (v[(i, p)], v[(i, q)]);
+            v[(i, p)] = c * vp - sn * vq;
+            v[(i, q)] = sn * vp + c * vq;
+        }
     }
-    // Sort ascending.
+    // Sort ascending (three compare-exchanges).
     let mut idx = [0usize, 1, 2];
-    idx.sort_by(|&i, &j| d[(i, i)].total_cmp(&d[(j, j)]));
+    for (i, j) in [(0, 1), (1, 2), (0, 1)] {
+        if d[(idx[j], idx[j])].total_cmp(&d[(idx[i], idx[i])]).is_lt() {
+            idx.swap(i, j);
+        }
+    }
     let values = Vector3::new(d[(idx[0], idx[0])], d[(idx[1], idx[1])], d[(idx[2], idx[2])]) * scale;
     let vectors = Matrix3::from_columns(&[
         v.column(idx[0]).into_owned(),
