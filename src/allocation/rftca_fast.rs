@@ -78,6 +78,9 @@ const GAP_REL: f64 = 1e-9;
 const GAP_ABS: f64 = 1e-11;
 /// Barrier reduction per outer step.
 const MU_FACTOR: f64 = 0.05;
+/// A μ before the last counts as centred when the Newton decrement² is below this multiple of
+/// the gap bound ν μ (the last μ is centred to 1e-11 relative, which keeps the certificate).
+const CENTRING: f64 = 1.0;
 /// Warm start: the previous optimum (its place in its box) is pulled this fraction of each
 /// box width inside,
 /// and the path starts at μ₀ = min(μ_cold, WARM_MU · its final μ): a barrier method is not
@@ -817,7 +820,7 @@ impl RftcaFast {
                 iters += 1;
                 let ws = &mut self.ws;
                 let dec2: f64 = -(0..n).map(|k| ws.grad[k] * ws.dx[k]).sum::<f64>();
-                let inner_tol = if last { 1e-11 * (1.0 + pt.objective.abs()) } else { 0.1 * nu * mu };
+                let inner_tol = if last { 1e-11 * (1.0 + pt.objective.abs()) } else { CENTRING * nu * mu };
                 if dec2 <= 1e-3 * inner_tol || nf == 0 {
                     centred = true;
                     break;
