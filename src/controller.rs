@@ -92,6 +92,12 @@ impl VirtualController {
         &self.k * x + &self.kref * r
     }
 
+    /// As [`d_des`](Self::d_des), into `out` (3): no heap allocation.
+    pub fn d_des_into(&self, x: &DVector<f64>, r: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(1.0, &self.k, x, 0.0); // β = 0: out is not read
+        out.gemv(1.0, &self.kref, r, 1.0);
+    }
+
     /// Closed-loop state matrix A + Bv K.
     pub fn closed_loop(&self, af: &Airframe) -> DMatrix<f64> {
         &af.a + &af.bv * &self.k

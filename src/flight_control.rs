@@ -2,7 +2,7 @@
 //! the FMU and the gateway each call once per sample (SPEC §2–§4).
 
 use crate::airframe::Airframe;
-use crate::allocation::{Allocation, Allocator, Method, Request, RequestError, check_vector};
+use crate::allocation::{Allocation, Allocator, Bounds, Method, Request, RequestError, check_vector};
 use crate::controller::{Prefilter, VirtualController};
 use crate::fdi::{Fdi, FdiConfig};
 use nalgebra::DVector;
@@ -19,6 +19,19 @@ pub struct ControlOutput {
     pub allocation: Allocation,
 }
 
+/// Copy `src` into `dst`, reusing its buffer when the lengths agree (a wrong
+/// length is then refused by [`Request::validate`], not by a panic here).
+fn assign(dst: &mut DVector<f64>, src: &DVector<f64>) {
+    if dst.len() == src.len() {
+        dst.copy_from(src);
+    } else {
+        *dst = src.clone();
+    }
+}
+
+/// Once built, a control step reuses the buffers below: with an allocator that
+/// overrides [`Allocator::solve_into`] (rftca, pinv, wls) and the estimator off,
+/// it makes no heap allocation (issue 12; `tests/allocation_free.rs` counts).
 pub struct FlightControl {
     af: Airframe,
     ctrl: VirtualController,
@@ -30,23 +43,52 @@ pub struct FlightControl {
     /// u(k) within u(k−1) ± rate·Ts, u(−1) = neutral (where the surfaces start).
     /// On by default; off is the paper's ideal-actuator mode.
     pub rate_limits: bool,
-    u_prev: Option<DVector<f64>>,
+    /// The previous command u(k−1).
+    u_prev: DVector<f64>,
     /// On-board fault detection and effectiveness estimation (issue 11), off
     /// unless [`enable_fdi`](Self::enable_fdi).
     fdi: Option<Fdi>,
+    /// The request, bounds and answer of the last step, updated in place.
+    req: Request,
+    bounds: Bounds,
+    out: ControlOutput,
+    /// Scratch for [`step_fdi`](Self::step_fdi): the effectiveness, the offset
+    /// moment and u(k−1) before the step (the excitation's rate window).
+    eff_buf: DVector<f64>,
+    offset_buf: DVector<f64>,
+    window: DVector<f64>,
 }
 
 impl FlightControl {
     pub fn new(af: &Airframe, ctrl: VirtualController, method: Method) -> Self {
+        let m = af.n_surfaces();
+        let req = Request {
+            d_des: DVector::zeros(3),
+            eff: DVector::from_element(m, 1.0),
+            rho: af.rho,
+            u_prev: Some(af.u_neutral()),
+        };
+        let out = ControlOutput {
+            d_des: DVector::zeros(3),
+            r_filtered: DVector::zeros(ctrl.kref.ncols()),
+            eff: req.eff.clone(),
+            allocation: Allocation::neutral(af),
+        };
         Self {
             allocator: method.build(af),
             rho: af.rho,
-            af: af.clone(),
             prefilter: ctrl.prefilter(af.ts),
             ctrl,
             rate_limits: true,
-            u_prev: Some(af.u_neutral()),
+            u_prev: af.u_neutral(),
             fdi: None,
+            bounds: Bounds::new(af, &req),
+            req,
+            out,
+            eff_buf: DVector::from_element(m, 1.0),
+            offset_buf: DVector::zeros(3),
+            window: af.u_neutral(),
+            af: af.clone(),
         }
     }
 
@@ -96,7 +138,9 @@ impl FlightControl {
     /// when the surfaces have been sent there) and return the reference
     /// prefilter to the trim.
     pub fn reset(&mut self) {
-        self.u_prev = Some(self.af.u_neutral());
+        for (u, s) in self.u_prev.iter_mut().zip(&self.af.surfaces) {
+            *u = s.neutral;
+        }
         self.prefilter.reset();
         if let Some(f) = self.fdi.as_mut() {
             f.reset_link();
@@ -104,13 +148,14 @@ impl FlightControl {
     }
 
     /// d_des = K x + Kref r_f (r_f: r after the prefilter), then allocate with
-    /// effectiveness estimate `eff`.
+    /// effectiveness estimate `eff`. The answer lives in the controller's own
+    /// buffer until the next step (clone it to keep it).
     pub fn step(
         &mut self,
         x: &DVector<f64>,
         r: &DVector<f64>,
         eff: &DVector<f64>,
-    ) -> Result<ControlOutput, RequestError> {
+    ) -> Result<&ControlOutput, RequestError> {
         self.step_with_offset(x, r, eff, None)
     }
 
@@ -122,24 +167,43 @@ impl FlightControl {
         r: &DVector<f64>,
         eff: &DVector<f64>,
         offset: Option<&DVector<f64>>,
-    ) -> Result<ControlOutput, RequestError> {
+    ) -> Result<&ControlOutput, RequestError> {
+        self.control(x, r, eff, offset)?;
+        Ok(&self.out)
+    }
+
+    /// One update into `self.out`: d_des, the request, the allocation; u(k−1) ← u.
+    fn control(
+        &mut self,
+        x: &DVector<f64>,
+        r: &DVector<f64>,
+        eff: &DVector<f64>,
+        offset: Option<&DVector<f64>>,
+    ) -> Result<(), RequestError> {
         check_vector("x", x, self.af.n_states())?;
         check_vector("r", r, self.af.c.nrows())?;
-        let r_filtered = self.prefilter.update(r).clone();
-        let d_des = self.ctrl.d_des(x, &r_filtered);
-        let target = match offset {
-            Some(o) => &d_des - o,
-            None => d_des.clone(),
-        };
-        let req = Request {
-            d_des: target,
-            eff: eff.clone(),
-            rho: self.rho,
-            u_prev: if self.rate_limits { self.u_prev.clone() } else { None },
-        };
-        let allocation = self.allocator.allocate(&self.af, &req)?;
-        self.u_prev = Some(allocation.u.clone());
-        Ok(ControlOutput { d_des, r_filtered, eff: eff.clone(), allocation })
+        if let Some(o) = offset {
+            check_vector("offset", o, 3)?;
+        }
+        let out = &mut self.out;
+        out.r_filtered.copy_from(self.prefilter.update(r));
+        self.ctrl.d_des_into(x, &out.r_filtered, &mut out.d_des);
+        let req = &mut self.req;
+        req.d_des.copy_from(&out.d_des);
+        if let Some(o) = offset {
+            req.d_des -= o;
+        }
+        assign(&mut req.eff, eff);
+        assign(&mut out.eff, eff);
+        req.rho = self.rho;
+        match (&mut req.u_prev, self.rate_limits) {
+            (Some(up), true) => up.copy_from(&self.u_prev),
+            (up, true) => *up = Some(self.u_prev.clone()),
+            (up, false) => *up = None,
+        }
+        self.allocator.allocate_into(&self.af, req, &mut self.bounds, &mut out.allocation)?;
+        self.u_prev.copy_from(&out.allocation.u);
+        Ok(())
     }
 
     /// With the estimator on: measure x, then allocate with the estimated
@@ -149,36 +213,64 @@ impl FlightControl {
     /// elsewhere. The estimator's excitation is added to u (bounded by the
     /// rate window and the limits). Without the estimator: as
     /// [`step_with_offset`](Self::step_with_offset) with the overrides (1 where
-    /// None).
+    /// None), and as free of heap allocations.
     pub fn step_fdi(
         &mut self,
         x: &DVector<f64>,
         r: &DVector<f64>,
         overrides: &[Option<f64>],
         told_offset: Option<&DVector<f64>>,
-    ) -> Result<ControlOutput, RequestError> {
-        let m = self.af.n_surfaces();
+    ) -> Result<&ControlOutput, RequestError> {
         let told = |i: usize| overrides.get(i).copied().flatten();
+        // The scratch buffer leaves `self` for the call (an empty DVector: no allocation).
+        let mut eff = std::mem::replace(&mut self.eff_buf, DVector::zeros(0));
+        let result = self.step_fdi_with(x, r, &told, told_offset, &mut eff);
+        self.eff_buf = eff;
+        result?;
+        Ok(&self.out)
+    }
+
+    fn step_fdi_with(
+        &mut self,
+        x: &DVector<f64>,
+        r: &DVector<f64>,
+        told: &impl Fn(usize) -> Option<f64>,
+        told_offset: Option<&DVector<f64>>,
+        eff: &mut DVector<f64>,
+    ) -> Result<(), RequestError> {
         let Some(fdi) = self.fdi.as_mut() else {
-            let eff = DVector::from_fn(m, |i, _| told(i).unwrap_or(1.0));
-            return self.step_with_offset(x, r, &eff, told_offset);
+            for (i, e) in eff.iter_mut().enumerate() {
+                *e = told(i).unwrap_or(1.0);
+            }
+            return self.control(x, r, eff, told_offset);
         };
         check_vector("x", x, self.af.n_states())?;
+        if let Some(o) = told_offset {
+            check_vector("told_offset", o, 3)?;
+        }
         fdi.observe(x);
         let est = fdi.eff_hat();
-        let eff = DVector::from_fn(m, |i, _| told(i).unwrap_or(est[i]));
-        let mut offset = told_offset.cloned().unwrap_or_else(|| DVector::zeros(3));
-        for i in (0..m).filter(|&i| told(i).is_none() && fdi.declared()[i]) {
-            offset += self.af.b.column(i) * fdi.offset(i);
+        for (i, e) in eff.iter_mut().enumerate() {
+            *e = told(i).unwrap_or(est[i]);
         }
-        let u_prev = self.u_prev.clone();
-        let mut out = self.step_with_offset(x, r, &eff, Some(&offset))?;
+        let mut offset = std::mem::replace(&mut self.offset_buf, DVector::zeros(0));
+        match told_offset {
+            Some(o) => offset.copy_from(o),
+            None => offset.fill(0.0),
+        }
+        for i in (0..eff.len()).filter(|&i| told(i).is_none() && fdi.declared()[i]) {
+            offset.axpy(fdi.offset(i), &self.af.b.column(i), 1.0);
+        }
+        self.window.copy_from(&self.u_prev);
+        let result = self.control(x, r, eff, Some(&offset));
+        self.offset_buf = offset;
+        result?;
         if let Some(fdi) = self.fdi.as_mut() {
-            let window = if self.rate_limits { u_prev.as_ref() } else { None };
-            fdi.excite(&mut out.allocation.u, &eff, window);
-            fdi.commanded(&out.allocation.u);
+            let window = if self.rate_limits { Some(&self.window) } else { None };
+            fdi.excite(&mut self.out.allocation.u, eff, window);
+            fdi.commanded(&self.out.allocation.u);
         }
-        self.u_prev = Some(out.allocation.u.clone());
-        Ok(out)
+        self.u_prev.copy_from(&self.out.allocation.u);
+        Ok(())
     }
 }

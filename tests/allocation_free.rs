@@ -1,6 +1,7 @@
 //! The fast RFTCA solver makes no heap allocation per call in the steady state
 //! (issue 5), cold and warm-started, and neither do `Wls`, `Pinv` and the λ certificate
-//! (issue 12): counted by a global allocator over many different requests.
+//! (issue 12): counted by a global allocator over many different requests. Nor does a
+//! whole control step, `FlightControl::step` (issue 12, the real-time path).
 
 mod common;
 
@@ -10,7 +11,10 @@ use rftca::allocation::pinv::Pinv;
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::wls::Wls;
 use rftca::allocation::worst_case::{Effectiveness, squared_residual};
-use rftca::allocation::{Allocation, Allocator, Bounds, Request, Status};
+use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request, Status};
+use rftca::controller::VirtualController;
+use rftca::flight_control::FlightControl;
+use rftca::simulation::plant::Plant;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -149,4 +153,73 @@ fn wls_pinv_and_worst_case_allocate_nothing() {
     });
     assert!(solved > 400 && lambdas.is_finite());
     assert_eq!(during, 0, "{during} heap allocations over {solved} calls of each");
+}
+
+/// `FlightControl::step_with_offset` (and `step_fdi` with the estimator off) in the
+/// paper's closed loop, rate window on, surfaces failing at 3 s, demands that
+/// saturate (the rate window, mostly): no heap allocation in any step for rftca, pinv and wls. Each answer is
+/// checked against the allocating route: d_des = K x + Kref r_f with the prefilter
+/// r_f(k) = a r_f(k−1) + (1 − a) r(k) computed here, and u and λ equal to a fresh
+/// allocator's `allocate` on a freshly built request (fresh bounds and answer).
+#[test]
+fn flight_control_step_allocates_nothing() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let a: Vec<f64> =
+        ctrl.prefilter_tau.iter().map(|&tau| if tau > 0.0 { (-af.ts / tau).exp() } else { 0.0 }).collect();
+    let faulty = DVector::from_vec(vec![1.0, 1.0, 0.3, 1.0, 0.0, 1.0, 0.6]);
+    for method in [Method::Rftca, Method::Pinv, Method::Wls] {
+        let mut fc = FlightControl::new(&af, ctrl.clone(), method);
+        let mut fresh = method.build(&af);
+        let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 7).unwrap();
+        let (mut r_f, mut u_prev) = (DVector::zeros(3), af.u_neutral());
+        let (mut u, mut d_des, mut lambda) = (af.u_neutral(), DVector::zeros(3), 0.0);
+        let offset = DVector::from_vec(vec![0.3, -0.2, 0.05]);
+        let (mut allocations, mut saturated) = (0, 0);
+        for k in 0..1200 {
+            let t = k as f64 * af.ts;
+            // α and p square waves, large enough that the surfaces saturate.
+            let alpha = if (k / 200) % 2 == 0 { 12.0 } else { -6.0 };
+            let p = if (k / 150) % 2 == 0 { 90.0 } else { -90.0 };
+            let r = DVector::from_vec(vec![alpha, 0.0, p]);
+            let eff = if t < 3.0 { DVector::from_element(7, 1.0) } else { faulty.clone() };
+            let overrides: Vec<Option<f64>> = eff.iter().map(|&e| (e != 1.0).then_some(e)).collect();
+            let with_offset = k % 3 == 0;
+            let x = plant.x.clone();
+            allocations += count(|| {
+                let out = if k % 4 == 1 {
+                    fc.step_fdi(&x, &r, &overrides, with_offset.then_some(&offset))
+                } else {
+                    fc.step_with_offset(&x, &r, &eff, with_offset.then_some(&offset))
+                }
+                .unwrap();
+                u.copy_from(&out.allocation.u);
+                d_des.copy_from(&out.d_des);
+                lambda = out.allocation.lambda;
+            });
+            for i in 0..3 {
+                r_f[i] = a.get(i).copied().unwrap_or(0.0) * r_f[i] + (1.0 - a.get(i).copied().unwrap_or(0.0)) * r[i];
+            }
+            let d_exp = &ctrl.k * &x + &ctrl.kref * &r_f;
+            assert!((&d_des - &d_exp).amax() <= 1e-9 * (1.0 + d_exp.amax()), "{method} k = {k}: d_des");
+            // The allocation from that d_des (wls's γ = 1e6 turns d_des's roundoff into 1e-8 deg).
+            let target = if with_offset { &d_des - &offset } else { d_des.clone() };
+            let req = Request { d_des: target, eff: eff.clone(), rho: af.rho, u_prev: Some(u_prev.clone()) };
+            let exp = fresh.allocate(&af, &req).unwrap();
+            assert_ne!(exp.status, Status::Fallback, "{method} k = {k}");
+            assert_eq!(u, exp.u, "{method} k = {k}");
+            assert_eq!(lambda, exp.lambda, "{method} k = {k}");
+            // At a bound of this step's box: a position limit or the rate window.
+            let at_bound = af.surfaces.iter().zip(u.iter().zip(u_prev.iter())).any(|(s, (&v, &up))| {
+                let (lo, hi) = (s.min.max(up - s.rate * af.ts), s.max.min(up + s.rate * af.ts));
+                v <= lo + 1e-9 || v >= hi - 1e-9
+            });
+            saturated += usize::from(at_bound);
+            u_prev.copy_from(&u);
+            plant.step(&u, &eff);
+        }
+        assert!(saturated > 50, "{method}: only {saturated} steps reached a bound");
+        assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over 1200 control steps");
+    }
 }

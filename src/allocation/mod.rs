@@ -206,6 +206,13 @@ pub struct Allocation {
     pub solve_us: f64,
 }
 
+impl Allocation {
+    /// The surfaces at neutral, λ = 0: a buffer for [`Allocator::allocate_into`].
+    pub fn neutral(airframe: &Airframe) -> Self {
+        Self { u: airframe.u_neutral(), lambda: 0.0, status: Status::Optimal, iterations: 0, solve_us: 0.0 }
+    }
+}
+
 /// A control allocation method (PX4's `ControlAllocation` in spirit).
 pub trait Allocator {
     fn method(&self) -> Method;
@@ -214,25 +221,49 @@ pub trait Allocator {
     /// implementors may assume finite values of the right lengths.
     fn solve(&mut self, req: &Request, bounds: &Bounds) -> Allocation;
 
+    /// As [`solve`](Self::solve), into a caller-owned answer whose buffers are
+    /// reused (issue 12: the real-time path). Methods that can answer without a
+    /// heap allocation override it; the default allocates a fresh answer.
+    fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
+        *out = self.solve(req, bounds);
+    }
+
     /// Validate, bound, allocate, time. Never panics on bad input.
     fn allocate(&mut self, airframe: &Airframe, req: &Request) -> Result<Allocation, RequestError> {
+        req.validate(airframe)?; // before the bounds index eff and u_prev
+        let mut bounds = Bounds::new(airframe, req);
+        let mut out = Allocation::neutral(airframe);
+        self.allocate_into(airframe, req, &mut bounds, &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`allocate`](Self::allocate) with the bounds and the answer updated in
+    /// place: with buffers of the airframe's sizes and a method that overrides
+    /// [`solve_into`](Self::solve_into), no heap allocation (`tests/allocation_free.rs`).
+    fn allocate_into(
+        &mut self,
+        airframe: &Airframe,
+        req: &Request,
+        bounds: &mut Bounds,
+        out: &mut Allocation,
+    ) -> Result<(), RequestError> {
         req.validate(airframe)?;
         let t0 = std::time::Instant::now();
-        let bounds = Bounds::new(airframe, req);
-        let mut out = if bounds.all_lost() {
+        bounds.update(airframe, req);
+        if bounds.all_lost() {
             // Nothing can produce a moment: a defined degraded answer.
-            let u = bounds.hold.clone();
-            Allocation {
-                lambda: worst_case::squared_residual(airframe, &req.eff, req.rho, &u, &req.d_des),
-                u,
-                status: Status::Fallback,
-                iterations: 0,
-                solve_us: 0.0,
+            if out.u.len() == bounds.hold.len() {
+                out.u.copy_from(&bounds.hold);
+            } else {
+                out.u = bounds.hold.clone();
             }
+            out.lambda = worst_case::squared_residual(airframe, &req.eff, req.rho, &out.u, &req.d_des);
+            out.status = Status::Fallback;
+            out.iterations = 0;
         } else {
-            self.solve(req, &bounds)
-        };
+            self.solve_into(req, bounds, out);
+        }
         out.solve_us = t0.elapsed().as_secs_f64() * 1e6;
-        Ok(out)
+        Ok(())
     }
 }

@@ -105,4 +105,9 @@ impl Allocator for Pinv {
         self.solve_into(req, bounds, &mut out);
         out
     }
+
+    /// The allocation-free inherent [`Pinv::solve_into`].
+    fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
+        Pinv::solve_into(self, req, bounds, out);
+    }
 }

@@ -882,6 +882,11 @@ impl Allocator for RftcaFast {
         self.solve_into(req, bounds, &mut out);
         out
     }
+
+    /// The allocation-free inherent [`RftcaFast::solve_into`].
+    fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
+        RftcaFast::solve_into(self, req, bounds, out);
+    }
 }
 
 #[cfg(test)]

@@ -236,4 +236,9 @@ impl Allocator for Wls {
         self.solve_into(req, bounds, &mut out);
         out
     }
+
+    /// The allocation-free inherent [`Wls::solve_into`].
+    fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
+        Wls::solve_into(self, req, bounds, out);
+    }
 }

@@ -156,6 +156,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
             let off = if cfg.reconfigure { stuck_offset.as_ref() } else { None };
             fc.step_with_offset(&plant.x, &r, &eff_used, off)
         }
+        .cloned() // the recorder keeps it; fc's buffer is reused next step
         .map_err(|e| format!("t = {t:.2} s: {e}"))?;
         let a = &out.allocation;
         samples.push(Sample {
