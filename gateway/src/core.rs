@@ -113,7 +113,19 @@ pub struct Gateway {
     /// Fault flags already reported by STATUSTEXT.
     fdi_flags: u32,
     pub stats: Stats,
+    /// Buffers of the per-state path, reused so that a state → command makes no
+    /// heap allocation (issue 12; tests/allocation_free.rs counts): x, r, the
+    /// effectiveness and offset moment for the allocator, the command as sent.
+    x: DVector<f64>,
+    r: DVector<f64>,
+    eff: DVector<f64>,
+    offset: DVector<f64>,
+    u_sent: DVector<f64>,
+    u_buf: Vec<f64>,
 }
+
+/// NAMED_VALUE_FLOAT names of the effectiveness, `EFF_1`..`EFF_7`.
+const EFF_NAMES: [&str; N_SURFACES] = ["EFF_1", "EFF_2", "EFF_3", "EFF_4", "EFF_5", "EFF_6", "EFF_7"];
 
 const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
 
@@ -144,6 +156,12 @@ impl Gateway {
             timed_out: false,
             fdi_flags: 0,
             stats: Stats::default(),
+            x: DVector::zeros(5),
+            r: DVector::zeros(3),
+            eff: DVector::from_element(N_SURFACES, 1.0),
+            offset: DVector::zeros(3),
+            u_sent: DVector::from_element(N_SURFACES, 0.0),
+            u_buf: vec![0.0; N_SURFACES],
         }
     }
 
@@ -206,8 +224,12 @@ impl Gateway {
         self.for_system(target_system) && (target_component == 0 || target_component == self.cfg.component_id)
     }
 
-    fn normalized(&self) -> Vec<f32> {
-        self.last_u.iter().zip(&self.af.surfaces).map(|(u, s)| mapping::normalize(*u, s.min, s.max)).collect()
+    fn normalized(&self) -> [f32; N_SURFACES] {
+        let mut n = [0.0; N_SURFACES];
+        for ((n, u), s) in n.iter_mut().zip(&self.last_u).zip(&self.af.surfaces) {
+            *n = mapping::normalize(*u, s.min, s.max);
+        }
+        n
     }
 
     fn controls(&self, route: Route, time_usec: u64, out: &mut Vec<Out>) {
@@ -225,9 +247,15 @@ impl Gateway {
     /// NAMED_VALUE_INT `SRV_OFF` and `SRV_STUCK` (bit i−1 for servo i).
     pub fn fault_state(&self, out: &mut Vec<Out>) {
         let t = (self.last_time_usec / 1000) as u32;
-        let (eff, _) = self.faults.allocation_inputs(&self.params.eff, &self.af.b);
+        // As Faults::allocation_inputs, without its heap vectors (this runs with the heartbeat).
+        let eff: [f64; N_SURFACES] =
+            std::array::from_fn(|i| if self.faults.servo[i] == Servo::Ok { self.params.eff[i] } else { 0.0 });
         for (i, e) in eff.iter().enumerate() {
-            push(out, Route::Gcs, mapping::named_float(t, &format!("EFF_{}", i + 1), *e as f32));
+            let msg = match EFF_NAMES.get(i) {
+                Some(name) => mapping::named_float(t, name, *e as f32),
+                None => mapping::named_float(t, &format!("EFF_{}", i + 1), *e as f32),
+            };
+            push(out, Route::Gcs, msg);
         }
         let mask = |f: fn(&Servo) -> bool| {
             self.faults.servo.iter().enumerate().filter(|(_, s)| f(s)).fold(0i32, |m, (i, _)| m | (1 << i))
@@ -415,28 +443,31 @@ impl Gateway {
         }
         self.fc.rho = self.params.rho;
         self.fc.set_method(self.params.method);
-        let (eff, offset) = self.faults.allocation_inputs(&self.params.eff, &self.af.b);
-        let xv = DVector::from_column_slice(&x);
-        let rv = DVector::from_column_slice(&self.references());
+        let stuck = self.faults.allocation_inputs_into(&self.params.eff, &self.af.b, &mut self.eff, &mut self.offset);
+        let offset = stuck.then_some(&self.offset);
+        self.x.copy_from_slice(&x);
+        self.r.copy_from_slice(&self.references());
         let result = if self.params.fdi {
             // Told values (EFF_i set, a servo failure injected) override the estimate.
-            let overrides: Vec<Option<f64>> = (0..N_SURFACES)
-                .map(|i| (self.params.told[i] || self.faults.servo[i] != crate::faults::Servo::Ok).then_some(eff[i]))
-                .collect();
-            self.fc.step_fdi(&xv, &rv, &overrides, offset.as_ref())
+            let overrides: [Option<f64>; N_SURFACES] = std::array::from_fn(|i| {
+                (self.params.told[i] || self.faults.servo[i] != crate::faults::Servo::Ok).then_some(self.eff[i])
+            });
+            self.fc.step_fdi(&self.x, &self.r, &overrides, offset)
         } else {
-            self.fc.step_with_offset(&xv, &rv, &eff, offset.as_ref())
+            self.fc.step_with_offset(&self.x, &self.r, &self.eff, offset)
         };
+        let mut u = std::mem::take(&mut self.u_buf); // an empty Vec in its place: no allocation
         match result {
             Ok(o) if o.allocation.u.len() == N_SURFACES && o.allocation.u.iter().all(|v| v.is_finite()) => {
                 if o.allocation.status == Status::Fallback {
                     self.stats.fallbacks += 1;
                 }
-                let mut u: Vec<f64> = o.allocation.u.iter().copied().collect();
+                u.copy_from_slice(o.allocation.u.as_slice());
                 self.faults.apply(&mut u, &self.neutral);
                 self.rate_limit(&mut u);
-                self.fc.commanded(&DVector::from_column_slice(&u));
-                self.last_u = u;
+                self.u_sent.copy_from_slice(&u);
+                self.fc.commanded(&self.u_sent);
+                std::mem::swap(&mut self.last_u, &mut u);
                 self.report_fdi(out);
             }
             Ok(_) => {
@@ -448,6 +479,7 @@ impl Gateway {
                 warn!("allocation refused: {e}; last good command stands");
             }
         }
+        self.u_buf = u;
         self.controls(Route::Reply, m.time_usec, out);
         self.telemetry(m, out);
     }
@@ -455,11 +487,17 @@ impl Gateway {
     /// Mirror the estimates into EFF_HAT_i and announce new declarations.
     fn report_fdi(&mut self, out: &mut Vec<Out>) {
         let Some(f) = self.fc.fdi() else { return };
+        if !self.params.fdi {
+            // The estimator only runs while FDI = 1, so EFF_HAT_i already holds its
+            // estimates (and eff_hat() would allocate on every state).
+            self.fdi_flags = 0;
+            return;
+        }
         let hat = f.eff_hat();
         for (p, h) in self.params.eff_hat.iter_mut().zip(hat.iter()) {
             *p = *h;
         }
-        let flags = if self.params.fdi { f.fault_flags() } else { 0 };
+        let flags = f.fault_flags();
         let new = flags & !self.fdi_flags;
         for i in (0..N_SURFACES).filter(|i| new & (1 << i) != 0) {
             let pos = f.position_estimate(i).map(|p| format!(", at {p:.1} deg")).unwrap_or_default();

@@ -94,25 +94,40 @@ impl Faults {
     /// the moment of the stuck servos, B·diag(eff_est)·u_stuck, to subtract
     /// from d_des (None when no servo is stuck).
     pub fn allocation_inputs(&self, eff_est: &[f64], b: &DMatrix<f64>) -> (DVector<f64>, Option<DVector<f64>>) {
-        let mut eff = DVector::from_fn(N_SURFACES, |i, _| eff_est.get(i).copied().unwrap_or(1.0));
-        let mut offset: Option<DVector<f64>> = None;
-        for (i, s) in self.servo.iter().enumerate() {
+        let (mut eff, mut offset) = (DVector::zeros(N_SURFACES), DVector::zeros(3));
+        let stuck = self.allocation_inputs_into(eff_est, b, &mut eff, &mut offset);
+        (eff, stuck.then_some(offset))
+    }
+
+    /// As [`allocation_inputs`](Self::allocation_inputs), into `eff` (N_SURFACES)
+    /// and `offset` (3) without a heap allocation (the gateway's per-state path,
+    /// issue 12); true when a servo is stuck (the offset applies).
+    pub fn allocation_inputs_into(
+        &self,
+        eff_est: &[f64],
+        b: &DMatrix<f64>,
+        eff: &mut DVector<f64>,
+        offset: &mut DVector<f64>,
+    ) -> bool {
+        for (i, e) in eff.iter_mut().enumerate() {
+            *e = eff_est.get(i).copied().unwrap_or(1.0);
+        }
+        offset.fill(0.0);
+        let mut stuck = false;
+        for (i, s) in self.servo.iter().enumerate().take(eff.len()) {
             match *s {
                 Servo::Ok => {}
                 Servo::Off => eff[i] = 0.0,
                 Servo::Stuck(at) => {
                     if i < b.ncols() {
-                        let m = b.column(i) * (eff[i] * at);
-                        offset = Some(match offset {
-                            Some(o) => o + m,
-                            None => m,
-                        });
+                        offset.axpy(eff[i] * at, &b.column(i), 1.0);
+                        stuck = true;
                     }
                     eff[i] = 0.0;
                 }
             }
         }
-        (eff, offset)
+        stuck
     }
 
     /// Override the commanded angles with what the failed servos do.

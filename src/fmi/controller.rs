@@ -23,6 +23,11 @@ pub struct ControllerModel {
     fc: Option<FlightControl>,
     /// The last good command, held when an input is not finite.
     u_last: DVector<f64>,
+    /// x, r and eff read from the store at each step, into reused buffers (issue
+    /// 12: `fmi2DoStep` makes no heap allocation; tests/python/test_fmu_allocations.py).
+    x: DVector<f64>,
+    r: DVector<f64>,
+    eff: DVector<f64>,
 }
 
 impl Default for ControllerModel {
@@ -34,7 +39,14 @@ impl Default for ControllerModel {
 impl ControllerModel {
     pub fn new() -> Self {
         let af = Airframe::admire();
-        Self { u_last: af.u_neutral(), af, fc: None }
+        Self {
+            u_last: af.u_neutral(),
+            x: DVector::zeros(STATE.len()),
+            r: DVector::zeros(REF.len()),
+            eff: DVector::zeros(v::EFF.len()),
+            af,
+            fc: None,
+        }
     }
 
     fn write_outputs(store: &mut Store, u: &DVector<f64>, d_des: &DVector<f64>, lambda: f64, status: Status) {
@@ -48,6 +60,7 @@ impl ControllerModel {
     fn write_fdi(store: &mut Store, fc: &FlightControl) {
         match fc.fdi() {
             Some(f) => {
+                // eff_hat() allocates: the FDI-on path is not yet allocation-free (src/fdi).
                 store.set_reals(&v::EFF_HAT, f.eff_hat().as_slice());
                 store.integers[v::FAULT_FLAGS as usize] = f.fault_flags() as i32;
             }
@@ -126,9 +139,10 @@ impl Model for ControllerModel {
             .ok_or("allocator parameter out of range")?;
         fc.set_method(method);
         fc.rho = store.real(v::RHO);
-        let x = store.reals_at(&STATE);
-        let r = store.reals_at(&REF);
-        let eff = store.reals_at(&v::EFF);
+        store.reals_into(&STATE, &mut self.x);
+        store.reals_into(&REF, &mut self.r);
+        store.reals_into(&v::EFF, &mut self.eff);
+        let (x, r, eff) = (&self.x, &self.r, &self.eff);
         let mut notes = Notes::new();
         let mut note = |text: String| {
             // One line per kind of note per step, however many samples the step runs.
@@ -138,21 +152,21 @@ impl Model for ControllerModel {
         };
         let none = [None; 7];
         for _ in 0..n {
-            let res = if fc.fdi().is_some() { fc.step_fdi(&x, &r, &none, None) } else { fc.step(&x, &r, &eff) };
+            let res = if fc.fdi().is_some() { fc.step_fdi(x, r, &none, None) } else { fc.step(x, r, eff) };
             match res {
                 Ok(out) => {
                     let a = &out.allocation;
                     if a.status == Status::Fallback {
                         note("allocation fell back to the bounded pseudo-inverse".into());
                     }
-                    self.u_last = a.u.clone();
+                    self.u_last.copy_from(&a.u);
                     Self::write_outputs(store, &a.u, &out.d_des, a.lambda, a.status);
                 }
                 Err(e) => {
                     note(format!("{e}: holding the last command"));
                     let d = store.reals_at(&v::D_DES);
                     let lambda = store.real(v::LAMBDA);
-                    Self::write_outputs(store, &self.u_last.clone(), &d, lambda, Status::Fallback);
+                    Self::write_outputs(store, &self.u_last, &d, lambda, Status::Fallback);
                 }
             }
             Self::write_fdi(store, fc);

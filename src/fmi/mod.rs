@@ -132,6 +132,13 @@ impl Store {
         nalgebra::DVector::from_iterator(vrs.len(), vrs.iter().map(|&v| self.real(v)))
     }
 
+    /// As [`reals_at`](Self::reals_at), into `out` (of `vrs.len()` entries): no allocation.
+    pub fn reals_into(&self, vrs: &[u32], out: &mut nalgebra::DVector<f64>) {
+        for (o, &vr) in out.iter_mut().zip(vrs) {
+            *o = self.real(vr);
+        }
+    }
+
     pub fn set_reals(&mut self, vrs: &[u32], values: &[f64]) {
         for (&vr, &v) in vrs.iter().zip(values) {
             self.reals[vr as usize] = v;

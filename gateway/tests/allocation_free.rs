@@ -1,0 +1,162 @@
+//! The gateway's state → command path makes no heap allocation (issue 12, the
+//! real-time path): bytes of MANUAL_CONTROL and HIL_STATE_QUATERNION frames through
+//! the framer, the core's handling and timed duties, and the answers encoded as
+//! MAVLink 2, counted by a global allocator over a closed-loop stream of states,
+//! for rftca, pinv and wls, with a servo stuck half-way.
+
+use gateway::MavMessage;
+use gateway::core::{Config, Gateway};
+use gateway::faults::Servo;
+use gateway::framing::{Framer, encode_v2};
+use gateway::mapping::{self, RefScales, StateLimits};
+use gateway::params::Params;
+use mavlink::MavHeader;
+use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
+use nalgebra::DVector;
+use rftca::airframe::Airframe;
+use rftca::allocation::Method;
+use rftca::controller::VirtualController;
+use rftca::flight_control::FlightControl;
+use rftca::simulation::plant::Plant;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::time::{Duration, Instant};
+
+struct Counting;
+
+thread_local! {
+    /// Allocations made by this thread (the test harness allocates on its own threads).
+    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn note() {
+    let _ = MINE.try_with(|c| c.set(c.get() + 1));
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Heap allocations made by `f`.
+fn count(f: impl FnOnce()) -> usize {
+    let before = MINE.with(|c| c.get());
+    f();
+    MINE.with(|c| c.get()) - before
+}
+
+/// The state a simulator sends for x = [α, β, p, q, r] (deg, deg/s) at 300 m/s, level.
+fn state(t: u64, x: &DVector<f64>) -> MavMessage {
+    let (a, b) = (x[0].to_radians(), x[1].to_radians());
+    let v = 300.0;
+    MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
+        time_usec: t,
+        attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
+        rollspeed: x[2].to_radians() as f32,
+        pitchspeed: x[3].to_radians() as f32,
+        yawspeed: x[4].to_radians() as f32,
+        vx: (v * a.cos() * b.cos() * 100.0).round() as i16,
+        vy: (v * b.sin() * 100.0).round() as i16,
+        vz: (v * a.sin() * b.cos() * 100.0).round() as i16,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn state_to_command_allocates_nothing() {
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let scale: Vec<f64> = af.surfaces.iter().map(|s| s.min.abs().max(s.max.abs())).collect();
+    let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
+    const STEPS: usize = 800;
+    const STUCK_AT: usize = 400;
+    for method in [Method::Rftca, Method::Pinv, Method::Wls] {
+        let fc = FlightControl::new(&af, ctrl.clone(), method);
+        let mut gw = Gateway::new(&af, fc, Params::new(af.rho, method, RefScales::default()), Config::default());
+        // The same controller, fed what the gateway decodes: the command it must send.
+        let mut reference = FlightControl::new(&af, ctrl.clone(), method);
+        let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 3).unwrap();
+        let eff = DVector::from_element(7, 1.0);
+        let (mut framer, mut out, mut tx, mut rx) = (Framer::new(), Vec::with_capacity(64), Vec::new(), Vec::new());
+        tx.reserve(4096);
+        let t0 = Instant::now();
+        gw.connected(t0);
+        let mut allocations = 0;
+        for k in 0..STEPS {
+            if k == STUCK_AT {
+                gw.faults.servo[4] = Servo::Stuck(gw.last_command()[4]);
+            }
+            // α 6° and p ±40°/s square waves (2 s and 3 s periods).
+            let mc = MANUAL_CONTROL_DATA {
+                x: if (k / 100) % 2 == 0 { 600 } else { 0 },
+                y: if (k / 150) % 2 == 0 { 1000 } else { -1000 },
+                target: 1,
+                ..Default::default()
+            };
+            let t = 1 + k as u64 * 10_000;
+            let msg = state(t, &plant.x);
+            rx.clear();
+            encode_v2(&mut rx, h, &MavMessage::MANUAL_CONTROL(mc.clone()));
+            encode_v2(&mut rx, h, &msg);
+            let now = t0 + Duration::from_millis(10 * k as u64);
+            let mut controls = None;
+            let mut n_controls = 0;
+            allocations += count(|| {
+                framer.push(&rx);
+                while let Some(Ok(frame)) = framer.next_frame() {
+                    gw.handle(&frame, now, &mut out);
+                }
+                gw.tick(now, &mut out);
+                tx.clear();
+                for o in &out {
+                    encode_v2(&mut tx, h, &o.msg);
+                    if let MavMessage::HIL_ACTUATOR_CONTROLS(c) = &o.msg {
+                        n_controls += 1;
+                        controls = Some((c.time_usec, c.controls));
+                    }
+                }
+                out.clear();
+            });
+            assert_eq!(n_controls, 1, "{method} k = {k}: lockstep");
+            let (time_usec, controls) = controls.unwrap();
+            assert_eq!(time_usec, t, "{method} k = {k}");
+            let MavMessage::HIL_STATE_QUATERNION(m) = &msg else { unreachable!() };
+            let x = mapping::state_from_hil(m, 0.0, &StateLimits::default()).unwrap();
+            let r = mapping::refs_from_manual(&mc, &RefScales::default());
+            let stuck = k >= STUCK_AT;
+            let (eff_used, offset) = gw.faults.allocation_inputs(&[1.0; 7], &af.b);
+            let o = reference
+                .step_with_offset(
+                    &DVector::from_row_slice(&x),
+                    &DVector::from_row_slice(&r),
+                    &eff_used,
+                    offset.as_ref(),
+                )
+                .unwrap();
+            for (i, (s, servo)) in af.surfaces.iter().zip(&gw.faults.servo).enumerate() {
+                let want = match *servo {
+                    Servo::Stuck(at) => at,
+                    _ => o.allocation.u[i],
+                };
+                let want = mapping::normalize(want, s.min, s.max);
+                assert_eq!(controls[i], want, "{method} k = {k} surface {i} (stuck: {stuck})");
+            }
+            let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
+            plant.step(&u, &eff);
+        }
+        assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over {STEPS} states");
+        assert_eq!(gw.stats.states, STEPS as u64);
+    }
+}
