@@ -1,6 +1,11 @@
 //! Build script:
 //! 1. links clarabel's BLAS/LAPACK statically (SPEC §5) so that the binaries,
-//!    and the FMU shared object above all, need no run-time BLAS;
+//!    and the FMU shared object above all, need no run-time BLAS. The serial
+//!    OpenBLAS build (Debian's libopenblas-serial-dev: the same kernels, made
+//!    with USE_THREAD=0): the pthread build starts a worker thread in its library
+//!    constructor in every process, ~0.05–0.1 s of CPU, though only the SDP
+//!    reference path calls BLAS, on matrices far below its threading threshold
+//!    (issue 12; `tests/no_blas_thread.rs` counts the threads);
 //! 2. reads the FMI model descriptions in `modelDescription/` — the single
 //!    source of truth for the FMU variables — checks them, and generates the
 //!    Rust variable tables (`$OUT_DIR/model_variables.rs`).
@@ -18,11 +23,11 @@ fn gcc_file(name: &str) -> Option<PathBuf> {
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     generate_variable_tables();
-    let openblas_dirs = ["/usr/lib/x86_64-linux-gnu/openblas-pthread", "/usr/lib/aarch64-linux-gnu/openblas-pthread"];
+    let openblas_dirs = ["/usr/lib/x86_64-linux-gnu/openblas-serial", "/usr/lib/aarch64-linux-gnu/openblas-serial"];
     let dir = openblas_dirs
         .iter()
         .find(|d| PathBuf::from(d).join("libopenblas.a").exists())
-        .expect("libopenblas.a not found: install Debian's libopenblas-dev (scripts/setup does)");
+        .expect("the serial libopenblas.a not found: install Debian's libopenblas-serial-dev (scripts/setup does)");
     println!("cargo:rustc-link-search=native={dir}");
     for lib in ["libgfortran.a", "libquadmath.a"] {
         let p = gcc_file(lib).unwrap_or_else(|| panic!("{lib} not found: install libgfortran-12-dev"));
