@@ -368,9 +368,8 @@ fn set_values<T: Copy + std::fmt::Debug>(
     if inst.state == Fatal {
         return FMI2_FATAL;
     }
-    // Check every entry before storing any, so that a refused array leaves the instance unchanged.
-    let mut accepted = Vec::with_capacity(vrs.len());
-    let mut warnings = Vec::new();
+    // Check every entry before storing any, so that a refused array leaves the
+    // instance unchanged; then check again while storing (no buffer to allocate).
     for (&vr, &value) in vrs.iter().zip(values) {
         let Some(var) = inst.info.variable(ty, vr) else {
             return inst.error(&format!("{func}: no {ty:?} variable has value reference {vr}"));
@@ -378,22 +377,24 @@ fn set_values<T: Copy + std::fmt::Debug>(
         if let Err(s) = settable(inst, func, var) {
             return s;
         }
-        match check(inst.model.as_ref(), vr, value) {
-            Check::Accept => accepted.push((vr, value)),
-            Check::Adjust(v, why) => {
-                accepted.push((vr, v));
-                warnings.push(format!("{func}: {}: {why}", var.name));
-            }
-            Check::Reject(why) => {
-                return inst.error(&format!("{func}: {} = {value:?} refused: {why}", var.name));
-            }
+        if let Check::Reject(why) = check(inst.model.as_ref(), vr, value) {
+            return inst.error(&format!("{func}: {} = {value:?} refused: {why}", var.name));
         }
     }
-    for (vr, v) in accepted {
-        store(&mut inst.store, vr, v);
+    let mut warnings = Vec::new();
+    for (&vr, &value) in vrs.iter().zip(values) {
+        match check(inst.model.as_ref(), vr, value) {
+            Check::Accept => store(&mut inst.store, vr, value),
+            Check::Adjust(v, why) => {
+                store(&mut inst.store, vr, v);
+                let name = inst.info.variable(ty, vr).map_or("?", |var| var.name);
+                warnings.push(format!("{func}: {name}: {why}"));
+            }
+            Check::Reject(_) => {} // refused in the first pass
+        }
     }
     let status = warnings.iter().fold(FMI2_OK, |s, w| s.max(inst.warning(w)));
-    if status == FMI2_OK && inst.state != Instantiated {
+    if status == FMI2_OK && inst.state != Instantiated && inst.logger.wants(FMI2_OK) {
         inst.logger.log(FMI2_OK, &format!("{func}: {} value(s) set", vrs.len()));
     }
     status

@@ -73,18 +73,20 @@ impl Logger {
         }
     }
 
+    /// Whether a message with `status` would reach the master: callers that format
+    /// one on every call ask first (issue 12: no allocation per step when logging is off).
+    pub fn wants(&self, status: c_int) -> bool {
+        let category = Self::category(status);
+        let listed = self.enabled.contains(category) || self.enabled.contains("logAll");
+        // Errors and warnings are not debug output: report them unless the
+        // master narrowed the categories and left this one out.
+        if status >= 1 { listed } else { self.debug && listed }
+    }
+
     /// Report `message` with `status` (0 OK is informational).
     pub fn log(&self, status: c_int, message: &str) {
         let category = Self::category(status);
-        let serious = status >= 1;
-        let wanted = if serious {
-            // Errors and warnings are not debug output: report them unless the
-            // master narrowed the categories and left this one out.
-            self.enabled.contains(category) || self.enabled.contains("logAll")
-        } else {
-            self.debug && (self.enabled.contains(category) || self.enabled.contains("logAll"))
-        };
-        if !wanted {
+        if !self.wants(status) {
             return;
         }
         let Some(logger) = self.callbacks.and_then(|c| c.logger) else {
