@@ -13,6 +13,14 @@ use clarabel::solver::{
     SupportedConeT, ZeroConeT,
 };
 use std::collections::BTreeMap;
+use std::sync::Mutex;
+
+/// The serial OpenBLAS that build.rs links (no worker thread, issue 12) keeps its
+/// work buffers in unlocked globals: two threads inside it at once corrupt each
+/// other's results (seen as wrong SDP answers when the closed loops of
+/// tests/rftca_fast_closed_loop.rs ran in parallel). clarabel is the only BLAS and
+/// LAPACK caller, so every solve holds this lock: one BLAS user at a time per process.
+static BLAS: Mutex<()> = Mutex::new(());
 
 /// Affine expression c + Σ aᵢ xᵢ.
 #[derive(Debug, Clone, Default)]
@@ -208,6 +216,8 @@ impl ConicProgram {
         let p = csc_from_colmajor(n, n, &p_map);
         let mut settings = DefaultSettings::<f64> { verbose: false, ..Default::default() };
         tune(&mut settings);
+        // A panic elsewhere under the lock leaves OpenBLAS consistent: take the lock anyway.
+        let _blas = BLAS.lock().unwrap_or_else(|e| e.into_inner());
         let mut solver =
             DefaultSolver::new(&p, &self.q, &a, &b, &self.cones, settings).map_err(|e| format!("{e:?}"))?;
         solver.solve();

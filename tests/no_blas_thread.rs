@@ -4,6 +4,8 @@
 //! build. `rftca allocate` is single-threaded: after answering an SDP request (BLAS
 //! called) and a fast one, its process has exactly one thread (/proc/PID/task).
 
+mod common;
+
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 
@@ -42,4 +44,34 @@ fn rftca_allocate_runs_on_one_thread() {
     eprintln!("rftca allocate: {threads} thread(s), {ticks} clock ticks of CPU after two requests");
     assert!(status.success());
     assert_eq!(threads, 1, "rftca allocate runs {threads} threads: a BLAS worker started?");
+}
+
+/// The serial OpenBLAS is not safe for two callers at once; `sdp.rs` serialises the
+/// clarabel solves. SDP allocations from four threads at once equal, bit for bit, the
+/// same requests solved on one thread (without the lock this fails: request 105 differed).
+#[test]
+fn concurrent_sdp_solves_equal_the_sequential_ones() {
+    use rftca::airframe::Airframe;
+    use rftca::allocation::Method;
+    let af = Airframe::admire();
+    let mut rng = common::rng(5);
+    let requests: Vec<_> = (0..150).map(|_| common::random_request(&af, &mut rng)).collect();
+    let mut sdp = Method::RftcaSdp.build(&af);
+    let sequential: Vec<_> = requests.iter().map(|r| sdp.allocate(&af, r).unwrap()).collect();
+    let answers: Vec<Vec<_>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..4)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut sdp = Method::RftcaSdp.build(&af);
+                    requests.iter().map(|r| sdp.allocate(&af, r).unwrap()).collect()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for got in &answers {
+        for (k, (a, b)) in got.iter().zip(&sequential).enumerate() {
+            assert_eq!((&a.u, a.lambda, a.status), (&b.u, b.lambda, b.status), "request {k}");
+        }
+    }
 }
