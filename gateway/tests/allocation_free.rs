@@ -2,14 +2,17 @@
 //! real-time path): bytes of MANUAL_CONTROL and HIL_STATE_QUATERNION frames through
 //! the framer, the core's handling and timed duties, and the answers encoded as
 //! MAVLink 2, counted by a global allocator over a closed-loop stream of states,
-//! for rftca, pinv and wls, with a servo stuck half-way.
+//! for rftca, pinv and wls, with a servo stuck half-way; and the runner's I/O loop
+//! serving a simulator over loopback TCP.
 
 use gateway::MavMessage;
+use gateway::connection::Endpoint;
 use gateway::core::{Config, Gateway};
 use gateway::faults::Servo;
 use gateway::framing::{Framer, encode_v2};
 use gateway::mapping::{self, RefScales, StateLimits};
 use gateway::params::Params;
+use gateway::runner::Runner;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
 use nalgebra::DVector;
@@ -19,6 +22,10 @@ use rftca::controller::VirtualController;
 use rftca::flight_control::FlightControl;
 use rftca::simulation::plant::Plant;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::io::{Read, Write};
+use std::net::TcpListener;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 struct Counting;
@@ -26,10 +33,18 @@ struct Counting;
 thread_local! {
     /// Allocations made by this thread (the test harness allocates on its own threads).
     static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    /// This thread runs the gateway's runner: its allocations go to RUNNER.
+    static IS_RUNNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
+
+/// Allocations made by the runner's thread, read from the peer's.
+static RUNNER: AtomicUsize = AtomicUsize::new(0);
 
 fn note() {
     let _ = MINE.try_with(|c| c.set(c.get() + 1));
+    if IS_RUNNER.try_with(|r| r.get()).unwrap_or(false) {
+        RUNNER.fetch_add(1, Ordering::Relaxed);
+    }
 }
 
 // SAFETY: forwards to the system allocator; only counts.
@@ -159,4 +174,76 @@ fn state_to_command_allocates_nothing() {
         assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over {STEPS} states");
         assert_eq!(gw.stats.states, STEPS as u64);
     }
+}
+
+/// The runner (gateway/src/runner.rs) serving a simulator on loopback TCP, one thread
+/// doing it all: after a warm-up, its thread makes no heap allocation over 600 more
+/// lockstep states (the count is read after each command arrives; the 1 Hz heartbeat runs
+/// meanwhile).
+#[test]
+fn the_runner_serves_states_without_allocating() {
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let stop = Arc::new(AtomicBool::new(false));
+    let runner = {
+        let (af, stop) = (af.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let fc = FlightControl::new(&af, ctrl, Method::Rftca);
+            let params = Params::new(af.rho, Method::Rftca, RefScales::default());
+            let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
+            let mut gw = Gateway::new(&af, fc, params, cfg);
+            let mut runner = Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1);
+            IS_RUNNER.with(|r| r.set(true));
+            runner.run(&mut gw, &stop);
+        })
+    };
+    let (mut s, _) = listener.accept().unwrap();
+    s.set_nodelay(true).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 5).unwrap();
+    let scale: Vec<f64> = af.surfaces.iter().map(|s| s.min.abs().max(s.max.abs())).collect();
+    let eff = DVector::from_element(7, 1.0);
+    let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
+    let (mut framer, mut buf, mut bytes) = (Framer::new(), vec![0u8; 65536], Vec::new());
+    const WARMUP: usize = 100;
+    let mut at_warmup = 0;
+    for k in 0..WARMUP + 600 {
+        let mc = MANUAL_CONTROL_DATA {
+            x: 500,
+            y: if (k / 100) % 2 == 0 { 800 } else { -800 },
+            target: 1,
+            ..Default::default()
+        };
+        let t = 1 + k as u64 * 10_000;
+        bytes.clear();
+        encode_v2(&mut bytes, h, &MavMessage::MANUAL_CONTROL(mc));
+        encode_v2(&mut bytes, h, &state(t, &plant.x));
+        s.write_all(&bytes).unwrap();
+        let controls = 'wait: loop {
+            while let Some(item) = framer.next_frame() {
+                if let Ok(f) = item
+                    && let MavMessage::HIL_ACTUATOR_CONTROLS(c) = f.msg
+                {
+                    assert_eq!(c.time_usec, t, "lockstep");
+                    break 'wait c.controls;
+                }
+            }
+            let n = s.read(&mut buf).unwrap();
+            assert!(n > 0, "the gateway closed the connection");
+            framer.push(&buf[..n]);
+        };
+        if k + 1 == WARMUP {
+            at_warmup = RUNNER.load(Ordering::Relaxed);
+        }
+        let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
+        plant.step(&u, &eff);
+    }
+    let after = RUNNER.load(Ordering::Relaxed);
+    stop.store(true, Ordering::Relaxed);
+    drop(s);
+    runner.join().unwrap();
+    assert!(at_warmup > 0, "the runner's allocations at start were not counted");
+    assert_eq!(after - at_warmup, 0, "{} heap allocations in the runner over 600 states", after - at_warmup);
 }
