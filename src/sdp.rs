@@ -245,7 +245,9 @@ fn csc_from_colmajor(m: usize, n: usize, map: &BTreeMap<(usize, usize), f64>) ->
 }
 
 /// Pin OpenBLAS to one thread: for these tiny matrices threads only cost time
-/// (SPEC §5). Idempotent; called before every solve that reaches LAPACK.
+/// (SPEC §5). Idempotent; called before every solve that reaches LAPACK. The serial
+/// build that build.rs links has no threads (issue 12), so this only matters if a
+/// threaded OpenBLAS is linked instead.
 pub fn single_threaded_blas() {
     unsafe extern "C" {
         fn openblas_set_num_threads(n: std::ffi::c_int);
