@@ -12,6 +12,7 @@
 pub mod airframe;
 pub mod allocation;
 pub mod bench;
+pub mod campaign;
 pub mod controller;
 pub mod fdi;
 pub mod flight_control;

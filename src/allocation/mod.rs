@@ -16,6 +16,7 @@ pub mod rlsca;
 pub mod sym3;
 pub mod wls;
 pub mod worst_case;
+pub mod worst_theta;
 
 use crate::airframe::Airframe;
 use nalgebra::DVector;

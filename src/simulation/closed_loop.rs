@@ -42,6 +42,9 @@ pub struct SimConfig {
     pub fdi: Option<FdiConfig>,
     /// An extra single-surface fault (partial loss or stuck), on top of `case`.
     pub surface_fault: Option<SurfaceFault>,
+    /// More surface faults on other surfaces (issue 14's loss pairs and damage
+    /// levels), applied after `surface_fault` by the same rules.
+    pub extra_faults: Vec<SurfaceFault>,
 }
 
 impl SimConfig {
@@ -69,6 +72,7 @@ impl SimConfig {
             rho: af.rho,
             fdi: None,
             surface_fault: None,
+            extra_faults: Vec::new(),
         }
     }
 }
@@ -134,18 +138,26 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
     let none: Vec<Option<f64>> = vec![None; af.n_surfaces()];
     let m = af.n_surfaces();
     let steps = (cfg.duration / af.ts).round() as u64;
+    if let Some(f) = cfg.surface_fault.iter().chain(&cfg.extra_faults).find(|f| f.surface >= m) {
+        return Err(format!("surface fault on surface index {} (0-based): the airframe has {m}", f.surface));
+    }
+    let faults = || cfg.surface_fault.iter().chain(&cfg.extra_faults).copied();
     let mut samples = Vec::with_capacity(steps as usize + 1);
     for k in 0..=steps {
         let t = k as f64 * af.ts;
         let mut eff_true = DVector::from_vec(cfg.case.effectiveness(k, af.ts, m));
-        let mut stuck_offset = None;
-        if let Some(sf) = cfg.surface_fault.filter(|f| f.active(k, af.ts) && f.surface < m) {
+        let mut stuck_offset: Option<DVector<f64>> = None;
+        for sf in faults().filter(|f| f.active(k, af.ts)) {
             eff_true[sf.surface] = sf.eff;
             if let Some(at) = sf.stuck_at {
                 plant.actuators.set_stuck(sf.surface, Some(at));
                 // Told (reconfigure): the stuck surface's moment is known.
                 eff_true[sf.surface] = 0.0;
-                stuck_offset = Some(af.b.column(sf.surface) * (sf.eff * at));
+                let off = af.b.column(sf.surface) * (sf.eff * at);
+                stuck_offset = Some(match stuck_offset {
+                    Some(o) => o + off,
+                    None => off,
+                });
             }
         }
         let r = DVector::from_row_slice(&cfg.scenario.reference(t));
@@ -177,8 +189,7 @@ pub fn run(af: &Airframe, ctrl: &VirtualController, cfg: &SimConfig) -> Result<T
             // A stuck surface's effectiveness is its own (the plant applies
             // eff · δ with δ held).
             let mut eff_plant = eff_true.clone();
-            if let Some(sf) = cfg.surface_fault.filter(|f| f.active(k, af.ts) && f.stuck_at.is_some() && f.surface < m)
-            {
+            for sf in faults().filter(|f| f.active(k, af.ts) && f.stuck_at.is_some()) {
                 eff_plant[sf.surface] = sf.eff;
             }
             plant.step(&a.u, &eff_plant);

@@ -5,18 +5,23 @@
 //!   pulses (ramps of 1 s for α and β, 0.5 s for p) of the sizes its Figs. 2–3 show;
 //! - **steps** (issue 9): raw steps of α ±4 deg, β ±1.5 deg, p ±3 deg/s, and a roll
 //!   manoeuvre +20 deg/s for 2 s then −20 deg/s for 2 s: what a pilot's stick gives,
-//!   for the actuators' rate limits to meet.
+//!   for the actuators' rate limits to meet;
+//! - **manoeuvres** (issue 14): a sequence a pilot flies: an α doublet (±3 deg,
+//!   ramps of 0.5 s), a coordinated turn (roll in at 15 deg/s for 2 s, hold,
+//!   roll out at −15 deg/s for 2 s, β held at 0), a β doublet (±1.5 deg) and a
+//!   roll reversal (±10 deg/s) with α held at 2 deg.
 
 use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
 /// Which references a closed-loop run follows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Scenario {
     #[default]
     Paper,
     Steps,
+    Manoeuvres,
 }
 
 impl Scenario {
@@ -25,6 +30,7 @@ impl Scenario {
         match self {
             Scenario::Paper => paper_reference(t),
             Scenario::Steps => step_reference(t),
+            Scenario::Manoeuvres => manoeuvre_reference(t),
         }
     }
 
@@ -32,13 +38,14 @@ impl Scenario {
         match self {
             Scenario::Paper => "paper",
             Scenario::Steps => "steps",
+            Scenario::Manoeuvres => "manoeuvres",
         }
     }
 
     /// The times at which a reference jumps (empty for the ramped paper scenario).
     pub fn step_times(self) -> &'static [f64] {
         match self {
-            Scenario::Paper => &[],
+            Scenario::Paper | Scenario::Manoeuvres => &[],
             Scenario::Steps => &STEP_TIMES,
         }
     }
@@ -50,7 +57,8 @@ impl FromStr for Scenario {
         match s {
             "paper" => Ok(Self::Paper),
             "steps" => Ok(Self::Steps),
-            _ => Err(format!("unknown scenario `{s}` (expected paper or steps)")),
+            "manoeuvres" => Ok(Self::Manoeuvres),
+            _ => Err(format!("unknown scenario `{s}` (expected paper, steps or manoeuvres)")),
         }
     }
 }
@@ -82,6 +90,15 @@ pub fn paper_reference(t: f64) -> [f64; 3] {
     [alpha, beta, p]
 }
 
+/// The "manoeuvres" scenario: [α_ref, β_ref, p_ref] at time t (module documentation).
+pub fn manoeuvre_reference(t: f64) -> [f64; 3] {
+    let alpha = pulse(t, 1.0, 4.0, 3.0, 0.5) - pulse(t, 4.0, 7.0, 3.0, 0.5) + pulse(t, 34.0, 46.0, 2.0, 1.0);
+    let beta = pulse(t, 24.0, 27.0, 1.5, 0.5) - pulse(t, 27.0, 30.0, 1.5, 0.5);
+    let p = pulse(t, 9.0, 11.0, 15.0, 0.5) - pulse(t, 17.0, 19.0, 15.0, 0.5) + pulse(t, 36.0, 38.0, 10.0, 0.5)
+        - pulse(t, 39.0, 41.0, 10.0, 0.5);
+    [alpha, beta, p]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -94,6 +111,22 @@ mod tests {
         assert_eq!(paper_reference(7.0)[2], 3.0);
         assert_eq!(paper_reference(20.0)[1], -1.0);
         assert_eq!(paper_reference(50.0), [0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn manoeuvres_have_their_documented_shape() {
+        let r = |t: f64| Scenario::Manoeuvres.reference(t);
+        assert_eq!(r(0.0), [0.0, 0.0, 0.0]);
+        assert_eq!(r(2.5), [3.0, 0.0, 0.0]);
+        assert_eq!(r(5.5), [-3.0, 0.0, 0.0]);
+        assert_eq!(r(10.0), [0.0, 0.0, 15.0]);
+        assert_eq!(r(14.0), [0.0, 0.0, 0.0]);
+        assert_eq!(r(18.0), [0.0, 0.0, -15.0]);
+        assert_eq!(r(25.5), [0.0, 1.5, 0.0]);
+        assert_eq!(r(28.5), [0.0, -1.5, 0.0]);
+        assert_eq!(r(37.0), [2.0, 0.0, 10.0]);
+        assert_eq!(r(40.0), [2.0, 0.0, -10.0]);
+        assert_eq!(r(50.0), [0.0, 0.0, 0.0]);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 mod allocate;
 mod bench;
+mod campaign;
 mod pack;
 mod paper;
 mod plot;
@@ -38,6 +39,8 @@ enum Command {
     Synthesize(synthesize::Args),
     /// Allocation timing per method (median, p99).
     Bench(bench::Args),
+    /// Robustness campaign of a SPEC: faults × θ × seeds × scenarios × allocators (issue 14).
+    Campaign(campaign::Args),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +60,7 @@ fn main() -> ExitCode {
         Command::Allocate(a) => allocate::run(&af, a),
         Command::Synthesize(a) => synthesize::run(&af, cli.airframe.as_deref(), a),
         Command::Bench(a) => bench::run(&af, a),
+        Command::Campaign(a) => campaign::run(&af, a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -27,7 +27,8 @@ pub struct Args {
     /// Duration, s.
     #[arg(long, default_value_t = 50.0)]
     duration: f64,
-    /// References: paper (the ramped pulses) or steps (raw steps and a ±20 deg/s roll).
+    /// References: paper (the ramped pulses), steps (raw steps and a ±20 deg/s
+    /// roll) or manoeuvres (doublets, a coordinated turn, a roll reversal).
     #[arg(long, default_value = "paper")]
     scenario: Scenario,
     /// The paper's ideal actuators (δ = u, no servo lag, no rate limits in the
@@ -52,6 +53,15 @@ pub struct Args {
     /// command and stays at DEG from ONSET s on).
     #[arg(long, value_delimiter = ',')]
     stuck: Option<Vec<f64>>,
+    /// Surfaces lost (effectiveness 0) from --onset on, comma separated (1..7).
+    #[arg(long, value_delimiter = ',')]
+    loss: Option<Vec<usize>>,
+    /// A damaged surface: SURFACE,EFF (effectiveness EFF from --onset on).
+    #[arg(long, value_delimiter = ',')]
+    damage: Option<Vec<f64>>,
+    /// Onset of --loss and --damage, s.
+    #[arg(long, default_value_t = 6.5)]
+    onset: f64,
     /// Output folder.
     #[arg(long, default_value = "out/simulate")]
     out: PathBuf,
@@ -86,13 +96,39 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         }
         cfg.surface_fault = Some(SurfaceFault { surface: i - 1, onset: s[2], eff: 1.0, stuck_at: Some(s[1]) });
     }
-    let faulty = a.case != FaultCase::None || cfg.surface_fault.is_some();
+    let surface = |i: usize, flag: &str| {
+        if (1..=af.n_surfaces()).contains(&i) {
+            Ok(i - 1)
+        } else {
+            Err(format!("{flag}: surface {i} is not in 1..{}", af.n_surfaces()))
+        }
+    };
+    for &i in a.loss.iter().flatten() {
+        cfg.extra_faults.push(SurfaceFault {
+            surface: surface(i, "--loss")?,
+            onset: a.onset,
+            eff: 0.0,
+            stuck_at: None,
+        });
+    }
+    if let Some(d) = &a.damage {
+        let [i, eff] = d[..] else {
+            return Err("--damage takes SURFACE,EFF".into());
+        };
+        if !(0.0..=1.0).contains(&eff) {
+            return Err(format!("--damage: effectiveness {eff} is not in [0, 1]"));
+        }
+        let i = surface(i.round() as usize, "--damage")?;
+        cfg.extra_faults.push(SurfaceFault { surface: i, onset: a.onset, eff, stuck_at: None });
+    }
+    let faulty = a.case != FaultCase::None || cfg.surface_fault.is_some() || !cfg.extra_faults.is_empty();
     // The fault-free run with the same settings is the comparison line of the figures.
     let mut runs = vec![];
     if faulty {
         let mut free = cfg.clone();
         free.case = FaultCase::None;
         free.surface_fault = None;
+        free.extra_faults.clear();
         runs.push(("Fault free".to_string(), run_loop(af, &ctrl, &free)?));
     }
     let tag = format!(
@@ -111,6 +147,7 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         }
     );
     let tag = if a.stuck.is_some() { format!("{tag}_stuck") } else { tag };
+    let tag = if cfg.extra_faults.is_empty() { tag } else { format!("{tag}_surfaces") };
     let label = if faulty { format!("Fault ({})", a.case.label()) } else { "Fault free".to_string() };
     runs.push((label, run_loop(af, &ctrl, &cfg)?));
     let mut summaries = Vec::new();
