@@ -104,3 +104,9 @@ pub fn complete_rows(spec: &Spec, af: &Airframe, table: &Path) -> Result<Vec<Row
     }
     Ok(rows)
 }
+
+/// The rows present in `table` of the cases of `spec`, sorted by index (a campaign still running or stopped).
+pub fn present_rows(spec: &Spec, af: &Airframe, table: &Path) -> Result<Vec<Row>, String> {
+    let mut done = store::peek_rows(table)?;
+    Ok(case::cases(spec, af).into_iter().filter_map(|c| done.remove(&c.id())).collect())
+}

@@ -24,8 +24,23 @@ pub fn read_rows(path: &Path) -> Result<HashMap<String, Row>, String> {
         f.seek(SeekFrom::Start(keep as u64)).map_err(|e| err(&e))?;
         bytes.truncate(keep);
     }
+    parse(path, &bytes)
+}
+
+/// The complete rows of `path` by id, leaving the file alone (it may be being
+/// written: a torn last line is skipped, not cut).
+pub fn peek_rows(path: &Path) -> Result<HashMap<String, Row>, String> {
+    let Ok(bytes) = std::fs::read(path) else {
+        return Ok(HashMap::new());
+    };
+    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    parse(path, &bytes[..keep])
+}
+
+fn parse(path: &Path, bytes: &[u8]) -> Result<HashMap<String, Row>, String> {
+    let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let mut rows = HashMap::new();
-    let mut rd = csv::Reader::from_reader(bytes.as_slice());
+    let mut rd = csv::Reader::from_reader(bytes);
     for (n, r) in rd.deserialize::<Row>().enumerate() {
         let row = r.map_err(|e| err(&format!("row {}: {e}", n + 1)))?;
         if let Some(old) = rows.insert(row.id.clone(), row) {

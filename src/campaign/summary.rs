@@ -109,7 +109,11 @@ pub fn unsurvived(rows: &[Row]) -> Vec<(String, f64)> {
 /// summary.md, heatmap.png, histogram.png in `dir`; returns the Markdown.
 pub fn write(af: &Airframe, spec: &Spec, rows: &[Row], dir: &Path, cases_per_s: Option<f64>) -> Result<String, String> {
     let passed = rows.iter().filter(|r| r.pass).count();
+    let total = super::case::cases(spec, af).len();
     let mut md = format!("# Campaign `{}`\n\n{} cases, {passed} pass.", spec.name, rows.len());
+    if rows.len() < total {
+        let _ = write!(md, " **Partial: {} of the SPEC's {total} cases have a row.**", rows.len());
+    }
     if let Some(r) = cases_per_s {
         let _ = write!(md, " This run: {r:.2} cases/s.");
     }

@@ -20,6 +20,10 @@ pub struct Args {
     /// Gather: replace OUT/rows.csv by the rows of these tables (shards), then summarise.
     #[arg(long, num_args = 1.., value_name = "CSV")]
     gather: Vec<PathBuf>,
+    /// Run no case: summarise the rows already in OUT/rows.csv, even if some
+    /// cases have none yet (the summary says how many).
+    #[arg(long)]
+    summary_only: bool,
 }
 
 pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
@@ -45,6 +49,12 @@ pub fn run(af: &Airframe, a: Args) -> Result<(), String> {
         }
         rows.sort_by_key(|r| r.index);
         store::write_all(&table, &rows)?;
+    }
+    if a.summary_only {
+        let rows = campaign::present_rows(&spec, af, &table)?;
+        let md = summary::write(af, &spec, &rows, &out, None)?;
+        println!("{md}");
+        return Ok(());
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(a.jobs.unwrap_or(0)).build().map_err(|e| e.to_string())?;
     let rep = pool.install(|| campaign::run(af, &ctrl, &spec, &table, a.shard, std::io::stderr().is_terminal()))?;
