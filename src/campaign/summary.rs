@@ -237,17 +237,23 @@ pub fn histogram(rows: &[Row], path: &Path, limit: f64) -> Result<(), String> {
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(40)
-            .build_cartesian_2d(lo..hi, 0usize..top + 1)
+            // Log counts: the failing tail is a few cases beside thousands near ratio 1.
+            .build_cartesian_2d(lo..hi, (0.5..(top as f64) * 2.0).log_scale())
             .map_err(e)?;
-        chart.configure_mesh().x_desc("log10 ratio").y_desc("cases").draw().map_err(e)?;
         chart
-            .draw_series(counts.iter().enumerate().map(|(b, &n)| {
+            .configure_mesh()
+            .x_desc("log10 RMS ratio (red: the pass limit)")
+            .y_desc("cases (log scale)")
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(counts.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, &n)| {
                 let x0 = lo + b as f64 * width;
-                Rectangle::new([(x0, 0), (x0 + width, n)], RGBColor(31, 119, 180).filled())
+                Rectangle::new([(x0, 0.5), (x0 + width, n as f64)], RGBColor(31, 119, 180).filled())
             }))
             .map_err(e)?;
         let l = limit.log10();
-        chart.draw_series(LineSeries::new([(l, 0), (l, top + 1)], RED.stroke_width(2))).map_err(e)?;
+        chart.draw_series(LineSeries::new([(l, 0.5), (l, top as f64 * 2.0)], RED.stroke_width(2))).map_err(e)?;
     }
     root.present().map_err(e)
 }
