@@ -467,6 +467,13 @@ impl Gateway {
             warn!("{text}");
             push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text));
         }
+        // A declaration withdrawn (the data show the surface healthy again).
+        let cleared = if self.params.fdi { self.fdi_flags & !flags } else { 0 };
+        for i in (0..N_SURFACES).filter(|i| cleared & (1 << i) != 0) {
+            let text = format!("RFTCA FDI: servo {} healthy, eff {:.2}", i + 1, hat[i]);
+            info!("{text}");
+            push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_NOTICE, &text));
+        }
         self.fdi_flags = flags;
     }
 
@@ -689,7 +696,7 @@ mod tests {
         let mut out = vec![];
         g.handle(&frame(MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default())), Instant::now(), &mut out);
         assert_eq!(values_of(&out).len(), params::NAMES.len());
-        assert!(values_of(&out).contains(&("FDI".to_string(), 0.0)), "FDI off by default (--fdi or FDI = 1)");
+        assert!(values_of(&out).contains(&("FDI".to_string(), 1.0)), "FDI on by default (--no-fdi or FDI = 0)");
         let mut out = vec![];
         g.handle(&frame(param_set("EFF_HAT_4", 0.5)), Instant::now(), &mut out);
         assert_eq!(values_of(&out), vec![("EFF_HAT_4".to_string(), 1.0)], "read-only: refused");

@@ -61,11 +61,10 @@ struct Cli {
     /// rate-limited allocation, no surface commanded more than rate·Ts per sample
     #[arg(long)]
     ideal_actuators: bool,
-    /// On-board fault detection (parameter FDI = 1). Off by default: its residual
-    /// assumes SPEC §1's linear model, and against the JSBSim 6-DoF ADMIRE it
-    /// declares healthy surfaces faulty (README, "Fault detection on board")
+    /// Turn the on-board fault detection off (parameter FDI = 0); it is on by
+    /// default (issue 11; README, "Fault detection on board")
     #[arg(long)]
-    fdi: bool,
+    no_fdi: bool,
     /// MAVLink system id of the gateway
     #[arg(long, default_value_t = 1)]
     system_id: u8,
@@ -120,7 +119,7 @@ fn run(cli: Cli) -> Result<(), String> {
     for (name, v) in sets {
         params.set(name, v).map_err(|e| e.to_string())?;
     }
-    params.fdi = cli.fdi;
+    params.fdi = !cli.no_fdi;
     if !(cli.state_timeout.is_finite() && cli.state_timeout > 0.0 && cli.state_timeout <= 3600.0) {
         return Err(format!("--state-timeout {} must be in (0, 3600] s", cli.state_timeout));
     }

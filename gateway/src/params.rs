@@ -91,7 +91,7 @@ impl Params {
             method,
             scales,
             told: [false; N_SURFACES],
-            fdi: false,
+            fdi: true,
             eff_hat: [1.0; N_SURFACES],
         }
     }

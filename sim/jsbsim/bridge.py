@@ -351,6 +351,10 @@ class Flight:
                 self.missed += 1
             else:
                 u = np.clip(np.array(ctl.controls[:7], dtype=float), -1, 1) * self.scale
+            # The gateway's notices on this state (its FDI declarations among them), in sim time.
+            for m in [m for m in link.inbox if m.get_type() == "STATUSTEXT"]:
+                link.inbox.remove(m)
+                print(f"bridge: t {t:.2f} STATUSTEXT {m.text}", flush=True)
             link.keep_only_recent()
             self.plant.command(u)
             delta = self.plant.surfaces()

@@ -64,14 +64,19 @@
 //! by the rate window. A surface's offset is never identifiable separately
 //! from the others' unless it is declared (then it is the only free offset).
 
+mod model_error;
+
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
+use model_error::{Gyroscopic, N_NUISANCE};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
 struct Fit {
     glr: f64,
+    /// Change time: the fit covers the newest `l` samples of the window.
+    l: usize,
     coef: Vector4<f64>,
     var: Vector4<f64>,
 }
@@ -104,6 +109,17 @@ pub struct FdiConfig {
     pub confirm: usize,
     /// Excitation amplitude (deg per surface before projection); 0: none.
     pub excitation: f64,
+    /// Random-walk variance per sample of the moment bias b (see [`model_error`]);
+    /// 0 with `p0_bias` 0: no bias state.
+    pub q_bias: f64,
+    /// Prior variance of each component of b.
+    pub p0_bias: f64,
+    /// Prior variance of each gyroscopic coefficient ψ (see [`model_error`]);
+    /// 0: not estimated.
+    pub p0_gyro: f64,
+    /// Variance σₘ² of the relative error of the nominal aerodynamic moment,
+    /// taken as white noise (see [`model_error`]); 0: none.
+    pub scale_noise: f64,
     /// The servo model used to predict δ from the commands.
     pub actuators: ActuatorModel,
 }
@@ -122,8 +138,12 @@ impl FdiConfig {
             fault_eff: 0.6,
             pair_margin: 30.0,
             gate_z: 3.0,
-            confirm: 5,
+            confirm: 15,
             excitation: 0.5,
+            q_bias: 1e-5,
+            p0_bias: 1.0,
+            p0_gyro: 1.0,
+            scale_noise: 0.05 * 0.05,
             actuators: ActuatorModel::PHYSICAL,
         }
     }
@@ -162,12 +182,18 @@ pub struct Fdi {
     delta_hat: DVector<f64>,
     x_prev: Option<DVector<f64>>,
     u_last: DVector<f64>,
-    /// Parameters [φ; c] and their covariance.
+    /// Gyroscopic regressor and its columns for the last measurement.
+    gyro: Gyroscopic,
+    gyro_cols: [Vector3<f64>; 6],
+    scale_col: Vector3<f64>,
+    /// Parameters [φ; c; b; ψ] and their covariance.
     p: DVector<f64>,
     cov: DMatrix<f64>,
     declared: Vec<bool>,
     /// GLR window, per sample: S⁻¹ (3×3), S⁻¹e, δ̂.
     ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
+    /// The moment bias b before each window sample's update.
+    bias_ring: Vec<Vector3<f64>>,
     ring_len: usize,
     ring_pos: usize,
     best: Option<(Vec<usize>, usize)>,
@@ -202,8 +228,8 @@ impl Fdi {
         }
         let mut s = Self {
             m,
+            bv_pinv: bv_pinv.clone(),
             b: af.b.clone(),
-            bv_pinv,
             a: af.a.clone(),
             r,
             rho: af.rho,
@@ -215,10 +241,14 @@ impl Fdi {
             delta_hat: af.u_neutral(),
             x_prev: None,
             u_last: af.u_neutral(),
-            p: DVector::zeros(2 * m),
-            cov: DMatrix::zeros(2 * m, 2 * m),
+            gyro: Gyroscopic::new(af, &bv_pinv),
+            gyro_cols: [Vector3::zeros(); 6],
+            scale_col: Vector3::zeros(),
+            p: DVector::zeros(2 * m + N_NUISANCE),
+            cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
             ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
+            bias_ring: vec![Vector3::zeros(); cfg.window.max(1)],
             ring_len: 0,
             ring_pos: 0,
             best: None,
@@ -240,6 +270,10 @@ impl Fdi {
         self.cov.fill(0.0);
         for i in 0..m {
             self.cov[(i, i)] = self.cfg.p0_eff;
+        }
+        for j in 0..N_NUISANCE {
+            let v = if j < 3 { self.cfg.p0_bias } else { self.cfg.p0_gyro };
+            self.cov[(2 * m + j, 2 * m + j)] = v;
         }
         self.declared.iter_mut().for_each(|d| *d = false);
         self.detections.clear();
@@ -327,6 +361,11 @@ impl Fdi {
         let d = self.servo.step(&self.u_last).clone();
         self.delta_hat.copy_from(&d);
         let xp = prev?;
+        self.gyro_cols = self.gyro.columns(xp.as_slice());
+        // The nominal aerodynamic moment m₀ = Bv⁺ (A − I) x(k−1) + B δ̂(k).
+        let ax = &self.a * &xp - &xp;
+        let mk = &self.bv_pinv * ax + &self.b * &self.delta_hat;
+        self.scale_col = Vector3::new(mk[0], mk[1], mk[2]);
         let dx = x - &self.a * xp;
         let y = &self.bv_pinv * dx;
         let y = Vector3::new(y[0], y[1], y[2]);
@@ -336,7 +375,7 @@ impl Fdi {
 
     fn regressor(&self) -> DMatrix<f64> {
         let m = self.m;
-        let mut h = DMatrix::zeros(3, 2 * m);
+        let mut h = DMatrix::zeros(3, 2 * m + N_NUISANCE);
         for i in 0..m {
             for r in 0..3 {
                 h[(r, i)] = self.b[(r, i)] * self.delta_hat[i];
@@ -345,11 +384,23 @@ impl Fdi {
                 }
             }
         }
+        // The nuisance parameters (model_error): the bias b, then Γ(ω) ψ.
+        for r in 0..3 {
+            h[(r, 2 * m + r)] = 1.0;
+            for (j, c) in self.gyro_cols.iter().enumerate() {
+                h[(r, 2 * m + 3 + j)] = c[r];
+            }
+        }
         h
     }
 
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
         let m = self.m;
+        let n = self.p.len();
+        for j in 0..3 {
+            self.cov[(2 * m + j, 2 * m + j)] += self.cfg.q_bias;
+        }
+
         // Predict: random walk.
         for i in 0..m {
             if self.declared[i] {
@@ -358,11 +409,12 @@ impl Fdi {
             } else {
                 self.cov[(i, i)] += self.cfg.q_eff;
             }
+
             // Covariance bound: never more uncertain than the prior range.
             let cap = if self.declared[i] { 1.0 } else { self.cfg.p0_eff };
             if self.cov[(i, i)] > cap {
                 let s = (cap / self.cov[(i, i)]).sqrt();
-                for j in 0..2 * m {
+                for j in 0..n {
                     self.cov[(i, j)] *= s;
                     self.cov[(j, i)] *= s;
                 }
@@ -373,10 +425,14 @@ impl Fdi {
         let e = y - Vector3::new(pred[0], pred[1], pred[2]);
         let ph = &self.cov * h.transpose(); // 2m × 3
         let hph = &h * &ph;
-        let s = Matrix3::from_fn(|r, c| hph[(r, c)]) + self.r;
+        // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
+        let s = Matrix3::from_fn(|r, c| hph[(r, c)])
+            + self.r
+            + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
         let s_inv = s.try_inverse()?;
         // GLR bank statistics for this sample, before the update.
         let win = self.cfg.window.max(1);
+        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
         let slot = &mut self.ring[self.ring_pos];
         slot.0 = s_inv;
         slot.1 = s_inv * e;
@@ -407,7 +463,7 @@ impl Fdi {
             }
             if !self.declared[i] {
                 self.p[m + i] = 0.0;
-                for j in 0..2 * m {
+                for j in 0..n {
                     self.cov[(m + i, j)] = 0.0;
                     self.cov[(j, m + i)] = 0.0;
                 }
@@ -417,12 +473,13 @@ impl Fdi {
     }
 
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
-    /// changed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
+    /// failed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
     /// time (the last L samples of the window, L = N, N − N/5, …, ≥ N/5:
     /// Willsky & Jones's GLR; samples before the change are H0 under both
     /// hypotheses, so the explained sum of squares of the last L samples is the
     /// log likelihood ratio for the whole window and fits of different L
-    /// compare). χ²(2·|set|) under no change.
+    /// compare), with (a, c) constrained to the physical range (see
+    /// `fit_constrained`). χ²(2·|set|) under no change.
     fn fit(&self, set: &[usize]) -> Option<Fit> {
         let win = self.cfg.window.max(1);
         let step = (win / 5).max(1);
@@ -452,24 +509,79 @@ impl Fdi {
             if l % step != 0 {
                 continue;
             }
-            let mut ns = n;
-            let tr = (0..dim).map(|k| ns[(k, k)]).sum::<f64>();
-            for k in 0..4 {
-                // Unused dimensions: identity; tiny ridge: with δ̂ constant a and c are confounded.
-                ns[(k, k)] += if k < dim { 1e-9 * tr + 1e-12 } else { 1.0 };
-            }
-            let Some(ni) = ns.try_inverse() else { continue };
-            let theta = ni * g;
-            let glr = g.dot(&theta);
-            if best.as_ref().is_none_or(|b| glr > b.glr) {
-                best = Some(Fit { glr, coef: theta, var: ni.diagonal() });
+            if let Some(f) = self.fit_constrained(set, &n, &g)
+                && best.as_ref().is_none_or(|b| f.glr > b.glr)
+            {
+                best = Some(Fit { l, ..f });
             }
         }
         best
     }
 
+    /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
+    /// effectiveness φ̂ᵢ + aᵢ lies in its physical range [0, 1 + ρ]. A quadratic's
+    /// maximum over that box, when the free one is outside, lies on its boundary:
+    /// an active set fixes those a there and maximises over the rest (at most
+    /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
+    /// nearly collinear in a short window) fitted, against JSBSim, as eff −1.6
+    /// with a stuck position of 12 deg for a lost surface.
+    fn fit_constrained(&self, set: &[usize], n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
+        let dim = 2 * set.len();
+        let mut fixed: Vec<(usize, f64)> = Vec::with_capacity(dim);
+        let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
+            let mut nc = *n;
+            let mut gc = *g;
+            let tr = (0..dim).map(|k| n[(k, k)]).sum::<f64>();
+            for k in 0..4 {
+                nc[(k, k)] += if k < dim { 1e-9 * tr + 1e-12 } else { 1.0 };
+            }
+            for &(k, a) in fixed {
+                for j in 0..4 {
+                    gc[j] -= n[(j, k)] * a;
+                }
+            }
+            for &(k, _) in fixed {
+                for j in 0..4 {
+                    nc[(k, j)] = 0.0;
+                    nc[(j, k)] = 0.0;
+                }
+                nc[(k, k)] = 1.0;
+            }
+            for &(k, a) in fixed {
+                gc[k] = a;
+            }
+            let nci = nc.try_inverse()?;
+            let mut var = nci.diagonal();
+            for &(k, _) in fixed {
+                var[k] = 0.0;
+            }
+            Some((nci * gc, var))
+        };
+        let (mut theta, mut var) = solve(&fixed)?;
+        for _ in 0..set.len() {
+            let out: Vec<(usize, f64)> = set
+                .iter()
+                .enumerate()
+                .filter(|&(k, _)| fixed.iter().all(|f| f.0 != 2 * k))
+                .filter_map(|(k, &i)| {
+                    let eff = self.p[i] + theta[2 * k];
+                    let lim = eff.clamp(0.0, 1.0 + self.rho);
+                    (lim != eff).then_some((2 * k, lim - self.p[i]))
+                })
+                .collect();
+            if out.is_empty() {
+                break;
+            }
+            fixed.extend(out);
+            (theta, var) = solve(&fixed)?;
+        }
+        let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
+        Some(Fit { glr, l: 0, coef: theta, var })
+    }
+
     fn detect(&mut self) -> Option<Detection> {
         let m = self.m;
+        let n = self.p.len();
         if self.ring_len < self.cfg.window.max(1) {
             return None;
         }
@@ -525,11 +637,22 @@ impl Fdi {
         if count < self.cfg.confirm.max(1) {
             return None;
         }
+        // The bias has been following the fault's moment since the change (it is
+        // slow, not blind): back to its value before the change, so that the
+        // declared surface's parameters take the fault (Willsky & Jones's state
+        // correction on detection).
+        let win = self.cfg.window.max(1);
+        if fit.l >= 1 && fit.l <= self.ring_len {
+            let b0 = self.bias_ring[(self.ring_pos + win - fit.l) % win];
+            for j in 0..3 {
+                self.p[2 * m + j] = b0[j];
+            }
+        }
         let mut first = None;
         for (i, eff, c, va, vc) in pass {
             // Declare: reset surface i's parameters to the fit.
             self.declared[i] = true;
-            for j in 0..2 * m {
+            for j in 0..n {
                 for idx in [i, m + i] {
                     self.cov[(idx, j)] = 0.0;
                     self.cov[(j, idx)] = 0.0;

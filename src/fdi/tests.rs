@@ -56,6 +56,11 @@ fn quiet_cfg(af: &Airframe) -> FdiConfig {
     cfg.q_eff = 0.0;
     cfg.excitation = 0.0;
     cfg.fault_eff = -10.0; // never declare
+    // The batch solution below has no nuisance parameters (model_error): none here.
+    cfg.p0_bias = 0.0;
+    cfg.q_bias = 0.0;
+    cfg.p0_gyro = 0.0;
+    cfg.scale_noise = 0.0;
     cfg
 }
 

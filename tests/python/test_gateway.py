@@ -440,7 +440,7 @@ def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
     the worst axis' post-fault RMS ratio, several times its spread over seeds."""
     peer, gw = rig
     free_errors, _ = fault_free
-    pv = set_param(peer, "FDI", 0.0)  # not told and no on-board estimator (the default; explicit)
+    pv = set_param(peer, "FDI", 0.0)  # not told and no on-board estimator (on by default)
     assert pv is not None and pv.param_value == 0.0
     errors, _, k0 = closed_loop(peer, fault="case1", tell_gateway=False, method=1)
     untold = post_fault_ratio(errors, free_errors, k0)
@@ -454,8 +454,8 @@ def test_untold_fault_with_pinv_is_measurably_worse(rig, fault_free, tmp_path):
 
 def test_told_nothing_the_onboard_estimator_isolates_and_reallocates(rig, fault_free):
     """Issue 11: the plant loses δrie and the rudder is 80 % effective at 6.5 s; the
-    gateway is told nothing, with its on-board estimator on (PARAM_SET FDI = 1; off by
-    default, README "Fault detection on board"). It declares servo 4 faulty by STATUSTEXT
+    gateway is told nothing, with its on-board estimator on (the default; PARAM_SET FDI = 1
+    here to make it explicit). It declares servo 4 faulty by STATUSTEXT
     within 2 s, publishes EFF_HAT_4 near the plant's 0, and tracks with a post-fault RMS
     ratio ≤ 1.3 against the fault-free flight."""
     peer, gw = rig

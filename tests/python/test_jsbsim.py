@@ -300,7 +300,9 @@ def test_case1_not_told_on_pinv_is_measurably_worse(tmp_path_factory):
     for seed in (7, 8):
         free, _, _ = flight(tmp_path_factory, f"free{seed}", seed=seed)
         d_t, _, _ = flight(tmp_path_factory, f"told{seed}", fault="case1", tell=True, seed=seed)
-        d_u, _, g_u = flight(tmp_path_factory, f"pinv_untold{seed}", fault="case1", method=1, seed=seed)
+        # Not told and no on-board estimator (FDI is on by default).
+        d_u, _, g_u = flight(tmp_path_factory, f"pinv_untold{seed}", fault="case1", method=1, seed=seed,
+                             gateway_args=("--no-fdi",))
         assert "failure injected" not in g_u
         assert np.all(d_u["eff_rie"][-1] == 0)
         told.append(fly.post_fault_ratio(d_t, free, FAULT_T))
@@ -314,3 +316,45 @@ def test_case1_not_told_on_pinv_is_measurably_worse(tmp_path_factory):
           f"worst-axis margin {margin:.3f}, seed-to-seed spread {spread:.4f}")
     assert margin > 0.1, (told, untold)
     assert margin > 10 * max(spread, 1e-3), (margin, spread)
+
+
+# ---------------------------------------------------------------- on-board FDI (issue 11)
+def fdi_events(btext):
+    """The gateway's FDI notices as the bridge received them, in sim time:
+    [(t, servo, "fault" | "healthy")], and the set declared at the end."""
+    ev, held = [], set()
+    for t, i, kind in re.findall(r"t ([\d.]+) STATUSTEXT RFTCA FDI: servo (\d) (fault|healthy)", btext):
+        ev.append((float(t), int(i), kind))
+        (held.add if kind == "fault" else held.discard)(int(i))
+    return ev, held
+
+
+def test_fdi_on_by_default_declares_nothing_in_the_fault_free_manoeuvre(tmp_path_factory):
+    """The gateway's default settings (FDI = 1, its excitation on) against the 6-DoF
+    aircraft: no declaration over the 14 s manoeuvre, for two seeds."""
+    for seed in (7, 8):
+        _, btext, _ = flight(tmp_path_factory, f"free{seed}", seed=seed)
+        ev, _ = fdi_events(btext)
+        print(f"\nseed {seed}, fault-free, FDI on: declarations {ev}")
+        assert ev == [], ev
+
+
+@pytest.mark.parametrize("case,lost,damaged", [("case1", 4, 7), ("case2", 6, 7)])
+def test_fdi_told_nothing_isolates_the_lost_surface_within_2_s(tmp_path_factory, case, lost, damaged):
+    """Paper cases 1 (δrie lost, rudder 0.8) and 2 (δloe lost, rudder 0.7) at 6.5 s, the
+    gateway told nothing, FDI on by default: the lost surface is declared within 2 s of the
+    onset; at the end no healthy surface is held declared (the damaged rudder may be); the
+    post-fault RMS ratio against the fault-free flight is ≤ 1.3. Two seeds."""
+    for seed in (7, 8):
+        free, _, _ = flight(tmp_path_factory, f"free{seed}", seed=seed)
+        d, btext, gtext = flight(tmp_path_factory, f"fdi_{case}_{seed}", fault=case, seed=seed)
+        assert "failure injected" not in gtext
+        ev, held = fdi_events(btext)
+        first = [t for t, i, k in ev if i == lost and k == "fault"]
+        ratio = fly.post_fault_ratio(d, free, FAULT_T)
+        delay = first[0] - FAULT_T if first else None
+        print(f"\n{case} seed {seed} told nothing: {ev}; held at the end {sorted(held)}; "
+              f"servo {lost} declared {delay} s after the onset; post-fault RMS ratio {np.round(ratio, 3)}")
+        assert first and 0 <= delay <= 2.0, ev
+        assert lost in held and held <= {lost, damaged}, (ev, held)
+        assert np.all(ratio <= 1.3), ratio
