@@ -138,7 +138,7 @@ impl FdiConfig {
             fault_eff: 0.6,
             pair_margin: 30.0,
             gate_z: 3.0,
-            confirm: 15,
+            confirm: 10,
             excitation: 0.5,
             q_bias: 1e-5,
             p0_bias: 1.0,
@@ -397,8 +397,31 @@ impl Fdi {
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        for j in 0..3 {
-            self.cov[(2 * m + j, 2 * m + j)] += self.cfg.q_bias;
+        // While a change is under test (a hypothesis passed the threshold and the
+        // gate at the last sample) the bias is frozen, so that it does not absorb the
+        // change being tested (the brief's "frozen while a change is being tested";
+        // Gustafsson §9.2, no adaptation during an alarm's confirmation).
+        let frozen = self.best.is_some();
+        if !frozen {
+            // A declared surface's free offset cᵢ and b are not separately observable
+            // along bᵢ: no random walk of b there (process noise in an unobservable
+            // direction would let the split drift), so cᵢ keeps the fault's moment.
+            let mut q = Matrix3::identity();
+            let cols: Vec<Vector3<f64>> = (0..m)
+                .filter(|&i| self.declared[i])
+                .map(|i| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]))
+                .collect();
+            if !cols.is_empty() {
+                let bm = nalgebra::Matrix3xX::from_columns(&cols);
+                if let Some(gi) = (bm.transpose() * &bm).try_inverse() {
+                    q -= &bm * gi * bm.transpose();
+                }
+            }
+            for r in 0..3 {
+                for c in 0..3 {
+                    self.cov[(2 * m + r, 2 * m + c)] += self.cfg.q_bias * q[(r, c)];
+                }
+            }
         }
 
         // Predict: random walk.
@@ -441,10 +464,18 @@ impl Fdi {
         self.ring_len = (self.ring_len + 1).min(win);
         // Update.
         let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
-        let k = &ph * &s_inv_d; // 2m × 3
+        let mut k = &ph * &s_inv_d; // n × 3
         let ed = DVector::from_column_slice(e.as_slice());
+        if frozen {
+            // A suboptimal gain (no bias update): Joseph's form keeps P its covariance.
+            k.rows_mut(2 * m, 3).fill(0.0);
+            let ikh = DMatrix::identity(n, n) - &k * &h;
+            let rd = DMatrix::from_fn(3, 3, |r, c| (s - Matrix3::from_fn(|i, j| hph[(i, j)]))[(r, c)]);
+            self.cov = &ikh * &self.cov * ikh.transpose() + &k * rd * k.transpose();
+        } else {
+            self.cov -= &k * ph.transpose();
+        }
         self.p += &k * ed;
-        self.cov -= &k * ph.transpose();
         self.cov = (&self.cov + self.cov.transpose()) * 0.5;
         for i in 0..m {
             self.p[i] = self.p[i].clamp(0.0, 1.0 + self.rho);
