@@ -27,7 +27,13 @@
 //!   the 3-dimensional part B c of the surface offsets that is observable, so the
 //!   healthy surfaces' offsets stay pinned at 0.
 //!
-//! Neither can take a fault: b is slow against the GLR window (it follows with a
+//! A third term is not a state: every aerodynamic moment scales with the dynamic
+//! pressure q̄/q̄0, which drifts off the trim, so the nominal moment
+//! m₀ = Bv⁺ (A − I) x + B δ̂ is known to a relative σₘ only (`scale_noise`, 5 %);
+//! S gets σₘ² m₀ m₀ᵀ (multiplicative noise; m₀ ≈ 0 in steady flight, where the
+//! surfaces balance the aircraft's own moments).
+//!
+//! Neither state can take a fault: b is slow against the GLR window (it follows with a
 //! time constant of about Ts·√(R/q_bias) ≈ 1.5 s), and Γ ψ depends on the rates
 //! quadratically, not on δ̂.
 
