@@ -399,8 +399,7 @@ impl Fdi {
         let n = self.p.len();
         // While a change is under test (a hypothesis passed the threshold and the
         // gate at the last sample) the bias is frozen, so that it does not absorb the
-        // change being tested (the brief's "frozen while a change is being tested";
-        // Gustafsson §9.2, no adaptation during an alarm's confirmation).
+        // change being tested.
         let frozen = self.best.is_some();
         if !frozen {
             // A declared surface's free offset cᵢ and b are not separately observable
