@@ -3,6 +3,8 @@
 //! (TCP server, as PX4's port 4560) and flies the ADMIRE plant in lockstep.
 //!
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv]
+//!
+//! Each method runs twice: with the gateway's defaults (on-board FDI on) and with `--no-fdi`.
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
@@ -39,12 +41,13 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-fn run(method: &str, steps: usize) -> Result<Vec<f64>, String> {
+fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
     let listener = TcpListener::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
     let port = listener.local_addr().map_err(|e| e.to_string())?.port();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gateway"))
         .args(["--sim", &format!("tcpout:127.0.0.1:{port}"), "--method", method, "--log-level", "error"])
         .args(["--state-timeout", "60"])
+        .args(if fdi { &[][..] } else { &["--no-fdi"][..] })
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
@@ -138,13 +141,19 @@ fn main() {
         "{cpus} CPUs, load average (1, 5, 15 min) {}",
         load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
     );
-    println!("| allocator | median (µs) | p99 (µs) | max (µs) |");
-    println!("|---|---:|---:|---:|");
-    for m in &methods {
-        match run(m, steps) {
+    println!("| allocator | FDI | median (µs) | p99 (µs) | max (µs) |");
+    println!("|---|---|---:|---:|---:|");
+    for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
+        match run(m, fdi, steps) {
             Ok(mut t) => {
                 t.sort_by(f64::total_cmp);
-                println!("| {m} | {:.1} | {:.1} | {:.1} |", percentile(&t, 0.5), percentile(&t, 0.99), t[t.len() - 1]);
+                let on = if fdi { "on (default)" } else { "off" };
+                println!(
+                    "| {m} | {on} | {:.1} | {:.1} | {:.1} |",
+                    percentile(&t, 0.5),
+                    percentile(&t, 0.99),
+                    t[t.len() - 1]
+                );
             }
             Err(e) => {
                 eprintln!("{m}: {e}");
