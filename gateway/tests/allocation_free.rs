@@ -99,7 +99,10 @@ fn state_to_command_allocates_nothing() {
     const STUCK_AT: usize = 400;
     for method in [Method::Rftca, Method::Pinv, Method::Wls] {
         let fc = FlightControl::new(&af, ctrl.clone(), method);
-        let mut gw = Gateway::new(&af, fc, Params::new(af.rho, method, RefScales::default()), Config::default());
+        // The FDI-off path (the gateway's `--no-fdi`): the estimator allocates (README, Real-time path).
+        let mut params = Params::new(af.rho, method, RefScales::default());
+        params.fdi = false;
+        let mut gw = Gateway::new(&af, fc, params, Config::default());
         // The same controller, fed what the gateway decodes: the command it must send.
         let mut reference = FlightControl::new(&af, ctrl.clone(), method);
         let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 3).unwrap();
@@ -191,7 +194,8 @@ fn the_runner_serves_states_without_allocating() {
         let (af, stop) = (af.clone(), stop.clone());
         std::thread::spawn(move || {
             let fc = FlightControl::new(&af, ctrl, Method::Rftca);
-            let params = Params::new(af.rho, Method::Rftca, RefScales::default());
+            let mut params = Params::new(af.rho, Method::Rftca, RefScales::default());
+            params.fdi = false;
             let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
             let mut gw = Gateway::new(&af, fc, params, cfg);
             let mut runner = Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1);
