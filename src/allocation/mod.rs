@@ -9,6 +9,7 @@
 pub mod attainable;
 pub mod bounds;
 pub mod cgi;
+pub mod lines;
 pub mod pinv;
 pub mod rftca;
 pub mod rftca_fast;
