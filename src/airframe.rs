@@ -240,8 +240,10 @@ impl Airframe {
             }
         }
         let rho = raw.uncertainty.rho;
-        if !(rho.is_finite() && rho >= 0.0) {
-            return Err(ck.err("uncertainty.rho", format!("must be a finite number ≥ 0, found {rho}")));
+        // Bounded as every request's ρ is (allocation::MAX_MAGNITUDE), so the default ρ is one they accept.
+        if !(rho.is_finite() && (0.0..=crate::allocation::MAX_MAGNITUDE).contains(&rho)) {
+            let max = crate::allocation::MAX_MAGNITUDE;
+            return Err(ck.err("uncertainty.rho", format!("must be a finite number in [0, {max:e}], found {rho}")));
         }
         let b_unc = match &raw.uncertainty.structure {
             Structure::PerSurface => per_surface_directions(&b),

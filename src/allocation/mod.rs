@@ -138,7 +138,7 @@ pub enum RequestError {
     NotFinite { field: &'static str, index: usize, value: f64 },
     #[error("eff[{index}] = {value} lies outside [0, 1]")]
     Effectiveness { index: usize, value: f64 },
-    #[error("rho = {0} must be a finite number ≥ 0")]
+    #[error("rho = {0} must be a finite number in [0, {MAX_MAGNITUDE:e}]")]
     Rho(f64),
     #[error(
         "{field}[{index}] = {value:e} is beyond ±{MAX_MAGNITUDE:e}: its squared residual would not be representable"
@@ -146,8 +146,10 @@ pub enum RequestError {
     Magnitude { field: &'static str, index: usize, value: f64 },
 }
 
-/// Largest |d_des| component (and |u_prev| entry) accepted: far beyond any moment
-/// the surfaces produce, and small enough that λ ≈ ‖d_des‖² stays a finite f64.
+/// Largest |d_des| component (and |u_prev| entry, and ρ) accepted: far beyond any
+/// moment the surfaces produce, and small enough that λ ≈ ‖d_des‖² + ρ²‖BⱼWu‖²
+/// stays a finite f64 (beyond it ρ² overflowed and λ came out as the nominal
+/// residual: found by the fuzz target allocate_lines, issue 13).
 pub const MAX_MAGNITUDE: f64 = 1e100;
 
 impl Request {
@@ -175,7 +177,7 @@ impl Request {
         if let Some((index, &value)) = self.eff.iter().enumerate().find(|(_, f)| !(0.0..=1.0).contains(*f)) {
             return Err(RequestError::Effectiveness { index, value });
         }
-        if !(self.rho.is_finite() && self.rho >= 0.0) {
+        if !(self.rho.is_finite() && (0.0..=MAX_MAGNITUDE).contains(&self.rho)) {
             return Err(RequestError::Rho(self.rho));
         }
         Ok(())

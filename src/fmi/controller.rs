@@ -7,7 +7,7 @@
 use super::vars::rftca_controller as v;
 use super::{Check, Model, ModelInfo, Notes, Store, model_info};
 use crate::airframe::Airframe;
-use crate::allocation::{Method, Status};
+use crate::allocation::{MAX_MAGNITUDE, Method, Status};
 use crate::controller::VirtualController;
 use crate::fdi::FdiConfig;
 use crate::flight_control::FlightControl;
@@ -73,8 +73,9 @@ impl Model for ControllerModel {
                 let c = value.clamp(0.0, 1.0);
                 return Check::Adjust(c, format!("effectiveness {value} lies outside [0, 1]: clamped to {c}"));
             }
-        } else if vr == v::RHO && !(value.is_finite() && value >= 0.0) {
-            return Check::Reject(format!("rho = {value} must be a finite number ≥ 0"));
+        } else if vr == v::RHO && !(value.is_finite() && (0.0..=MAX_MAGNITUDE).contains(&value)) {
+            // The allocator's own bound on ρ (allocation::MAX_MAGNITUDE): λ stays finite.
+            return Check::Reject(format!("rho = {value} must be a finite number in [0, {MAX_MAGNITUDE:e}]"));
         } else if vr == v::TS && (value - self.af.ts).abs() > 1e-12 {
             return Check::Reject(format!(
                 "Ts = {value}: the discrete-time model and the gains are designed for Ts = {} s",
