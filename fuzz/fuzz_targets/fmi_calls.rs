@@ -207,6 +207,24 @@ enum Op {
     Cancel(u8),
     /// Every function with a NULL component.
     NullComponent,
+    /// The legal path to stepComplete in one op (instantiate, setup at k ms,
+    /// enter, exit), so that the fuzzer reaches the steps' code quickly.
+    Boot {
+        slot: u8,
+        model: u8,
+        start: i16,
+    },
+    /// A legal step of 1–4 samples at the FMU's time.
+    Advance {
+        slot: u8,
+        n: u8,
+    },
+    /// One Gauss–Seidel exchange: the plant's outputs into a controller's
+    /// inputs or the controller's u into a plant's, then legal steps of both.
+    Couple {
+        from: u8,
+        to: u8,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -374,6 +392,35 @@ fn status_ok(s: Fmi2Status) {
 }
 
 impl Harness {
+    /// Copy what one instance outputs into the other's inputs of the same name, then step both.
+    fn couple(&mut self, from: usize, to: usize) {
+        let (Some(a), Some(b)) = (self.slots[from].as_ref(), self.slots[to].as_ref()) else { return };
+        if from == to || !a.state.readable() {
+            return;
+        }
+        let pairs: Vec<(c_uint, c_uint)> = a
+            .info
+            .variables
+            .iter()
+            .filter(|v| v.ty == VarType::Real && v.causality == Causality::Output)
+            .filter_map(|v| {
+                b.info
+                    .variables
+                    .iter()
+                    .find(|w| w.name == v.name && w.causality == Causality::Input)
+                    .map(|w| (v.vr, w.vr))
+            })
+            .collect();
+        let mut values = vec![0.0; pairs.len()];
+        let out: Vec<c_uint> = pairs.iter().map(|p| p.0).collect();
+        // SAFETY: a live instance, arrays of pairs.len() entries.
+        assert_eq!(unsafe { fmi2GetReal(a.c, out.as_ptr(), out.len(), values.as_mut_ptr()) }, FMI2_OK);
+        let vars = pairs.iter().zip(&values).map(|(p, x)| (Vr::Raw(p.1), F::Any(*x))).collect();
+        self.op(&Op::SetReal { slot: to as u8, vars, null: Null::Neither });
+        self.op(&Op::Advance { slot: from as u8, n: 0 });
+        self.op(&Op::Advance { slot: to as u8, n: 0 });
+    }
+
     fn instantiate(&mut self, slot: usize, model: u8, callbacks: u8, logging: bool, named: bool) {
         self.free(slot);
         let infos = models();
@@ -630,6 +677,16 @@ impl Harness {
                 (st, true)
             }),
             Op::NullComponent => null_component(),
+            Op::Boot { slot, model, start } => {
+                self.instantiate(sl(slot), *model, 0, false, true);
+                self.op(&Op::Setup { slot: *slot, start: F::Milli(*start) });
+                self.op(&Op::Enter(*slot));
+                self.op(&Op::Exit(*slot));
+            }
+            Op::Advance { slot, n } => {
+                self.op(&Op::Step { slot: *slot, t: Point::Now, h: Size::Samples(n % 4 + 1) });
+            }
+            Op::Couple { from, to } => self.couple(sl(from), sl(to)),
         }
     }
 }
