@@ -69,3 +69,28 @@ fn airframe_and_fmu_refuse_the_same_rho() {
     assert!(matches!(c.check_real(cv::RHO, 1e300), Check::Reject(_)));
     assert_eq!(c.check_real(cv::RHO, MAX_MAGNITUDE), Check::Accept);
 }
+
+/// Found by `allocate_lines`: for d_des = [1e10, 0, 0], WLS's λ was 1.4e-9 (relative)
+/// below the residual at θ = ±ρ eⱼ. The worst case treated G = ρ² Σ (BⱼWu)(BⱼWu)ᵀ as
+/// negligible when s²_max ≤ 1e-15 ‖n‖², dropping the cross term 2 s ‖n‖ (up to 6e-8 of λ).
+#[test]
+fn a_huge_demand_keeps_the_cross_term_of_the_worst_case() {
+    use nalgebra::{Matrix3, Vector3};
+    use rftca::allocation::worst_case::max_over_gram;
+    // One direction of size s along n: max_{‖z‖≤1} ‖n + s z‖² = (‖n‖ + s)² in closed form.
+    let (nn, s) = (1e10, 100.0);
+    let got = max_over_gram(&Matrix3::from_diagonal(&Vector3::new(s * s, 0.0, 0.0)), &Vector3::new(nn, 0.0, 0.0));
+    let exact = (nn + s) * (nn + s);
+    assert!((got - exact).abs() <= 1e-14 * exact, "{got} against (‖n‖ + s)² = {exact}");
+    // The fuzzer's line, through the CLI's code.
+    let af = Airframe::admire();
+    let req = Request {
+        eff: DVector::from_element(7, 1.0),
+        ..Request::healthy(&af, DVector::from_row_slice(&[1e10, 0.0, 0.0]))
+    };
+    for m in [Method::Wls, Method::Pinv, Method::Rftca] {
+        let out = m.build(&af).allocate(&af, &req).unwrap();
+        let lower = residual_lower_bound(&af, &req, &out.u);
+        assert!(out.lambda >= lower * (1.0 - 1e-12), "{m}: λ = {} below {lower}", out.lambda);
+    }
+}

@@ -98,7 +98,10 @@ pub fn max_over_gram(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
     let nv: Vector3<f64> = vectors.transpose() * n;
     let smax2 = s2.max();
     let scale = smax2.max(n.norm_squared()).max(1e-300);
-    if smax2 <= 1e-15 * scale {
+    // G negligible: the cross term 2‖Pᵀn‖ ≤ 2 s_max ‖n‖ must be below rounding too, so the
+    // bound is on s_max/‖n‖ (1e-16), not on s_max²/‖n‖² (1e-15 left λ up to 6e-8 short of
+    // the worst case: found by the fuzz target allocate_lines, issue 13).
+    if smax2 <= 1e-32 * scale {
         return n.norm_squared();
     }
     let value = |z: &Vector3<f64>| (0..3).map(|j| (nv[j] + s2[j].sqrt() * z[j]).powi(2)).sum::<f64>();
