@@ -5,6 +5,7 @@ reply was missed."""
 
 import pathlib
 import random
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -69,6 +70,7 @@ def soak_fmu(n):
     x = p.getReal(x_vr)
     ctrl.free()
     plant.free()
+    shutil.rmtree(out, ignore_errors=True)
     return report("fmu", n, "co-simulation steps", t0, start, end, f", {warnings} messages logged, final α {x[0]:.3f}°")
 
 
@@ -115,6 +117,7 @@ def soak_gateway(n):
     finally:
         gw.stop()
         peer.close()
+        shutil.rmtree(tmp, ignore_errors=True)
     ok = report(
         "gateway", n, "lockstep steps", t0, start, end,
         f", {faults} faults injected, {missed} missed replies, {lagged} out of step, gateway alive: {alive}",
