@@ -1,6 +1,8 @@
 //! What the fuzz targets of issue 13 (fuzz/) found, each kept as a test that
 //! fails on the code before its fix.
 
+mod common;
+
 use nalgebra::DVector;
 use rftca::airframe::{ADMIRE_JSON, Airframe, AirframeError};
 use rftca::allocation::lines::LineServer;
@@ -93,4 +95,37 @@ fn a_huge_demand_keeps_the_cross_term_of_the_worst_case() {
         let lower = residual_lower_bound(&af, &req, &out.u);
         assert!(out.lambda >= lower * (1.0 - 1e-12), "{m}: λ = {} below {lower}", out.lambda);
     }
+}
+
+/// Found by `allocate_lines`: `rftca-sdp` reported its λ variable, which the
+/// interior-point method makes an upper bound on r²(u) only to its tolerance: at
+/// ρ = 8 it was 1.8e-8 (relative) below the residual at a feasible θ. It now reports
+/// r²(u) of the u it returns, as every other method does (the trait's contract),
+/// checked against the dual of the worst case minimised by golden section on
+/// nalgebra's eigendecomposition (tests/common).
+#[test]
+fn the_sdp_reports_the_worst_case_of_its_own_answer() {
+    use nalgebra::{Matrix3, Vector3};
+    use rand::{RngExt, SeedableRng};
+    let af = Airframe::admire();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+    let mut sdp = Method::RftcaSdp.build(&af);
+    let mut worst: f64 = 0.0;
+    for k in 0..20 {
+        let d = DVector::from_fn(3, |_, _| rng.random_range(-30.0..30.0));
+        let rho = if k % 2 == 0 { 8.0 } else { 0.1 };
+        let req = Request { rho, ..Request::healthy(&af, d) };
+        let out = sdp.allocate(&af, &req).unwrap();
+        let wu = out.u.component_mul(&req.eff);
+        let n = &af.b * &wu - &req.d_des;
+        let mut g = Matrix3::zeros();
+        for bj in &af.b_unc {
+            let mj = bj * &wu;
+            let mj = Vector3::new(mj[0], mj[1], mj[2]);
+            g += mj * mj.transpose() * (rho * rho);
+        }
+        let r2 = common::dual_upper_bound(&g, &Vector3::new(n[0], n[1], n[2]));
+        worst = worst.max((out.lambda - r2).abs() / r2);
+    }
+    assert!(worst <= 1e-11, "SDP λ differs from r²(u) by {worst:e} (relative)");
 }

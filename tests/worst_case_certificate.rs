@@ -3,6 +3,9 @@
 //! dual upper bound computed with nalgebra's general routines, and against the eigenbasis
 //! route; the fixed-size 3×7 data against the dynamic path.
 
+mod common;
+
+use common::dual_upper_bound;
 use nalgebra::{DMatrix, DVector, Matrix3, SVector, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -19,27 +22,6 @@ fn rel(a: f64, b: f64) -> f64 {
 fn orthogonal(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
     let a = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
     a.qr().q()
-}
-
-/// Independent upper bound: the dual f(μ) = μ(1 + nᵀ(μI − G)⁻¹n) minimised by golden
-/// section on [λ_max, λ_max + √λ_max ‖n‖] (φ ≤ 1 beyond), (μI − G)⁻¹ in the eigenbasis of
-/// nalgebra's iterative SymmetricEigen.
-fn dual_upper_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
-    let eig = g.symmetric_eigen();
-    let l_max = eig.eigenvalues.max();
-    let nv = eig.eigenvectors.transpose() * n;
-    let f = |mu: f64| mu * (1.0 + (0..3).map(|j| nv[j] * nv[j] / (mu - eig.eigenvalues[j])).sum::<f64>());
-    let (mut a, mut b) = (l_max * (1.0 + 1e-14), l_max + l_max.sqrt() * n.norm() + 1e-12 * l_max);
-    let r = (5f64.sqrt() - 1.0) / 2.0;
-    for _ in 0..300 {
-        let (c, d) = (b - r * (b - a), a + r * (b - a));
-        if f(c) < f(d) {
-            b = d;
-        } else {
-            a = c;
-        }
-    }
-    f(a).min(f(b))
 }
 
 /// Independent lower bound: the best ‖n + Pθ‖² over random unit θ, each refined by

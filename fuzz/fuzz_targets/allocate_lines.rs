@@ -139,11 +139,8 @@ fn check_answer(af: &Airframe, line: &str, answer: &str) {
         let r2 = n.norm_squared() + req.rho * req.rho * mj.norm_squared() + 2.0 * req.rho * n.dot(&mj).abs();
         lower = lower.max(r2);
     }
-    // rftca-sdp reports the interior-point solver's objective, tight only to its
-    // tolerance (src/allocation/rftca.rs); the other methods evaluate r²(u) itself.
-    let sdp =
-        serde_json::from_str::<Value>(line).ok().and_then(|v| v.get("method")?.as_str().map(|m| m == "rftca-sdp"));
-    let tol = if sdp == Some(true) { 1e-6 } else { 1e-9 };
+    // Every method reports r²(u) of its own u (rftca-sdp too, since finding 3 of issue 13).
+    let tol = 1e-9;
     assert!(
         lambda >= lower * (1.0 - tol) - 1e-12,
         "λ = {lambda} below the residual {lower} at a θ with ‖θ‖ ≤ ρ for {line:?}"

@@ -255,7 +255,7 @@ impl RftcaSdp {
         single_threaded_blas();
         let fallback = self.fallback.solve(req, bounds);
         let sigma = fallback.lambda.sqrt().max(1.0);
-        let (cp, free, lambda) = self.program(req, bounds, sigma);
+        let (cp, free, _) = self.program(req, bounds, sigma);
         let tolerance = self.tolerance;
         let sol = cp.solve(|s| {
             s.max_iter = 100;
@@ -276,13 +276,11 @@ impl RftcaSdp {
         }
         bounds.clamp(&mut u);
         let status = if sol.status == SolverStatus::Solved { Status::Optimal } else { Status::Inaccurate };
-        Allocation {
-            u,
-            // The SDP's own certificate: an upper bound on r²(u), tight at the optimum.
-            lambda: sol.x[lambda] * sigma * sigma,
-            status,
-            iterations: sol.iterations,
-            solve_us: 0.0,
-        }
+        // λ is r²(u) of the returned u itself (the trait's contract), not the solver's
+        // λ variable: that is an upper bound only to the interior-point tolerance (the
+        // allocate_lines fuzzer found it 1.8e-8 below r²(u) at ρ = 8, issue 13), and u
+        // has been clamped since.
+        let lambda = worst_case::squared_residual_of(&self.b, &self.b_unc, &req.eff, req.rho, &u, &req.d_des);
+        Allocation { u, lambda, status, iterations: sol.iterations, solve_us: 0.0 }
     }
 }

@@ -69,3 +69,24 @@ pub fn solver_moment_error(lambda_max: f64, rho: f64) -> f64 {
     let excess_fast = 1e-9 * lambda_max + 1e-11;
     (excess_sdp + excess_fast).sqrt() / (1.0 - rho)
 }
+
+/// Independent upper bound: the dual f(μ) = μ(1 + nᵀ(μI − G)⁻¹n) minimised by golden
+/// section on [λ_max, λ_max + √λ_max ‖n‖] (φ ≤ 1 beyond), (μI − G)⁻¹ in the eigenbasis of
+/// nalgebra's iterative SymmetricEigen.
+pub fn dual_upper_bound(g: &nalgebra::Matrix3<f64>, n: &nalgebra::Vector3<f64>) -> f64 {
+    let eig = g.symmetric_eigen();
+    let l_max = eig.eigenvalues.max();
+    let nv = eig.eigenvectors.transpose() * n;
+    let f = |mu: f64| mu * (1.0 + (0..3).map(|j| nv[j] * nv[j] / (mu - eig.eigenvalues[j])).sum::<f64>());
+    let (mut a, mut b) = (l_max * (1.0 + 1e-14), l_max + l_max.sqrt() * n.norm() + 1e-12 * l_max);
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..300 {
+        let (c, d) = (b - r * (b - a), a + r * (b - a));
+        if f(c) < f(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    f(a).min(f(b))
+}
