@@ -128,4 +128,9 @@ fn the_sdp_reports_the_worst_case_of_its_own_answer() {
         worst = worst.max((out.lambda - r2).abs() / r2);
     }
     assert!(worst <= 1e-11, "SDP λ differs from r²(u) by {worst:e} (relative)");
+    // The fuzzer's request: λ was 657.1019452, below the residual 657.1019569 at θ = ±ρ eⱼ.
+    let req = Request { rho: 8.086, ..Request::healthy(&af, DVector::from_row_slice(&[25.634, 1.7e-52, 6.2e-315])) };
+    let out = sdp.allocate(&af, &req).unwrap();
+    let lower = residual_lower_bound(&af, &req, &out.u);
+    assert!(out.lambda >= lower * (1.0 - 1e-12), "λ = {} below {lower}", out.lambda);
 }
