@@ -110,13 +110,7 @@ fn main() {
         let set: Vec<&Request> =
             problems.iter().filter(|(c, _)| class.as_deref().is_none_or(|n| n == c.name())).map(|(_, r)| r).collect();
         let lp = if method.starts_with("loop") { paper_loop(&af) } else { Vec::new() };
-        let mut out = Allocation {
-            u: af.u_neutral(),
-            lambda: 0.0,
-            status: rftca::allocation::Status::Optimal,
-            iterations: 0,
-            solve_us: 0.0,
-        };
+        let mut out = Allocation::neutral(&af);
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
@@ -151,13 +145,7 @@ fn main() {
     let repeats = 5;
     let names = ["rftca", "wls", "pinv", "wls-alloc"];
     let mut times: Vec<Vec<(Class, f64)>> = vec![Vec::new(); names.len()];
-    let mut out = Allocation {
-        u: af.u_neutral(),
-        lambda: 0.0,
-        status: rftca::allocation::Status::Optimal,
-        iterations: 0,
-        solve_us: 0.0,
-    };
+    let mut out = Allocation::neutral(&af);
     let mut rftca = RftcaFast::new(&af).with_warm_start(false);
     let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
     let mut bounds = Bounds::new(&af, &problems[0].1);
