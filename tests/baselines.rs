@@ -9,7 +9,7 @@ use rftca::allocation::cgi::Cgi;
 use rftca::allocation::pinv::Pinv;
 use rftca::allocation::rlsca::Rlsca;
 use rftca::allocation::wls::{DEFAULT_GAMMA, Wls};
-use rftca::allocation::{Allocator, Bounds, Method, Request};
+use rftca::allocation::{Allocator, Bounds, Method, Request, Status};
 
 fn bw(af: &Airframe, eff: &DVector<f64>) -> DMatrix<f64> {
     let mut m = af.b.clone();
@@ -49,6 +49,7 @@ fn cgi_last_stage_is_least_squares_over_the_unsaturated_surfaces() {
     let af = Airframe::admire();
     let mut rng = common::rng(12);
     let mut cgi = Cgi::new(&af);
+    let mut optimal = 0;
     for _ in 0..300 {
         let req = common::random_request(&af, &mut rng);
         let bounds = Bounds::new(&af, &req);
@@ -64,7 +65,16 @@ fn cgi_last_stage_is_least_squares_over_the_unsaturated_surfaces() {
             let g = b.column(i).dot(&r);
             assert!(g.abs() < 1e-8 * (1.0 + req.d_des.norm()), "surface {i}: gradient {g}");
         }
+        // Optimal exactly when the demand is produced; a redistribution that ran out
+        // of surfaces is only inaccurate.
+        let met = r.norm() <= 1e-9 * (1.0 + req.d_des.norm());
+        assert_eq!(out.status == Status::Optimal, met, "status {:?}, residual {}", out.status, r.norm());
+        if met {
+            optimal += 1;
+        }
     }
+    // The sample holds both kinds, so both branches of the status were checked.
+    assert!(optimal > 0 && optimal < 300, "{optimal} of 300 met the demand");
 }
 
 #[test]

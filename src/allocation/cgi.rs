@@ -2,11 +2,20 @@
 //! solve by pseudo-inverse, pin every surface that exceeds a limit at that
 //! limit, and re-solve the remaining demand over the surfaces still free,
 //! until none saturates or none is left.
+//!
+//! Status: [`Status::Optimal`] when the answer produces d_des (the moment
+//! residual ‖B diag(eff) u − d_des‖ within 1e-9 relative), else
+//! [`Status::Inaccurate`]: the demand was redistributed until surfaces ran out,
+//! which is a least-squares answer of no known optimality, as the clipped
+//! pseudo-inverse is.
 
 use super::pinv::pinv_on_set;
 use super::worst_case::Effectiveness;
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
+
+/// Relative moment residual under which the demand counts as met.
+const MET: f64 = 1e-9;
 
 pub struct Cgi {
     eff_model: Effectiveness,
@@ -50,10 +59,12 @@ impl Allocator for Cgi {
             }
         }
         bounds.clamp(&mut u);
+        let residual = (&req.d_des - b * req.eff.component_mul(&u)).norm();
+        let status = if residual <= MET * (1.0 + req.d_des.norm()) { Status::Optimal } else { Status::Inaccurate };
         Allocation {
             lambda: self.eff_model.squared_residual(&req.eff, req.rho, &u, &req.d_des),
             u,
-            status: Status::Optimal,
+            status,
             iterations,
             solve_us: 0.0,
         }
