@@ -1,21 +1,41 @@
-//! Gateway turnaround on loopback: HIL_STATE_QUATERNION written → its
-//! HIL_ACTUATOR_CONTROLS decoded, measured by a peer that plays the simulator
-//! (TCP server, as PX4's port 4560) and flies the ADMIRE plant in lockstep.
+//! Gateway turnaround on loopback: MANUAL_CONTROL + HIL_STATE_QUATERNION written
+//! → its HIL_ACTUATOR_CONTROLS decoded, measured by a peer that plays the
+//! simulator (TCP server, as PX4's port 4560) and flies the ADMIRE plant in lockstep.
 //!
-//!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv]
+//!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
+//!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
+//!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0]
 //!
-//! Each method runs twice: with the gateway's defaults (on-board FDI on) and with `--no-fdi`.
+//! Every method runs with the gateway's defaults (on-board FDI on) and with
+//! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
+//! with both busy-polling ("spin": the gateway's `--busy-poll-us`, the peer
+//! spinning on `poll(2)` with a zero timeout); each of those on the machine as it
+//! is ("idle") and with a thread of this bench holding one CPU in a busy loop
+//! ("busy"), all in one run.
+//!
+//! The decomposition joins the peer's timestamps with the gateway's
+//! `--latency-trace` (CLOCK_MONOTONIC, one clock for both processes):
+//! in = written → the gateway's read returned (loopback and the gateway's
+//! wake-up), compute = read → answer encoded (framing, controller, allocation,
+//! FDI), send = the gateway's write, out = written → decoded by the peer (loopback
+//! and the peer's wake-up). "gateway" = in + compute + send, the turnaround
+//! without the peer's own wake-up.
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
+use gateway::rt::{monotonic_ns, readable_now};
 use mavlink::MavHeader;
 use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::simulation::plant::Plant;
+use std::collections::HashMap;
 use std::io::{Read, Write};
-use std::net::TcpListener;
+use std::net::{TcpListener, TcpStream};
+use std::os::fd::AsRawFd;
 use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 const WARMUP: usize = 200;
@@ -41,13 +61,120 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
+/// How both ends wait for input.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Wait {
+    Block,
+    Spin,
+}
+
+/// One step, µs: the whole turnaround and its parts (see the module's doc).
+#[derive(Clone, Copy, Default)]
+struct Sample {
+    total: f64,
+    gateway: f64,
+    inbound: f64,
+    compute: f64,
+    send: f64,
+    outbound: f64,
+}
+
+/// Read once: sleeping (Block) or spinning on a zero-timeout poll (Spin), at most 5 s.
+fn read_once(s: &mut TcpStream, buf: &mut [u8], wait: Wait) -> Result<usize, String> {
+    if wait == Wait::Spin {
+        let t = Instant::now();
+        let mut k = 0u32;
+        while !readable_now(s.as_raw_fd()) {
+            std::hint::spin_loop();
+            k = k.wrapping_add(1);
+            if k.is_multiple_of(4096) && t.elapsed() > Duration::from_secs(5) {
+                return Err("no answer within 5 s".into());
+            }
+        }
+    }
+    let n = s.read(buf).map_err(|e| e.to_string())?;
+    if n == 0 {
+        return Err("gateway closed the connection".into());
+    }
+    Ok(n)
+}
+
+/// The peer's scheduling: SCHED_FIFO at `priority` and pinned to `cpu` while it
+/// serves a run (the gateway, forked before, keeps the normal scheduler unless
+/// told otherwise), back to SCHED_OTHER on all CPUs after it (and in the hog).
+fn peer_sched(priority: Option<i32>, cpu: Option<usize>) {
+    if priority.is_some() || cpu.is_some() {
+        gateway::rt::RtOptions { fifo_priority: priority, cpu, ..Default::default() }.apply_to_this_thread();
+    }
+}
+
+fn normal_sched() {
+    // SAFETY: plain syscalls on the calling thread with valid arguments.
+    unsafe {
+        let p = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &p);
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..std::thread::available_parallelism().map_or(1, |n| n.get()) {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+/// How the peer runs.
+#[derive(Clone, Copy, Default)]
+struct Peer {
+    priority: Option<i32>,
+    cpu: Option<usize>,
+}
+
+/// The gateway's trace: time_usec → (rx, encoded, sent) ns.
+fn read_trace(path: &std::path::Path) -> Result<HashMap<u64, [u64; 3]>, String> {
+    let t = Instant::now();
+    let text = loop {
+        if let Ok(text) = std::fs::read_to_string(path) {
+            break text;
+        }
+        if t.elapsed() > Duration::from_secs(10) {
+            return Err(format!("no latency trace at {}", path.display()));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let _ = std::fs::remove_file(path);
+    let mut m = HashMap::new();
+    for line in text.lines().skip(1) {
+        let v: Vec<u64> = line
+            .split(',')
+            .map(|x| x.parse().map_err(|_| format!("bad trace line {line}")))
+            .collect::<Result<_, _>>()?;
+        if v.len() != 4 {
+            return Err(format!("bad trace line {line}"));
+        }
+        m.insert(v[0], [v[1], v[2], v[3]]);
+    }
+    Ok(m)
+}
+
+fn run(
+    method: &str,
+    fdi: bool,
+    wait: Wait,
+    busy_poll_us: u64,
+    extra: &[String],
+    peer_sched_opts: Peer,
+    steps: usize,
+) -> Result<Vec<Sample>, String> {
     let listener = TcpListener::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
     let port = listener.local_addr().map_err(|e| e.to_string())?.port();
+    let trace = std::env::temp_dir().join(format!("turnaround-{}-{port}.csv", std::process::id()));
+    let spin = if wait == Wait::Spin { busy_poll_us } else { 0 };
     let mut child = Command::new(env!("CARGO_BIN_EXE_gateway"))
         .args(["--sim", &format!("tcpout:127.0.0.1:{port}"), "--method", method, "--log-level", "error"])
-        .args(["--state-timeout", "60"])
+        .args(["--state-timeout", "60", "--busy-poll-us", &spin.to_string()])
+        .arg("--latency-trace")
+        .arg(&trace)
         .args(if fdi { &[][..] } else { &["--no-fdi"][..] })
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
@@ -55,7 +182,11 @@ fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
     let result = (|| {
         let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
         s.set_nodelay(true).map_err(|e| e.to_string())?;
+        if !s.nodelay().map_err(|e| e.to_string())? {
+            return Err("TCP_NODELAY not set on the peer's socket".into());
+        }
         s.set_read_timeout(Some(Duration::from_secs(5))).map_err(|e| e.to_string())?;
+        peer_sched(peer_sched_opts.priority, peer_sched_opts.cpu);
         let af = Airframe::admire();
         let scale: Vec<f64> = af.surfaces.iter().map(|x| x.min.abs().max(x.max.abs())).collect();
         let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 1)?;
@@ -63,7 +194,8 @@ fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
         let mut framer = Framer::new();
         let mut buf = vec![0u8; 65536];
         let mut bytes = Vec::new();
-        let mut times = Vec::with_capacity(steps);
+        // (time_usec, written, decoded) ns per measured step.
+        let mut peer = Vec::with_capacity(steps);
         let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
         for k in 0..steps + WARMUP {
             // References: α 4°, p ±3°/s square waves (2 s period), so the allocator works.
@@ -74,13 +206,11 @@ fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
                 target: 1,
                 ..Default::default()
             };
+            let t = 1 + k as u64 * 10_000;
             bytes.clear();
             encode_v2(&mut bytes, h, &MavMessage::MANUAL_CONTROL(mc));
-            s.write_all(&bytes).map_err(|e| e.to_string())?;
-            bytes.clear();
-            let t = 1 + k as u64 * 10_000;
             encode_v2(&mut bytes, h, &state(t, &plant.x));
-            let t0 = Instant::now();
+            let t0 = monotonic_ns();
             s.write_all(&bytes).map_err(|e| e.to_string())?;
             let controls = 'wait: loop {
                 while let Some(item) = framer.next_frame() {
@@ -93,72 +223,139 @@ fn run(method: &str, fdi: bool, steps: usize) -> Result<Vec<f64>, String> {
                         break 'wait c.controls;
                     }
                 }
-                let n = s.read(&mut buf).map_err(|e| e.to_string())?;
-                if n == 0 {
-                    return Err("gateway closed the connection".into());
-                }
+                let n = read_once(&mut s, &mut buf, wait)?;
                 framer.push(&buf[..n]);
             };
-            let dt = t0.elapsed().as_secs_f64() * 1e6;
+            let t1 = monotonic_ns();
             if k >= WARMUP {
-                times.push(dt);
+                peer.push((t, t0, t1));
             }
             let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
             plant.step(&u, &eff);
         }
-        Ok(times)
+        // End the connection: the gateway writes its trace.
+        normal_sched();
+        drop(s);
+        let gw = read_trace(&trace)?;
+        let us = |a: u64, b: u64| (b as f64 - a as f64) * 1e-3;
+        peer.iter()
+            .map(|&(t, w, d)| {
+                let [rx, enc, sent] = *gw.get(&t).ok_or(format!("state {t} missing from the trace"))?;
+                Ok(Sample {
+                    total: us(w, d),
+                    gateway: us(w, sent),
+                    inbound: us(w, rx),
+                    compute: us(rx, enc),
+                    send: us(enc, sent),
+                    outbound: us(sent, d),
+                })
+            })
+            .collect()
     })();
+    normal_sched();
     let _ = child.kill();
     let _ = child.wait();
+    let _ = std::fs::remove_file(&trace);
     result
+}
+
+fn loadavg() -> String {
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
 }
 
 fn main() {
     let mut steps = 3000usize;
     let mut methods = vec!["rftca".to_string(), "pinv".to_string()];
+    let mut busy_poll_us = 1000u64;
+    let mut loads = vec!["idle".to_string(), "busy".to_string()];
+    let mut waits = vec!["block".to_string(), "spin".to_string()];
+    let mut extra: Vec<String> = Vec::new();
+    let mut peer = Peer::default();
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
-        match args[i].as_str() {
-            "--steps" if i + 1 < args.len() => {
-                steps = args[i + 1].parse().unwrap_or(steps);
-                i += 1;
+        let value = args.get(i + 1).cloned();
+        match (args[i].as_str(), value) {
+            ("--steps", Some(v)) => steps = v.parse().unwrap_or(steps),
+            ("--methods", Some(v)) => methods = v.split(',').map(String::from).collect(),
+            ("--busy-poll-us", Some(v)) => busy_poll_us = v.parse().unwrap_or(busy_poll_us),
+            ("--loads", Some(v)) => loads = v.split(',').map(String::from).collect(),
+            ("--waits", Some(v)) => waits = v.split(',').map(String::from).collect(),
+            ("--gateway-args", Some(v)) => extra = v.split_whitespace().map(String::from).collect(),
+            ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
+            ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
+            _ => {
+                i += 1; // cargo bench passes --bench
+                continue;
             }
-            "--methods" if i + 1 < args.len() => {
-                methods = args[i + 1].split(',').map(String::from).collect();
-                i += 1;
-            }
-            _ => {} // cargo bench passes --bench
         }
-        i += 1;
+        i += 2;
     }
     println!(
         "gateway turnaround, loopback TCP, state written → actuator controls decoded, {steps} steps after {WARMUP} warm-up"
     );
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "{cpus} CPUs, load average (1, 5, 15 min) {}",
-        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}",
+        loadavg(),
+        peer.priority,
+        peer.cpu
     );
-    println!("| allocator | FDI | median (µs) | p99 (µs) | max (µs) |");
-    println!("|---|---|---:|---:|---:|");
-    for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
-        match run(m, fdi, steps) {
-            Ok(mut t) => {
-                t.sort_by(f64::total_cmp);
-                let on = if fdi { "on (default)" } else { "off" };
-                println!(
-                    "| {m} | {on} | {:.1} | {:.1} | {:.1} |",
-                    percentile(&t, 0.5),
-                    percentile(&t, 0.99),
-                    t[t.len() - 1]
-                );
-            }
-            Err(e) => {
-                eprintln!("{m}: {e}");
-                std::process::exit(1);
+    println!("total = written → decoded; gateway = written → the gateway's write returned; parts as median / p99");
+    println!();
+    println!(
+        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | gateway p99 | in | compute | send | out |"
+    );
+    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for load in &loads {
+        let stop = Arc::new(AtomicBool::new(false));
+        let hog = (load == "busy").then(|| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                normal_sched();
+                while !stop.load(Ordering::Relaxed) {
+                    std::hint::spin_loop();
+                }
+            })
+        });
+        for w in &waits {
+            let wait = if w == "spin" { Wait::Spin } else { Wait::Block };
+            for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
+                match run(m, fdi, wait, busy_poll_us, &extra, peer, steps) {
+                    Ok(samples) => {
+                        let col = |f: fn(&Sample) -> f64| {
+                            let mut v: Vec<f64> = samples.iter().map(f).collect();
+                            v.sort_by(f64::total_cmp);
+                            v
+                        };
+                        let mp = |v: &[f64]| format!("{:.1} / {:.1}", percentile(v, 0.5), percentile(v, 0.99));
+                        let t = col(|s| s.total);
+                        println!(
+                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} |",
+                            if fdi { "on" } else { "off" },
+                            percentile(&t, 0.5),
+                            percentile(&t, 0.99),
+                            percentile(&t, 0.999),
+                            t[t.len() - 1],
+                            percentile(&col(|s| s.gateway), 0.99),
+                            mp(&col(|s| s.inbound)),
+                            mp(&col(|s| s.compute)),
+                            mp(&col(|s| s.send)),
+                            mp(&col(|s| s.outbound)),
+                        );
+                    }
+                    Err(e) => {
+                        eprintln!("{m}: {e}");
+                        std::process::exit(1);
+                    }
+                }
             }
         }
+        stop.store(true, Ordering::Relaxed);
+        if let Some(h) = hog {
+            let _ = h.join();
+        }
+        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
     }
 }

@@ -7,7 +7,8 @@
 //! - [`faults`]: MAV_CMD_INJECT_FAILURE for servos (OK, OFF, STUCK);
 //! - [`core`]: the gateway's state machine, message in → routed messages out, no I/O;
 //! - [`connection`]: tcpout/udpin/udpout links (the simulator's; the ground station's, non-blocking UDP);
-//! - [`runner`]: the I/O loop that ties them together, lockstep first, then the ground station.
+//! - [`runner`]: the I/O loop that ties them together, lockstep first, then the ground station;
+//! - [`rt`]: real-time options (bounded busy-poll, SO_BUSY_POLL, mlockall, SCHED_FIFO, affinity).
 
 pub mod connection;
 pub mod core;
@@ -15,6 +16,7 @@ pub mod faults;
 pub mod framing;
 pub mod mapping;
 pub mod params;
+pub mod rt;
 pub mod runner;
 
 pub use mavlink::dialects::common::MavMessage;

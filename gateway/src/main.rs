@@ -5,7 +5,7 @@ use gateway::connection::Endpoint;
 use gateway::core::{Config, Gateway};
 use gateway::mapping::{RefScales, StateLimits};
 use gateway::params::Params;
-use gateway::runner::Runner;
+use gateway::runner::{RtOptions, Runner};
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
@@ -65,6 +65,27 @@ struct Cli {
     /// default (issue 11; README, "Fault detection on board")
     #[arg(long)]
     no_fdi: bool,
+    /// After each input from the simulator, poll its socket without sleeping for
+    /// up to N µs (at most 1,000,000) before sleeping in the read: no wake-up
+    /// latency for a state that comes within N µs, at the price of a busy CPU
+    /// meanwhile. 0 (the default): always sleep, for hosts whose cores the
+    /// simulator shares. A core dedicated to the loop: N ≥ the state period
+    /// (README, "Turnaround")
+    #[arg(long, default_value_t = 0)]
+    busy_poll_us: u64,
+    /// Lock the gateway's memory (mlockall); a warning if not permitted
+    #[arg(long)]
+    mlockall: bool,
+    /// Run the loop under SCHED_FIFO at this priority (1-99); a warning if not permitted
+    #[arg(long)]
+    rt_priority: Option<i32>,
+    /// Pin the loop to this CPU; a warning if not possible
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Write every lockstep state's timestamps (read, encoded, sent; CSV,
+    /// CLOCK_MONOTONIC ns) to FILE whenever a simulator connection ends
+    #[arg(long, value_name = "FILE")]
+    latency_trace: Option<PathBuf>,
     /// MAVLink system id of the gateway
     #[arg(long, default_value_t = 1)]
     system_id: u8,
@@ -129,6 +150,13 @@ fn run(cli: Cli) -> Result<(), String> {
     if !(cli.gcs_rate.is_finite() && cli.gcs_rate >= 0.1 && cli.gcs_rate <= 1000.0) {
         return Err(format!("--gcs-rate {} must be in [0.1, 1000] Hz", cli.gcs_rate));
     }
+    let rt = RtOptions {
+        busy_poll: Duration::from_micros(cli.busy_poll_us),
+        mlockall: cli.mlockall,
+        fifo_priority: cli.rt_priority,
+        cpu: cli.cpu,
+    };
+    rt.validate()?;
     let mut fc = FlightControl::new(&af, ctrl, cli.method);
     fc.rate_limits = !cli.ideal_actuators;
     let cfg = Config {
@@ -151,7 +179,10 @@ fn run(cli: Cli) -> Result<(), String> {
     );
     let mut gw = Gateway::new(&af, fc, params, cfg);
     let stop = Arc::new(AtomicBool::new(false));
-    let mut runner = Runner::new(cli.sim, cli.system_id, cli.component_id);
+    let mut runner = Runner::new(cli.sim, cli.system_id, cli.component_id).with_rt(rt);
+    if let Some(path) = cli.latency_trace {
+        runner = runner.with_latency_trace(path);
+    }
     if let Some(ep) = &cli.gcs {
         runner = runner.with_gcs(ep).map_err(|e| format!("ground-station link {ep}: {e}"))?;
     }

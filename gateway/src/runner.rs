@@ -11,16 +11,24 @@
 //! socket buffer cannot hold), with a pause after every pass that used up its
 //! budget. So a lockstep state waits for at most one budget of ground-station
 //! work plus the frame being handled; see [`GCS_BUDGET`] and [`GCS_BACKOFF`].
+//!
+//! Real time ([`RtOptions`], issue 12): the simulator's read can busy-poll for
+//! a bounded time after each input, and the thread can be locked in memory,
+//! pinned and run under SCHED_FIFO. A latency trace (the turnaround bench)
+//! records when each lockstep state was read, its answer encoded and sent.
 
 use crate::connection::{Endpoint, Link, POLL};
 use crate::core::{Gateway, Out, Route};
 use crate::framing::{self, Frame, Framer};
+pub use crate::rt::RtOptions;
+use crate::rt::monotonic_ns;
 use mavlink::MavHeader;
 use mavlink::Message;
 use mavlink::dialects::common::MavMessage;
 use std::io;
 use std::net::SocketAddr;
 use std::panic::AssertUnwindSafe;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -159,6 +167,46 @@ fn handle_guarded(gw: &mut Gateway, frame: &Frame, now: Instant, out: &mut Vec<O
     }
 }
 
+/// When one lockstep state went through the loop, CLOCK_MONOTONIC ns
+/// ([`monotonic_ns`], comparable across processes): its read returned, its
+/// answer was encoded (the write starts), the write returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateTiming {
+    pub time_usec: u64,
+    pub rx_ns: u64,
+    pub encoded_ns: u64,
+    pub sent_ns: u64,
+}
+
+/// The latency trace: preallocated, so recording does not allocate; states
+/// beyond its capacity are not recorded.
+struct Trace {
+    path: PathBuf,
+    entries: Vec<StateTiming>,
+}
+
+/// States a latency trace holds per connection.
+pub const TRACE_CAPACITY: usize = 200_000;
+
+impl Trace {
+    /// Write `time_usec,rx_ns,encoded_ns,sent_ns` lines (through a temporary
+    /// file, renamed: a reader never sees half a trace), then start afresh.
+    fn write(&mut self) {
+        use std::fmt::Write as _;
+        let mut text = String::from("time_usec,rx_ns,encoded_ns,sent_ns\n");
+        for e in &self.entries {
+            let _ = writeln!(text, "{},{},{},{}", e.time_usec, e.rx_ns, e.encoded_ns, e.sent_ns);
+        }
+        let tmp = self.path.with_extension("partial");
+        let r = std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &self.path));
+        match r {
+            Ok(()) => info!("latency trace of {} states written to {}", self.entries.len(), self.path.display()),
+            Err(e) => error!("cannot write the latency trace {}: {e}", self.path.display()),
+        }
+        self.entries.clear();
+    }
+}
+
 pub struct Runner {
     pub endpoint: Endpoint,
     pub system_id: u8,
@@ -166,11 +214,39 @@ pub struct Runner {
     sequence: u8,
     sim_bytes: Vec<u8>,
     gcs: Option<Gcs>,
+    rt: RtOptions,
+    trace: Option<Trace>,
+    /// When the last write to the simulator started (traced runs only).
+    encoded_ns: u64,
 }
 
 impl Runner {
     pub fn new(endpoint: Endpoint, system_id: u8, component_id: u8) -> Self {
-        Self { endpoint, system_id, component_id, sequence: 0, sim_bytes: Vec::with_capacity(4096), gcs: None }
+        Self {
+            endpoint,
+            system_id,
+            component_id,
+            sequence: 0,
+            sim_bytes: Vec::with_capacity(4096),
+            gcs: None,
+            rt: RtOptions::default(),
+            trace: None,
+            encoded_ns: 0,
+        }
+    }
+
+    /// Real-time options: the busy-poll bound of the simulator's read, and
+    /// mlockall / SCHED_FIFO / affinity applied when [`Runner::run`] starts.
+    pub fn with_rt(mut self, rt: RtOptions) -> Self {
+        self.rt = rt;
+        self
+    }
+
+    /// Record every lockstep state's [`StateTiming`]; written to `path` as CSV
+    /// whenever a simulator connection ends.
+    pub fn with_latency_trace(mut self, path: PathBuf) -> Self {
+        self.trace = Some(Trace { path, entries: Vec::with_capacity(TRACE_CAPACITY) });
+        self
     }
 
     /// Add the ground-station link (`udpin:` or `udpout:`), opened now: a port
@@ -204,6 +280,9 @@ impl Runner {
                 }
             }
             if !self.sim_bytes.is_empty() {
+                if self.trace.is_some() {
+                    self.encoded_ns = monotonic_ns();
+                }
                 link.send(&self.sim_bytes)?;
             }
         }
@@ -286,6 +365,10 @@ impl Runner {
         if let Some(g) = &self.gcs {
             info!("ground-station link {}", g.endpoint);
         }
+        self.rt.apply_to_this_thread();
+        if !self.rt.busy_poll.is_zero() {
+            info!("busy-polling the simulator link for up to {} µs after each input", self.rt.busy_poll.as_micros());
+        }
         while !stop.load(Ordering::Relaxed) {
             let mut link = match Link::open(&self.endpoint) {
                 Ok(l) => l,
@@ -306,7 +389,14 @@ impl Runner {
                 info!("reconnected to the simulator at {} (connection {sessions})", self.endpoint);
             }
             gw.connected(Instant::now());
+            link.set_busy_poll(self.rt.busy_poll);
             let reason = self.serve(&mut link, gw, stop);
+            if let Some(t) = self.trace.as_mut() {
+                t.write();
+            }
+            if !self.rt.busy_poll.is_zero() {
+                debug!("busy-poll: {} reads found input spinning, {} bounds ran out", link.spin_hits, link.spin_misses);
+            }
             let s = gw.stats;
             info!(
                 "connection {sessions} ended ({reason}); states {} ignored {} timeouts {} commands {}",
@@ -335,10 +425,17 @@ impl Runner {
                 Ok(n) => framer.push(&buf[..n]),
                 Err(e) => return e.to_string(),
             }
+            let rx_ns = if self.trace.is_some() { monotonic_ns() } else { 0 };
+            let mut lockstep = None;
             let now = Instant::now();
             while let Some(item) = framer.next_frame() {
                 match item {
-                    Ok(frame) => handle_guarded(gw, &frame, now, &mut out),
+                    Ok(frame) => {
+                        if let MavMessage::HIL_STATE_QUATERNION(m) = &frame.msg {
+                            lockstep = Some(m.time_usec);
+                        }
+                        handle_guarded(gw, &frame, now, &mut out)
+                    }
                     Err(d) => debug!("dropped input: {d:?}"),
                 }
                 if out.len() >= 32 {
@@ -351,6 +448,12 @@ impl Runner {
             // The lockstep answers go out before anything else is looked at.
             if let Err(e) = self.dispatch(Some(&mut *link), Source::Sim, &mut out) {
                 return e.to_string();
+            }
+            if let (Some(t), Some(time_usec)) = (self.trace.as_mut(), lockstep)
+                && t.entries.len() < t.entries.capacity()
+            {
+                let (encoded_ns, sent_ns) = (self.encoded_ns, monotonic_ns());
+                t.entries.push(StateTiming { time_usec, rx_ns, encoded_ns, sent_ns });
             }
             if let Err(e) = self.poll_gcs(gw, Some(&mut *link), &mut out) {
                 return e.to_string();
