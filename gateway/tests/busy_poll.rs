@@ -3,17 +3,54 @@
 //! surfaces and a STATUSTEXT on a silent simulator, served again after); the
 //! latency trace is causal against the peer's own clock readings; SCHED_FIFO,
 //! affinity and mlockall are applied or refused with a warning, never fatal;
-//! out-of-range options are refused at start.
+//! out-of-range options are refused at start; and the runner's thread, spinning
+//! and tracing, makes no heap allocation per state (issue 12, the real-time path).
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
 use gateway::rt::monotonic_ns;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{HIL_ACTUATOR_CONTROLS_DATA, HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
+
+/// Counts the allocations of the thread that runs the runner (flagged below).
+struct Counting;
+
+thread_local! {
+    static IS_RUNNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+static RUNNER_ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+fn note() {
+    if IS_RUNNER.try_with(|r| r.get()).unwrap_or(false) {
+        RUNNER_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 const H: MavHeader = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
 
@@ -182,4 +219,64 @@ fn out_of_range_real_time_options_are_refused_at_start() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(args[0]), "{args:?}: {err}");
     }
+}
+
+/// The runner in this process, busy-polling and tracing: after a warm-up its
+/// thread allocates nothing over 600 more lockstep states; the trace it writes
+/// at the end holds every state.
+#[test]
+fn the_busy_polling_traced_runner_does_not_allocate_per_state() {
+    use gateway::connection::Endpoint;
+    use gateway::core::{Config, Gateway};
+    use gateway::mapping::RefScales;
+    use gateway::params::Params;
+    use gateway::runner::{RtOptions, Runner};
+    use rftca::airframe::Airframe;
+    use rftca::allocation::Method;
+    use rftca::controller::VirtualController;
+    use rftca::flight_control::FlightControl;
+
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let trace = std::env::temp_dir().join(format!("busy-poll-runner-{}.csv", std::process::id()));
+    let _ = std::fs::remove_file(&trace);
+    let stop = Arc::new(AtomicBool::new(false));
+    let runner = {
+        let (stop, trace) = (stop.clone(), trace.clone());
+        std::thread::spawn(move || {
+            let af = Airframe::admire();
+            let fc = FlightControl::new(&af, VirtualController::from_airframe(&af).unwrap(), Method::Rftca);
+            let mut params = Params::new(af.rho, Method::Rftca, RefScales::default());
+            params.fdi = false;
+            let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
+            let mut gw = Gateway::new(&af, fc, params, cfg);
+            let rt = RtOptions { busy_poll: Duration::from_millis(2), ..Default::default() };
+            let mut runner =
+                Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1).with_rt(rt).with_latency_trace(trace);
+            IS_RUNNER.with(|r| r.set(true));
+            runner.run(&mut gw, &stop);
+        })
+    };
+    let (s, _) = listener.accept().unwrap();
+    s.set_nodelay(true).unwrap();
+    let mut peer = Peer { s, framer: Framer::new(), buf: vec![0u8; 65536] };
+    const WARMUP: u64 = 100;
+    let mut at_warmup = 0;
+    for k in 0..WARMUP + 600 {
+        let t = 1 + k * 10_000;
+        let (c, _, _) = peer.step(t);
+        assert_eq!(c.time_usec, t, "lockstep");
+        if k + 1 == WARMUP {
+            at_warmup = RUNNER_ALLOCATIONS.load(Ordering::Relaxed);
+        }
+    }
+    let after = RUNNER_ALLOCATIONS.load(Ordering::Relaxed);
+    stop.store(true, Ordering::Relaxed);
+    drop(peer);
+    runner.join().unwrap();
+    assert!(at_warmup > 0, "the runner's allocations at start were not counted");
+    assert_eq!(after - at_warmup, 0, "{} heap allocations in the runner over 600 states", after - at_warmup);
+    let text = std::fs::read_to_string(&trace).expect("the trace is written when the connection ends");
+    let _ = std::fs::remove_file(&trace);
+    assert_eq!(text.lines().count(), 1 + (WARMUP + 600) as usize);
 }
