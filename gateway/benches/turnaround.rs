@@ -4,7 +4,8 @@
 //!
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
-//!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0]
+//!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
+//!         --peer-wait block|spin]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -19,7 +20,7 @@
 //! wake-up), compute = read → answer encoded (framing, controller, allocation,
 //! FDI), send = the gateway's write, out = written → decoded by the peer (loopback
 //! and the peer's wake-up). "gateway" = in + compute + send, the turnaround
-//! without the peer's own wake-up.
+//! without the peer's own wake-up; "transport" = total − compute.
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
@@ -72,6 +73,8 @@ enum Wait {
 #[derive(Clone, Copy, Default)]
 struct Sample {
     total: f64,
+    /// total − compute: what the transport and the wake-ups add.
+    transport: f64,
     gateway: f64,
     inbound: f64,
     compute: f64,
@@ -126,6 +129,8 @@ fn normal_sched() {
 struct Peer {
     priority: Option<i32>,
     cpu: Option<usize>,
+    /// The peer's wait whatever the gateway's (`--peer-wait`; default: the same).
+    wait: Option<Wait>,
 }
 
 /// The gateway's trace: time_usec → (rx, encoded, sent) ns.
@@ -223,7 +228,7 @@ fn run(
                         break 'wait c.controls;
                     }
                 }
-                let n = read_once(&mut s, &mut buf, wait)?;
+                let n = read_once(&mut s, &mut buf, peer_sched_opts.wait.unwrap_or(wait))?;
                 framer.push(&buf[..n]);
             };
             let t1 = monotonic_ns();
@@ -243,6 +248,7 @@ fn run(
                 let [rx, enc, sent] = *gw.get(&t).ok_or(format!("state {t} missing from the trace"))?;
                 Ok(Sample {
                     total: us(w, d),
+                    transport: us(w, d) - us(rx, enc),
                     gateway: us(w, sent),
                     inbound: us(w, rx),
                     compute: us(rx, enc),
@@ -285,6 +291,7 @@ fn main() {
             ("--gateway-args", Some(v)) => extra = v.split_whitespace().map(String::from).collect(),
             ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
             ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
+            ("--peer-wait", Some(v)) => peer.wait = Some(if v == "spin" { Wait::Spin } else { Wait::Block }),
             _ => {
                 i += 1; // cargo bench passes --bench
                 continue;
@@ -297,17 +304,22 @@ fn main() {
     );
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}",
+        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, wait {}",
         loadavg(),
         peer.priority,
-        peer.cpu
+        peer.cpu,
+        match peer.wait {
+            None => "as the gateway's",
+            Some(Wait::Spin) => "spin",
+            Some(Wait::Block) => "block",
+        }
     );
     println!("total = written → decoded; gateway = written → the gateway's write returned; parts as median / p99");
     println!();
     println!(
-        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | gateway p99 | in | compute | send | out |"
+        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | gateway p99 | transport | in | compute | send | out |"
     );
-    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for load in &loads {
         let stop = Arc::new(AtomicBool::new(false));
         let hog = (load == "busy").then(|| {
@@ -332,13 +344,14 @@ fn main() {
                         let mp = |v: &[f64]| format!("{:.1} / {:.1}", percentile(v, 0.5), percentile(v, 0.99));
                         let t = col(|s| s.total);
                         println!(
-                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} |",
+                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
                             if fdi { "on" } else { "off" },
                             percentile(&t, 0.5),
                             percentile(&t, 0.99),
                             percentile(&t, 0.999),
                             t[t.len() - 1],
                             percentile(&col(|s| s.gateway), 0.99),
+                            mp(&col(|s| s.transport)),
                             mp(&col(|s| s.inbound)),
                             mp(&col(|s| s.compute)),
                             mp(&col(|s| s.send)),
@@ -356,6 +369,6 @@ fn main() {
         if let Some(h) = hog {
             let _ = h.join();
         }
-        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
+        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
     }
 }
