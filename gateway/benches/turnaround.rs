@@ -5,7 +5,7 @@
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
 //!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
-//!         --peer-wait block|spin]
+//!         --peer-wait block|spin --dump DIR]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -72,6 +72,7 @@ enum Wait {
 /// One step, µs: the whole turnaround and its parts (see the module's doc).
 #[derive(Clone, Copy, Default)]
 struct Sample {
+    time_usec: u64,
     total: f64,
     /// total − compute: what the transport and the wake-ups add.
     transport: f64,
@@ -247,6 +248,7 @@ fn run(
             .map(|&(t, w, d)| {
                 let [rx, enc, sent] = *gw.get(&t).ok_or(format!("state {t} missing from the trace"))?;
                 Ok(Sample {
+                    time_usec: t,
                     total: us(w, d),
                     transport: us(w, d) - us(rx, enc),
                     gateway: us(w, sent),
@@ -265,6 +267,23 @@ fn run(
     result
 }
 
+/// `--dump DIR`: every sample of a run, µs, as DIR/NAME.csv.
+fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
+    use std::fmt::Write as _;
+    let mut text = String::from("time_usec,total,in,compute,send,out\n");
+    for s in samples {
+        let _ = writeln!(
+            text,
+            "{},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            s.time_usec, s.total, s.inbound, s.compute, s.send, s.outbound
+        );
+    }
+    let path = dir.join(format!("{name}.csv"));
+    if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| std::fs::write(&path, text)) {
+        eprintln!("cannot write {}: {e}", path.display());
+    }
+}
+
 fn loadavg() -> String {
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
@@ -278,6 +297,7 @@ fn main() {
     let mut waits = vec!["block".to_string(), "spin".to_string()];
     let mut extra: Vec<String> = Vec::new();
     let mut peer = Peer::default();
+    let mut dump: Option<std::path::PathBuf> = None;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -291,6 +311,7 @@ fn main() {
             ("--gateway-args", Some(v)) => extra = v.split_whitespace().map(String::from).collect(),
             ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
             ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
+            ("--dump", Some(v)) => dump = Some(v.into()),
             ("--peer-wait", Some(v)) => peer.wait = Some(if v == "spin" { Wait::Spin } else { Wait::Block }),
             _ => {
                 i += 1; // cargo bench passes --bench
@@ -336,6 +357,13 @@ fn main() {
             for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
                 match run(m, fdi, wait, busy_poll_us, &extra, peer, steps) {
                     Ok(samples) => {
+                        if let Some(dir) = &dump {
+                            write_samples(
+                                dir,
+                                &format!("{load}-{w}-{m}-fdi-{}", if fdi { "on" } else { "off" }),
+                                &samples,
+                            );
+                        }
                         let col = |f: fn(&Sample) -> f64| {
                             let mut v: Vec<f64> = samples.iter().map(f).collect();
                             v.sort_by(f64::total_cmp);
