@@ -426,6 +426,7 @@ impl Runner {
                 Err(e) => return e.to_string(),
             }
             let rx_ns = if self.trace.is_some() { monotonic_ns() } else { 0 };
+            self.encoded_ns = 0;
             let mut lockstep = None;
             let now = Instant::now();
             while let Some(item) = framer.next_frame() {
@@ -449,7 +450,9 @@ impl Runner {
             if let Err(e) = self.dispatch(Some(&mut *link), Source::Sim, &mut out) {
                 return e.to_string();
             }
+            // A state whose answer went out in this pass (encoded_ns set by dispatch).
             if let (Some(t), Some(time_usec)) = (self.trace.as_mut(), lockstep)
+                && self.encoded_ns != 0
                 && t.entries.len() < t.entries.capacity()
             {
                 let (encoded_ns, sent_ns) = (self.encoded_ns, monotonic_ns());
