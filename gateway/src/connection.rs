@@ -328,4 +328,27 @@ mod tests {
         };
         assert_eq!(e.kind(), io::ErrorKind::UnexpectedEof);
     }
+
+    #[test]
+    fn busy_poll_works_on_udp_too() {
+        let mut link = Link::open(&Endpoint::UdpIn("127.0.0.1:0".into())).unwrap();
+        let at = match &link.io {
+            Io::Udp { sock, .. } => sock.local_addr().unwrap(),
+            Io::Tcp(_) => unreachable!(),
+        };
+        link.set_busy_poll(Duration::from_secs(2));
+        let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut buf = [0u8; 16];
+        peer.send_to(b"a", at).unwrap();
+        assert_eq!(recv_some(&mut link, &mut buf), 1);
+        assert_eq!(link.peer(), Some(peer.local_addr().unwrap()), "udpin answers whoever sent last");
+        let writer = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(1));
+            peer.send_to(b"bc", at).unwrap();
+        });
+        assert_eq!(recv_some(&mut link, &mut buf), 2);
+        assert_eq!(&buf[..2], b"bc");
+        assert_eq!(link.spin_hits, 1, "the datagram was found while spinning");
+        writer.join().unwrap();
+    }
 }
