@@ -115,9 +115,23 @@ impl Peer {
 }
 
 fn start(args: &[&str]) -> (Child, Peer) {
+    start_under(&[], args)
+}
+
+/// The gateway started through `wrapper` (a command and its arguments that exec the rest).
+fn start_under(wrapper: &[&str], args: &[&str]) -> (Child, Peer) {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
-    let child = Command::new(env!("CARGO_BIN_EXE_gateway"))
+    let gateway = env!("CARGO_BIN_EXE_gateway");
+    let mut cmd = match wrapper.split_first() {
+        Some((first, rest)) => {
+            let mut c = Command::new(first);
+            c.args(rest).arg(gateway);
+            c
+        }
+        None => Command::new(gateway),
+    };
+    let child = cmd
         .args(["--sim", &format!("tcpout:127.0.0.1:{port}"), "--no-fdi"])
         .args(args)
         .stdout(Stdio::null())
@@ -205,6 +219,32 @@ fn real_time_options_are_applied_or_refused_softly() {
     ] {
         assert!(log.contains(applied) || log.contains(refused), "neither `{applied}` nor `{refused}`:\n{log}");
     }
+}
+
+/// Without the privileges (no CAP_SYS_NICE / CAP_IPC_LOCK when root, no RT priority and no
+/// locked memory allowed by the limits) and with a CPU that does not exist, each option is
+/// refused with a warning and the states are still answered.
+#[test]
+fn real_time_options_without_the_privileges_fail_soft() {
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let mut wrapper = vec!["prlimit", "--memlock=0:0", "--rtprio=0:0"];
+    if root {
+        // Root keeps its capabilities through the limits: drop them (util-linux's setpriv).
+        wrapper.splice(0..0, ["setpriv", "--bounding-set", "-sys_nice,-ipc_lock", "--inh-caps", "-sys_nice,-ipc_lock"]);
+    }
+    let (child, mut peer) =
+        start_under(&wrapper, &["--mlockall", "--rt-priority", "10", "--cpu", "1000", "--log-level", "info"]);
+    for k in 0..5u64 {
+        let (c, _, _) = peer.step(1 + k * 10_000);
+        assert_eq!(c.time_usec, 1 + k * 10_000);
+    }
+    drop(peer);
+    let log = stop(child);
+    for refused in ["mlockall failed", "cannot switch to SCHED_FIFO 10", "cannot pin the loop to CPU 1000"] {
+        assert!(log.contains(refused), "no `{refused}`:\n{log}");
+    }
+    assert!(!log.contains("real-time:"), "nothing was applied:\n{log}");
 }
 
 #[test]
