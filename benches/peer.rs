@@ -122,6 +122,7 @@ fn main() {
         } else {
             Vec::new()
         };
+        let mut steps = 0u64;
         for k in 0..count {
             let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
             bounds.update(&af, req);
@@ -139,6 +140,10 @@ fn main() {
                 other => panic!("unknown method {other}"),
             }
             black_box(&out);
+            steps += out.iterations as u64;
+        }
+        if count > 0 {
+            eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
         }
         return;
     }

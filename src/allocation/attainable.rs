@@ -19,7 +19,8 @@
 //! normals orthogonal to its line, and a point (rank 0) the axes. All of these
 //! are taken (extra normals are valid half-spaces and cut nothing), so
 //! s·d ∈ Z ⇔ s nᵀd ≤ h_Z(n) for every candidate n, a 1-D interval in s.
-//! About 21 × 3 × 2 normals × 7 generators: a microsecond, no heap allocation.
+//! For a full-rank Z only the ±cᵢ × cⱼ (and the axes) are needed, 24 normals × 7 generators,
+//! both signs from one pass: well under a microsecond, no heap allocation.
 //!
 //! The policy (SPEC §3, issue 9): RFTCA allocates robustly for s·d_des instead
 //! of d_des, with s from the AMS of the position limits (Durham's set), not from
@@ -105,19 +106,22 @@ pub fn support(gens: &[Generator], h: &Vector3<f64>, n: &Vector3<f64>) -> f64 {
     n.dot(h) + gens.iter().map(|(c, lo, hi)| (n.dot(c) * lo).max(n.dot(c) * hi)).sum::<f64>()
 }
 
-/// Calls `f` with every candidate normal (unit length, both signs); returns the rank of the generators.
+/// Calls `f` with every candidate normal n (unit length; −n is a candidate too, which `f`
+/// handles: its support comes from the same dot products); returns the rank of the generators.
+/// For a full-rank Z the facet normals ±cᵢ × cⱼ already cut it out exactly (a polytope is the
+/// intersection of its facets' half-spaces), so the in-plane edge normals of a flat Z are
+/// taken only when Z is flat.
 fn for_each_normal(gens: &[Generator], mut f: impl FnMut(&Vector3<f64>)) -> usize {
-    let mut both = |n: Vector3<f64>| {
+    let mut one = |n: Vector3<f64>| {
         let l = n.norm();
         if l > 0.0 && l.is_finite() {
-            let n = n / l;
-            f(&n);
-            f(&-n);
+            f(&(n / l));
         }
     };
     for k in 0..3 {
-        both(Vector3::ith(k, 1.0));
+        one(Vector3::ith(k, 1.0));
     }
+    let full = full_rank(gens);
     let mut rank = 0;
     let mut best_c = Vector3::zeros();
     for (i, (ci, _, _)) in gens.iter().enumerate() {
@@ -128,9 +132,11 @@ fn for_each_normal(gens: &[Generator], mut f: impl FnMut(&Vector3<f64>)) -> usiz
             let n = ci.cross(cj);
             if n.norm() > 1e-9 * ci.norm() * cj.norm() {
                 rank = rank.max(2);
-                both(n);
-                both(n.cross(ci));
-                both(n.cross(cj));
+                one(n);
+                if !full {
+                    one(n.cross(ci));
+                    one(n.cross(cj));
+                }
             }
         }
     }
@@ -140,11 +146,11 @@ fn for_each_normal(gens: &[Generator], mut f: impl FnMut(&Vector3<f64>)) -> usiz
         let a = best_c / best_c.norm();
         let e = Vector3::ith(a.iamin(), 1.0);
         let p1 = a.cross(&e);
-        both(a);
-        both(p1);
-        both(a.cross(&p1));
+        one(a);
+        one(p1);
+        one(a.cross(&p1));
     }
-    if rank == 2 && full_rank(gens) {
+    if rank == 2 && full {
         rank = 3;
     }
     rank
@@ -169,12 +175,11 @@ fn full_rank(gens: &[Generator]) -> bool {
 pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_max: f64) -> (Option<(f64, f64)>, usize) {
     let (mut s_lo, mut s_hi, mut ok) = (0.0_f64, s_max, true);
     let scale = gens.iter().map(|(c, lo, hi)| c.norm() * lo.abs().max(hi.abs())).sum::<f64>() + h.norm();
-    let rank = for_each_normal(gens, |n| {
-        let hz = support(gens, h, n);
-        let nd = n.dot(d);
-        // Roundoff in h_Z is ~1e-14·scale: a flat Z's own plane must not count as missed.
-        let tol = 1e-12 * scale;
-        if nd.abs() <= 1e-14 * d.norm() {
+    // Roundoff in h_Z is ~1e-14·scale: a flat Z's own plane must not count as missed.
+    let tol = 1e-12 * scale;
+    let d_norm = d.norm();
+    let mut cut = |hz: f64, nd: f64| {
+        if nd.abs() <= 1e-14 * d_norm {
             if hz < -tol {
                 ok = false;
             }
@@ -183,6 +188,18 @@ pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_ma
         } else {
             s_lo = s_lo.max((hz + tol) / nd);
         }
+    };
+    let rank = for_each_normal(gens, |n| {
+        // h_Z(n) and h_Z(−n) = −nᵀh − Σᵢ min(nᵀcᵢ loᵢ, nᵀcᵢ hiᵢ) from the same nᵀcᵢ.
+        let (mut up, mut down) = (n.dot(h), -n.dot(h));
+        for (c, lo, hi) in gens {
+            let (a, b) = (n.dot(c) * lo, n.dot(c) * hi);
+            up += a.max(b);
+            down -= a.min(b);
+        }
+        let nd = n.dot(d);
+        cut(up, nd);
+        cut(down, -nd);
     });
     if ok && s_lo <= s_hi { (Some((s_lo, s_hi.max(0.0))), rank) } else { (None, rank) }
 }

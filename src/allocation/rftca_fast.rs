@@ -106,7 +106,11 @@ struct Workspace {
     /// Exactly one j per free surface, no two the same (the per-surface structure Bᵢ = B ξᵢξᵢᵀ):
     /// [`RftcaFast::derivatives`] then uses the rank-2 form of S_k.
     single: bool,
-    /// S⁻¹a_k and S⁻¹M_{j_k} of that case.
+    /// a_k = A_{k,j_k} and j_k of that case (set up once per solve), m_k = M_{j_k} at the
+    /// current point, S⁻¹a_k and S⁻¹m_k: contiguous per free surface, for the Hessian loops.
+    ak: Vec<Vector3<f64>>,
+    jk: Vec<usize>,
+    mk: Vec<Vector3<f64>>,
     pa: Vec<Vector3<f64>>,
     pm: Vec<Vector3<f64>>,
     /// Constant parts M₀ (q columns) and N₀ from the held surfaces and d_des.
@@ -162,6 +166,9 @@ impl Workspace {
             nz: Vec::with_capacity(m * q),
             nz_off: Vec::with_capacity(m + 1),
             single: false,
+            ak: vec![Vector3::zeros(); m],
+            jk: vec![0; m],
+            mk: vec![Vector3::zeros(); m],
             pa: vec![Vector3::zeros(); m],
             pm: vec![Vector3::zeros(); m],
             m0: vec![Vector3::zeros(); q],
@@ -378,6 +385,9 @@ impl RftcaFast {
                 let k0 = ws.nz_off[k];
                 if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
                     ws.single = false;
+                } else {
+                    ws.jk[k] = ws.nz[k0];
+                    ws.ak[k] = ws.a[k * q + ws.nz[k0]];
                 }
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
@@ -430,15 +440,18 @@ impl RftcaFast {
         }
         barrier -= prod.ln();
         ws.m.copy_from_slice(&ws.m0);
-        for k in 0..nf {
-            for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
-                ws.m[j] += ws.a[k * q + j] * x[k];
+        if ws.single {
+            for k in 0..nf {
+                ws.m[ws.jk[k]] += ws.ak[k] * x[k];
+            }
+        } else {
+            for k in 0..nf {
+                for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
+                    ws.m[j] += ws.a[k * q + j] * x[k];
+                }
             }
         }
-        let mut g = Matrix3::zeros();
-        for mj in &ws.m {
-            g += mj * mj.transpose();
-        }
+        let g = gram_lower(&ws.m);
         let (a, v) = sym_eigen3(&(g * (rho * rho)));
         let a_max = a.max();
         let nk = v.transpose() * n;
@@ -604,77 +617,68 @@ impl RftcaFast {
     /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
     /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
     fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64) {
-        let q = self.q();
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
         let tau = ws.x[nf];
         let r2 = rho * rho;
+        let r4 = r2 * r2;
         let p = &pt.s_inv;
         let y = pt.y;
         let h = pt.n.dot(&y);
+        // Exact-length views: the loops below index them without bounds checks.
+        let (ak, mk, c) = (&ws.ak[..nf], &mut ws.mk[..nf], &ws.c[..nf]);
+        let (v, sv, pa, pm) = (&mut ws.v[..n], &mut ws.sv[..n], &mut ws.pa[..nf], &mut ws.pm[..nf]);
+        let (aty, hk, trk) = (&mut ws.aty[..nf], &mut ws.hk[..n], &mut ws.p[..nf]);
         for k in 0..nf {
-            let j = ws.nz[ws.nz_off[k]];
-            let (a, m) = (ws.a[k * q + j], ws.m[j]);
-            let aty = a.dot(&y);
-            ws.aty[k] = aty;
-            let sky = (a * m.dot(&y) + m * aty) * -r2;
-            ws.v[k] = ws.c[k] - sky;
-            ws.sv[k] = p * ws.v[k];
-            ws.pa[k] = p * a;
-            ws.pm[k] = p * m;
-            ws.hk[k] = (ws.v[k] + ws.c[k]).dot(&y);
+            let (a, m) = (ak[k], ws.m[ws.jk[k]]);
+            mk[k] = m;
+            aty[k] = a.dot(&y);
+            let sky = (a * m.dot(&y) + m * aty[k]) * -r2;
+            v[k] = c[k] - sky;
+            sv[k] = p * v[k];
+            pa[k] = p * a;
+            pm[k] = p * m;
+            hk[k] = (v[k] + c[k]).dot(&y);
             // tr(S⁻¹S_k), kept in `p` (the q-vector of the general path, unused here).
-            ws.p[k] = -2.0 * r2 * m.dot(&ws.pa[k]);
+            trk[k] = -2.0 * r2 * m.dot(&pa[k]);
         }
-        ws.v[nf] = -y;
-        ws.sv[nf] = p * ws.v[nf];
-        ws.hk[nf] = ws.v[nf].dot(&y);
-        let tr_p = p.trace();
-        for k in 0..n {
-            let mut g = tau * ws.hk[k];
-            if k == nf {
-                g += 1.0 + h - mu * tr_p;
-            } else {
-                let u = ws.x[k];
-                g += 2.0 * ws.eps[k] * (u - ws.u0[k]) - mu * ws.p[k] - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
+        v[nf] = -y;
+        sv[nf] = p * v[nf];
+        hk[nf] = v[nf].dot(&y);
+        let (x, lo, hi, u0, eps) = (&ws.x[..nf], &ws.lo[..nf], &ws.hi[..nf], &ws.u0[..nf], &ws.eps[..nf]);
+        let (zl, zh) = (&ws.zl[..nf], &ws.zh[..nf]);
+        let grad = &mut ws.grad[..n];
+        for k in 0..nf {
+            let u = x[k];
+            grad[k] = tau * hk[k] + 2.0 * eps[k] * (u - u0[k]) - mu * trk[k] - mu / (u - lo[k]) + mu / (hi[k] - u);
+        }
+        grad[nf] = tau * hk[nf] + 1.0 + h - mu * p.trace();
+        // Hessian, row by row (lower triangle, mirrored afterwards).
+        let hess = &mut ws.hess[..n * n];
+        for (k, row) in hess.chunks_exact_mut(n).enumerate().take(nf) {
+            let (vk, a, m, pak) = (v[k], ak[k], mk[k], pa[k]);
+            for l in 0..k {
+                // tr(S⁻¹S_k S⁻¹S_l) of the rank-2 S_k, S_l; S_kl = 0 for k ≠ l.
+                let tt = 2.0 * r4 * (m.dot(&pa[l]) * mk[l].dot(&pak) + m.dot(&pm[l]) * a.dot(&pa[l]));
+                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu * tt;
             }
-            ws.grad[k] = g;
+            let u = x[k];
+            let tt = 2.0 * r4 * (m.dot(&pak).powi(2) + m.dot(&pm[k]) * a.dot(&pak));
+            let hkk = 2.0 * vk.dot(&sv[k]) + 2.0 * r2 * aty[k] * aty[k];
+            let tr_skk = -2.0 * r2 * a.dot(&pak);
+            row[k] = tau * hkk - mu * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
         }
-        let r4 = r2 * r2;
+        // The τ row: f_τl = τh_τl + h_l, tr(S⁻¹ S⁻¹S_l) = −2ρ²(Pm_l)ᵀ(Pa_l); f_ττ = τh_ττ + 2h_τ.
+        let vt = v[nf];
+        let row = &mut hess[nf * n..];
+        for l in 0..nf {
+            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu * 2.0 * r2 * pm[l].dot(&pa[l]);
+        }
+        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu * p.norm_squared();
         for k in 0..n {
-            for l in 0..=k {
-                let mut hkl = 2.0 * ws.v[k].dot(&ws.sv[l]);
-                // l ≤ k: both surfaces, τ and a surface, or τ twice.
-                let mut tr_skl = 0.0;
-                let tt = if k < nf {
-                    let (jk, jl) = (ws.nz[ws.nz_off[k]], ws.nz[ws.nz_off[l]]);
-                    let (ak, mk, ml) = (ws.a[k * q + jk], ws.m[jk], ws.m[jl]);
-                    if k == l {
-                        hkl += 2.0 * r2 * ws.aty[k] * ws.aty[k];
-                        tr_skl = -2.0 * r2 * ak.dot(&ws.pa[k]);
-                    }
-                    2.0 * r4 * (mk.dot(&ws.pa[l]) * ml.dot(&ws.pa[k]) + mk.dot(&ws.pm[l]) * ak.dot(&ws.pa[l]))
-                } else if l < nf {
-                    // k = τ: tr(S⁻¹ S⁻¹S_l).
-                    -2.0 * r2 * ws.pm[l].dot(&ws.pa[l])
-                } else {
-                    p.norm_squared()
-                };
-                let mut fkl = tau * hkl;
-                if k == nf {
-                    fkl += ws.hk[l];
-                }
-                if l == nf {
-                    fkl += ws.hk[k];
-                }
-                let mut val = fkl - mu * (tr_skl - tt);
-                if k == l && k < nf {
-                    let u = ws.x[k];
-                    val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
-                }
-                ws.hess[k * n + l] = val;
-                ws.hess[l * n + k] = val;
+            for l in 0..k {
+                hess[l * n + k] = hess[k * n + l];
             }
         }
     }
@@ -889,7 +893,7 @@ impl RftcaFast {
 ///
 /// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
 /// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
-/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton from `guess`,
+/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
 /// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
 fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
     let eval = |t: f64| -> (f64, f64) {
@@ -919,7 +923,11 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
         } else {
             hi = hi.min(t);
         }
-        let mut next = t - phi / dphi;
+        // Newton on 1/g(t) = 1, g = 1 − φ = Σ nₖ²aₖ/(t + dₖ)² + μ Σ 1/(t + dₖ): 1/g is nearly
+        // linear or convex where g's poles dominate, so from the right the step does not
+        // overshoot into the pole region (Newton on φ itself did, half the time, and fell back
+        // to bisection). Its step is Newton's on φ times g.
+        let mut next = t - (1.0 - phi) * phi / dphi;
         if !(next > lo && next < hi && next.is_finite()) {
             next = if hi.is_finite() { if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi } } else { 2.0 * t };
         }
@@ -931,44 +939,59 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
     t
 }
 
-/// In-place Cholesky of the n×n row-major symmetric `a` (lower factor); false if not ≻ 0.
+/// Σᵢ aᵢbᵢ over the common length (slices: no bounds checks in the loop).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Σⱼ MⱼMⱼᵀ of the columns `m`, accumulated on the six distinct entries.
+fn gram_lower(m: &[Vector3<f64>]) -> Matrix3<f64> {
+    let (mut g00, mut g10, mut g20, mut g11, mut g21, mut g22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for c in m {
+        g00 += c.x * c.x;
+        g10 += c.y * c.x;
+        g20 += c.z * c.x;
+        g11 += c.y * c.y;
+        g21 += c.z * c.y;
+        g22 += c.z * c.z;
+    }
+    Matrix3::new(g00, g10, g20, g10, g11, g21, g20, g21, g22)
+}
+
+/// In-place Cholesky of the n×n row-major symmetric `a` (lower factor, row-oriented
+/// Cholesky–Crout; Golub & Van Loan §4.2); false if not ≻ 0.
 fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+        let (head, tail) = a.split_at_mut((j + 1) * n);
+        let rj = &mut head[j * n..];
+        let d = rj[j] - dot(&rj[..j], &rj[..j]);
+        if !(d > 0.0 && d.is_finite()) {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
+        rj[j] = d;
+        let rj = &rj[..j];
+        for ri in tail.chunks_exact_mut(n) {
+            ri[j] = (ri[j] - dot(&ri[..j], rj)) / d;
         }
     }
     true
 }
 
-/// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`].
+/// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`] (both
+/// substitutions by rows of L).
 fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i * n + k] * b[k];
-        }
-        b[i] = s / l[i * n + i];
+    let (l, b) = (&l[..n * n], &mut b[..n]);
+    for (i, row) in l.chunks_exact(n).enumerate() {
+        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
     }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * b[k];
+    for (i, row) in l.chunks_exact(n).enumerate().rev() {
+        b[i] /= row[i];
+        let bi = b[i];
+        for (bk, lk) in b[..i].iter_mut().zip(&row[..i]) {
+            *bk -= lk * bi;
         }
-        b[i] = s / l[i * n + i];
     }
 }
 
