@@ -149,6 +149,11 @@ struct Workspace {
     p: Vec<f64>,
     /// τ − ρ²λ_max(M Mᵀ) at the current point: the guess for the next centring.
     t_gap: f64,
+    /// The eigendecomposition of ρ²M Mᵀ at `x` (valid when `eig_x_valid`) and at the last
+    /// trial point: a new μ re-centres τ only, at the same u, so it needs no new one.
+    eig_x: (Vector3<f64>, Matrix3<f64>),
+    eig_t: (Vector3<f64>, Matrix3<f64>),
+    eig_x_valid: bool,
     /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
     sigma: f64,
     /// The final μ of the last solve.
@@ -198,6 +203,9 @@ impl Workspace {
             mu: 0.0,
             p: vec![0.0; q],
             t_gap: 1.0,
+            eig_x: (Vector3::zeros(), Matrix3::zeros()),
+            eig_t: (Vector3::zeros(), Matrix3::zeros()),
+            eig_x_valid: false,
         }
     }
 }
@@ -358,6 +366,7 @@ impl RftcaFast {
         let m = self.b.ncols();
         let ws = &mut self.ws;
         ws.sigma = (d.norm() / 1e3).max(1.0);
+        ws.eig_x_valid = false;
         let inv = 1.0 / ws.sigma;
         ws.free.clear();
         ws.free.extend((0..m).filter(|&i| bounds.free[i]));
@@ -451,8 +460,14 @@ impl RftcaFast {
                 }
             }
         }
-        let g = gram_lower(&ws.m);
-        let (a, v) = sym_eigen3(&(g * (rho * rho)));
+        let (a, v) =
+            if !use_trial && ws.eig_x_valid { ws.eig_x } else { sym_eigen3(&(gram_lower(&ws.m) * (rho * rho))) };
+        if use_trial {
+            ws.eig_t = (a, v);
+        } else {
+            ws.eig_x = (a, v);
+            ws.eig_x_valid = true;
+        }
         let a_max = a.max();
         let nk = v.transpose() * n;
         let d = a.map(|ak| a_max - ak);
@@ -784,6 +799,7 @@ impl RftcaFast {
             }
             ws.t_gap = 1.0;
         }
+        self.ws.eig_x_valid = false;
         let nu = (3 + 2 * nf) as f64;
         // μ₀ from the objective's scale at the start.
         let Some(pt0) = self.evaluate(rho, Some(1.0), false) else {
@@ -846,6 +862,7 @@ impl RftcaFast {
                     for k in 0..nf {
                         ws.xt[k] = ws.x[k] + alpha * ws.dx[k];
                     }
+                    let mut next = 0.5 * alpha;
                     if let Some(p) = self.evaluate(rho, Some(mu), true) {
                         let phi = p.objective + mu * p.barrier;
                         let slack = 1e-14 * (phi0.abs() + mu);
@@ -853,8 +870,15 @@ impl RftcaFast {
                             accepted = Some(p);
                             break;
                         }
+                        // Backtrack to the minimiser of the quadratic through φ(0), φ'(0) = −dec2
+                        // and φ(α), kept within [α/4, α/2] (Nocedal & Wright 2006, §3.5): one
+                        // trial where halving took two or three after a long step.
+                        let curv = phi - phi0 + alpha * dec2;
+                        if curv > 0.0 {
+                            next = (0.5 * dec2 * alpha * alpha / curv).clamp(0.25 * alpha, 0.5 * alpha);
+                        }
                     }
-                    alpha *= 0.5;
+                    alpha = next;
                 }
                 let Some(p) = accepted else {
                     // No decrease at working precision: as centred as it gets.
@@ -867,6 +891,8 @@ impl RftcaFast {
                 };
                 self.update_duals(mu, alpha);
                 std::mem::swap(&mut self.ws.x, &mut self.ws.xt);
+                self.ws.eig_x = self.ws.eig_t;
+                self.ws.eig_x_valid = true;
                 self.ws.t_gap = p.t;
                 pt = p;
                 if dec2 <= inner_tol && alpha == 1.0 {
