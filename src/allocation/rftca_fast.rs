@@ -703,6 +703,9 @@ impl RftcaFast {
         let ws = &mut self.ws;
         let n = ws.free.len() + 1;
         let scale = (0..n).map(|k| ws.hess[k * n + k].abs()).fold(0.0, f64::max).max(1e-300);
+        if n <= NMAX {
+            return newton_step_fixed(&ws.hess[..n * n], &ws.grad[..n], scale, &mut ws.dx[..n]);
+        }
         for shift in [0.0, 1e-12, 1e-8] {
             ws.chol[..n * n].copy_from_slice(&ws.hess[..n * n]);
             for k in 0..n {
@@ -1005,6 +1008,71 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     true
 }
 
+/// Newton systems of up to this order (7 surfaces and τ, the ADMIRE airframe) are solved in
+/// fixed-size arrays, [`newton_step_fixed`]; larger airframes take the slice routines.
+const NMAX: usize = 8;
+
+/// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
+/// array with the identity on the padding (which solves to 0), so every loop has a constant
+/// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
+fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
+    let n = grad.len();
+    let mut h = [[0.0; NMAX]; NMAX];
+    for (i, hi) in h.iter_mut().enumerate() {
+        if i < n {
+            hi[..n].copy_from_slice(&hess[i * n..(i + 1) * n]);
+        } else {
+            hi[i] = 1.0;
+        }
+    }
+    let mut b = [0.0; NMAX];
+    for i in 0..n {
+        b[i] = -grad[i];
+    }
+    for shift in [0.0, 1e-12, 1e-8] {
+        let mut l = [[0.0; NMAX]; NMAX];
+        let mut ok = true;
+        for j in 0..NMAX {
+            let mut d = h[j][j] + if j < n { shift * scale } else { 0.0 };
+            for k in 0..j {
+                d -= l[j][k] * l[j][k];
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                ok = false;
+                break;
+            }
+            let d = d.sqrt();
+            l[j][j] = d;
+            for i in j + 1..NMAX {
+                let mut s = h[i][j];
+                for k in 0..j {
+                    s -= l[i][k] * l[j][k];
+                }
+                l[i][j] = s / d;
+            }
+        }
+        if !ok {
+            continue;
+        }
+        let mut x = b;
+        for i in 0..NMAX {
+            for k in 0..i {
+                x[i] -= l[i][k] * x[k];
+            }
+            x[i] /= l[i][i];
+        }
+        for i in (0..NMAX).rev() {
+            for k in i + 1..NMAX {
+                x[i] -= l[k][i] * x[k];
+            }
+            x[i] /= l[i][i];
+        }
+        dx.copy_from_slice(&x[..n]);
+        return dx.iter().all(|v| v.is_finite());
+    }
+    false
+}
+
 /// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`] (both
 /// substitutions by rows of L).
 fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
@@ -1113,6 +1181,32 @@ impl Allocator for RftcaFast {
 mod tests {
     use super::*;
     use crate::airframe::Airframe;
+
+    /// Both Newton solvers (the fixed-size one of n ≤ 8 and the slice one of larger airframes)
+    /// against the residual ‖H dx + g‖ of the system itself, on SPD H = AᵀA + I.
+    #[test]
+    fn newton_solvers_solve_the_system() {
+        for n in [1, 5, 8, 11] {
+            let a = DMatrix::from_fn(n, n, |i, j| ((3 * i + 7 * j + 1) as f64).sin());
+            let h = a.transpose() * &a + DMatrix::identity(n, n);
+            let g = DVector::from_fn(n, |i, _| ((5 * i + 2) as f64).cos());
+            let flat: Vec<f64> = (0..n * n).map(|k| h[(k / n, k % n)]).collect();
+            let mut chol = flat.clone();
+            assert!(cholesky_in_place(&mut chol, n));
+            let mut slice_dx: Vec<f64> = g.iter().map(|v| -v).collect();
+            cholesky_solve(&chol, n, &mut slice_dx);
+            let mut answers = vec![slice_dx];
+            if n <= NMAX {
+                let mut dx = vec![0.0; n];
+                assert!(newton_step_fixed(&flat, g.as_slice(), 1.0, &mut dx));
+                answers.push(dx);
+            }
+            for dx in answers {
+                let r = &h * DVector::from_vec(dx) + &g;
+                assert!(r.amax() < 1e-12 * (1.0 + h.amax()), "n = {n}: residual {}", r.amax());
+            }
+        }
+    }
 
     /// Gradient and Hessian of objective + μ·barrier against central differences of the value:
     /// the per-surface structure (the rank-2 path, [`RftcaFast::derivatives_single`]).
