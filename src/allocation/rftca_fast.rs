@@ -601,27 +601,25 @@ impl RftcaFast {
         const KAPPA: f64 = 1e10;
         let ws = &mut self.ws;
         let nf = ws.free.len();
+        let (x, xt, dx, lo, hi) = (&ws.x[..nf], &ws.xt[..nf], &ws.dx[..nf], &ws.lo[..nf], &ws.hi[..nf]);
+        let (zl, zh, dzl, dzh) = (&mut ws.zl[..nf], &mut ws.zh[..nf], &mut ws.dzl[..nf], &mut ws.dzh[..nf]);
         let mut alpha_z: f64 = 1.0;
         for k in 0..nf {
-            let du = alpha * ws.dx[k];
-            let (sl, sh) = (ws.x[k] - ws.lo[k], ws.hi[k] - ws.x[k]);
-            let dzl = mu / sl - ws.zl[k] - ws.zl[k] / sl * du;
-            let dzh = mu / sh - ws.zh[k] + ws.zh[k] / sh * du;
-            ws.dzl[k] = dzl;
-            ws.dzh[k] = dzh;
-            if dzl < 0.0 {
-                alpha_z = alpha_z.min(-0.99 * ws.zl[k] / dzl);
+            let du = alpha * dx[k];
+            let (sl, sh) = (x[k] - lo[k], hi[k] - x[k]);
+            dzl[k] = mu / sl - zl[k] - zl[k] / sl * du;
+            dzh[k] = mu / sh - zh[k] + zh[k] / sh * du;
+            if dzl[k] < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * zl[k] / dzl[k]);
             }
-            if dzh < 0.0 {
-                alpha_z = alpha_z.min(-0.99 * ws.zh[k] / dzh);
+            if dzh[k] < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * zh[k] / dzh[k]);
             }
         }
         for k in 0..nf {
-            let (sl, sh) = (ws.xt[k] - ws.lo[k], ws.hi[k] - ws.xt[k]);
-            let zl = ws.zl[k] + alpha_z * ws.dzl[k];
-            let zh = ws.zh[k] + alpha_z * ws.dzh[k];
-            ws.zl[k] = zl.clamp(mu / (KAPPA * sl), KAPPA * mu / sl);
-            ws.zh[k] = zh.clamp(mu / (KAPPA * sh), KAPPA * mu / sh);
+            let (sl, sh) = (xt[k] - lo[k], hi[k] - xt[k]);
+            zl[k] = (zl[k] + alpha_z * dzl[k]).clamp(mu / (KAPPA * sl), KAPPA * mu / sl);
+            zh[k] = (zh[k] + alpha_z * dzh[k]).clamp(mu / (KAPPA * sh), KAPPA * mu / sh);
         }
     }
 

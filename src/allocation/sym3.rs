@@ -34,7 +34,7 @@ pub fn sym_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
     if scale == 0.0 || !scale.is_finite() {
         return (a.diagonal(), Matrix3::identity());
     }
-    let s = a / scale;
+    let s = a * (1.0 / scale);
     let mut v = eberly_vectors(&s);
     // One Jacobi sweep on D = VᵀSV.
     let mut d = v.transpose() * s * v;
@@ -99,7 +99,7 @@ fn trig_values(s: &Matrix3<f64>) -> [f64; 3] {
         return [q, q, q];
     }
     let p = p2.sqrt();
-    let r = ((b / p).determinant() / 2.0).clamp(-1.0, 1.0);
+    let r = ((b * (1.0 / p)).determinant() / 2.0).clamp(-1.0, 1.0);
     let phi = r.acos() / 3.0;
     let l_max = q + 2.0 * p * phi.cos();
     let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
