@@ -47,12 +47,14 @@
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
 //! certificate: an upper bound on r²(u), tight at the optimum.
 //!
-//! The Newton iterations allocate nothing: all work arrays are sized at
 //! S⁻¹ and log det S come from the closed-form eigendecomposition of ρ²M Mᵀ
 //! ([`super::sym3`]: Smith 1961 / Kopp 2008 eigenvalues, Eberly 2014 vectors, one Jacobi
-//! sweep). [`RftcaFast::with_warm_start`] starts from the previous optimum, with the same
-//! stopping rule (off by default, see there).
+//! sweep), computed once per point (a new μ at the same u reuses it). The line search
+//! backtracks by quadratic interpolation (Nocedal & Wright 2006, §3.5); Newton systems of
+//! order ≤ 8 are solved in fixed-size arrays. [`RftcaFast::with_warm_start`] starts from the
+//! previous optimum, with the same stopping rule (off by default, see there).
 //!
+//! The Newton iterations allocate nothing: all work arrays are sized at
 //! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
 //! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
 //! `allocate` builds both afresh, and the pseudo-inverse fallback allocates.
