@@ -47,12 +47,14 @@
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
 //! certificate: an upper bound on r²(u), tight at the optimum.
 //!
-//! The Newton iterations allocate nothing: all work arrays are sized at
 //! S⁻¹ and log det S come from the closed-form eigendecomposition of ρ²M Mᵀ
 //! ([`super::sym3`]: Smith 1961 / Kopp 2008 eigenvalues, Eberly 2014 vectors, one Jacobi
-//! sweep). [`RftcaFast::with_warm_start`] starts from the previous optimum, with the same
-//! stopping rule (off by default, see there).
+//! sweep), computed once per point (a new μ at the same u reuses it). The line search
+//! backtracks by quadratic interpolation (Nocedal & Wright 2006, §3.5); Newton systems of
+//! order ≤ 8 are solved in fixed-size arrays. [`RftcaFast::with_warm_start`] starts from the
+//! previous optimum, with the same stopping rule (off by default, see there).
 //!
+//! The Newton iterations allocate nothing: all work arrays are sized at
 //! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
 //! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
 //! `allocate` builds both afresh, and the pseudo-inverse fallback allocates.
@@ -106,7 +108,11 @@ struct Workspace {
     /// Exactly one j per free surface, no two the same (the per-surface structure Bᵢ = B ξᵢξᵢᵀ):
     /// [`RftcaFast::derivatives`] then uses the rank-2 form of S_k.
     single: bool,
-    /// S⁻¹a_k and S⁻¹M_{j_k} of that case.
+    /// a_k = A_{k,j_k} and j_k of that case (set up once per solve), m_k = M_{j_k} at the
+    /// current point, S⁻¹a_k and S⁻¹m_k: contiguous per free surface, for the Hessian loops.
+    ak: Vec<Vector3<f64>>,
+    jk: Vec<usize>,
+    mk: Vec<Vector3<f64>>,
     pa: Vec<Vector3<f64>>,
     pm: Vec<Vector3<f64>>,
     /// Constant parts M₀ (q columns) and N₀ from the held surfaces and d_des.
@@ -145,6 +151,11 @@ struct Workspace {
     p: Vec<f64>,
     /// τ − ρ²λ_max(M Mᵀ) at the current point: the guess for the next centring.
     t_gap: f64,
+    /// The eigendecomposition of ρ²M Mᵀ at `x` (valid when `eig_x_valid`) and at the last
+    /// trial point: a new μ re-centres τ only, at the same u, so it needs no new one.
+    eig_x: (Vector3<f64>, Matrix3<f64>),
+    eig_t: (Vector3<f64>, Matrix3<f64>),
+    eig_x_valid: bool,
     /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
     sigma: f64,
     /// The final μ of the last solve.
@@ -162,6 +173,9 @@ impl Workspace {
             nz: Vec::with_capacity(m * q),
             nz_off: Vec::with_capacity(m + 1),
             single: false,
+            ak: vec![Vector3::zeros(); m],
+            jk: vec![0; m],
+            mk: vec![Vector3::zeros(); m],
             pa: vec![Vector3::zeros(); m],
             pm: vec![Vector3::zeros(); m],
             m0: vec![Vector3::zeros(); q],
@@ -191,6 +205,9 @@ impl Workspace {
             mu: 0.0,
             p: vec![0.0; q],
             t_gap: 1.0,
+            eig_x: (Vector3::zeros(), Matrix3::zeros()),
+            eig_t: (Vector3::zeros(), Matrix3::zeros()),
+            eig_x_valid: false,
         }
     }
 }
@@ -351,6 +368,7 @@ impl RftcaFast {
         let m = self.b.ncols();
         let ws = &mut self.ws;
         ws.sigma = (d.norm() / 1e3).max(1.0);
+        ws.eig_x_valid = false;
         let inv = 1.0 / ws.sigma;
         ws.free.clear();
         ws.free.extend((0..m).filter(|&i| bounds.free[i]));
@@ -378,6 +396,9 @@ impl RftcaFast {
                 let k0 = ws.nz_off[k];
                 if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
                     ws.single = false;
+                } else {
+                    ws.jk[k] = ws.nz[k0];
+                    ws.ak[k] = ws.a[k * q + ws.nz[k0]];
                 }
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
@@ -430,16 +451,25 @@ impl RftcaFast {
         }
         barrier -= prod.ln();
         ws.m.copy_from_slice(&ws.m0);
-        for k in 0..nf {
-            for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
-                ws.m[j] += ws.a[k * q + j] * x[k];
+        if ws.single {
+            for k in 0..nf {
+                ws.m[ws.jk[k]] += ws.ak[k] * x[k];
+            }
+        } else {
+            for k in 0..nf {
+                for &j in &ws.nz[ws.nz_off[k]..ws.nz_off[k + 1]] {
+                    ws.m[j] += ws.a[k * q + j] * x[k];
+                }
             }
         }
-        let mut g = Matrix3::zeros();
-        for mj in &ws.m {
-            g += mj * mj.transpose();
+        let (a, v) =
+            if !use_trial && ws.eig_x_valid { ws.eig_x } else { sym_eigen3(&(gram_lower(&ws.m) * (rho * rho))) };
+        if use_trial {
+            ws.eig_t = (a, v);
+        } else {
+            ws.eig_x = (a, v);
+            ws.eig_x_valid = true;
         }
-        let (a, v) = sym_eigen3(&(g * (rho * rho)));
         let a_max = a.max();
         let nk = v.transpose() * n;
         let d = a.map(|ak| a_max - ak);
@@ -573,27 +603,25 @@ impl RftcaFast {
         const KAPPA: f64 = 1e10;
         let ws = &mut self.ws;
         let nf = ws.free.len();
+        let (x, xt, dx, lo, hi) = (&ws.x[..nf], &ws.xt[..nf], &ws.dx[..nf], &ws.lo[..nf], &ws.hi[..nf]);
+        let (zl, zh, dzl, dzh) = (&mut ws.zl[..nf], &mut ws.zh[..nf], &mut ws.dzl[..nf], &mut ws.dzh[..nf]);
         let mut alpha_z: f64 = 1.0;
         for k in 0..nf {
-            let du = alpha * ws.dx[k];
-            let (sl, sh) = (ws.x[k] - ws.lo[k], ws.hi[k] - ws.x[k]);
-            let dzl = mu / sl - ws.zl[k] - ws.zl[k] / sl * du;
-            let dzh = mu / sh - ws.zh[k] + ws.zh[k] / sh * du;
-            ws.dzl[k] = dzl;
-            ws.dzh[k] = dzh;
-            if dzl < 0.0 {
-                alpha_z = alpha_z.min(-0.99 * ws.zl[k] / dzl);
+            let du = alpha * dx[k];
+            let (sl, sh) = (x[k] - lo[k], hi[k] - x[k]);
+            dzl[k] = mu / sl - zl[k] - zl[k] / sl * du;
+            dzh[k] = mu / sh - zh[k] + zh[k] / sh * du;
+            if dzl[k] < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * zl[k] / dzl[k]);
             }
-            if dzh < 0.0 {
-                alpha_z = alpha_z.min(-0.99 * ws.zh[k] / dzh);
+            if dzh[k] < 0.0 {
+                alpha_z = alpha_z.min(-0.99 * zh[k] / dzh[k]);
             }
         }
         for k in 0..nf {
-            let (sl, sh) = (ws.xt[k] - ws.lo[k], ws.hi[k] - ws.xt[k]);
-            let zl = ws.zl[k] + alpha_z * ws.dzl[k];
-            let zh = ws.zh[k] + alpha_z * ws.dzh[k];
-            ws.zl[k] = zl.clamp(mu / (KAPPA * sl), KAPPA * mu / sl);
-            ws.zh[k] = zh.clamp(mu / (KAPPA * sh), KAPPA * mu / sh);
+            let (sl, sh) = (xt[k] - lo[k], hi[k] - xt[k]);
+            zl[k] = (zl[k] + alpha_z * dzl[k]).clamp(mu / (KAPPA * sl), KAPPA * mu / sl);
+            zh[k] = (zh[k] + alpha_z * dzh[k]).clamp(mu / (KAPPA * sh), KAPPA * mu / sh);
         }
     }
 
@@ -604,77 +632,68 @@ impl RftcaFast {
     /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
     /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
     fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64) {
-        let q = self.q();
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
         let tau = ws.x[nf];
         let r2 = rho * rho;
+        let r4 = r2 * r2;
         let p = &pt.s_inv;
         let y = pt.y;
         let h = pt.n.dot(&y);
+        // Exact-length views: the loops below index them without bounds checks.
+        let (ak, mk, c) = (&ws.ak[..nf], &mut ws.mk[..nf], &ws.c[..nf]);
+        let (v, sv, pa, pm) = (&mut ws.v[..n], &mut ws.sv[..n], &mut ws.pa[..nf], &mut ws.pm[..nf]);
+        let (aty, hk, trk) = (&mut ws.aty[..nf], &mut ws.hk[..n], &mut ws.p[..nf]);
         for k in 0..nf {
-            let j = ws.nz[ws.nz_off[k]];
-            let (a, m) = (ws.a[k * q + j], ws.m[j]);
-            let aty = a.dot(&y);
-            ws.aty[k] = aty;
-            let sky = (a * m.dot(&y) + m * aty) * -r2;
-            ws.v[k] = ws.c[k] - sky;
-            ws.sv[k] = p * ws.v[k];
-            ws.pa[k] = p * a;
-            ws.pm[k] = p * m;
-            ws.hk[k] = (ws.v[k] + ws.c[k]).dot(&y);
+            let (a, m) = (ak[k], ws.m[ws.jk[k]]);
+            mk[k] = m;
+            aty[k] = a.dot(&y);
+            let sky = (a * m.dot(&y) + m * aty[k]) * -r2;
+            v[k] = c[k] - sky;
+            sv[k] = p * v[k];
+            pa[k] = p * a;
+            pm[k] = p * m;
+            hk[k] = (v[k] + c[k]).dot(&y);
             // tr(S⁻¹S_k), kept in `p` (the q-vector of the general path, unused here).
-            ws.p[k] = -2.0 * r2 * m.dot(&ws.pa[k]);
+            trk[k] = -2.0 * r2 * m.dot(&pa[k]);
         }
-        ws.v[nf] = -y;
-        ws.sv[nf] = p * ws.v[nf];
-        ws.hk[nf] = ws.v[nf].dot(&y);
-        let tr_p = p.trace();
-        for k in 0..n {
-            let mut g = tau * ws.hk[k];
-            if k == nf {
-                g += 1.0 + h - mu * tr_p;
-            } else {
-                let u = ws.x[k];
-                g += 2.0 * ws.eps[k] * (u - ws.u0[k]) - mu * ws.p[k] - mu / (u - ws.lo[k]) + mu / (ws.hi[k] - u);
+        v[nf] = -y;
+        sv[nf] = p * v[nf];
+        hk[nf] = v[nf].dot(&y);
+        let (x, lo, hi, u0, eps) = (&ws.x[..nf], &ws.lo[..nf], &ws.hi[..nf], &ws.u0[..nf], &ws.eps[..nf]);
+        let (zl, zh) = (&ws.zl[..nf], &ws.zh[..nf]);
+        let grad = &mut ws.grad[..n];
+        for k in 0..nf {
+            let u = x[k];
+            grad[k] = tau * hk[k] + 2.0 * eps[k] * (u - u0[k]) - mu * trk[k] - mu / (u - lo[k]) + mu / (hi[k] - u);
+        }
+        grad[nf] = tau * hk[nf] + 1.0 + h - mu * p.trace();
+        // Hessian, row by row (lower triangle, mirrored afterwards).
+        let hess = &mut ws.hess[..n * n];
+        for (k, row) in hess.chunks_exact_mut(n).enumerate().take(nf) {
+            let (vk, a, m, pak) = (v[k], ak[k], mk[k], pa[k]);
+            for l in 0..k {
+                // tr(S⁻¹S_k S⁻¹S_l) of the rank-2 S_k, S_l; S_kl = 0 for k ≠ l.
+                let tt = 2.0 * r4 * (m.dot(&pa[l]) * mk[l].dot(&pak) + m.dot(&pm[l]) * a.dot(&pa[l]));
+                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu * tt;
             }
-            ws.grad[k] = g;
+            let u = x[k];
+            let tt = 2.0 * r4 * (m.dot(&pak).powi(2) + m.dot(&pm[k]) * a.dot(&pak));
+            let hkk = 2.0 * vk.dot(&sv[k]) + 2.0 * r2 * aty[k] * aty[k];
+            let tr_skk = -2.0 * r2 * a.dot(&pak);
+            row[k] = tau * hkk - mu * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
         }
-        let r4 = r2 * r2;
+        // The τ row: f_τl = τh_τl + h_l, tr(S⁻¹ S⁻¹S_l) = −2ρ²(Pm_l)ᵀ(Pa_l); f_ττ = τh_ττ + 2h_τ.
+        let vt = v[nf];
+        let row = &mut hess[nf * n..];
+        for l in 0..nf {
+            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu * 2.0 * r2 * pm[l].dot(&pa[l]);
+        }
+        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu * p.norm_squared();
         for k in 0..n {
-            for l in 0..=k {
-                let mut hkl = 2.0 * ws.v[k].dot(&ws.sv[l]);
-                // l ≤ k: both surfaces, τ and a surface, or τ twice.
-                let mut tr_skl = 0.0;
-                let tt = if k < nf {
-                    let (jk, jl) = (ws.nz[ws.nz_off[k]], ws.nz[ws.nz_off[l]]);
-                    let (ak, mk, ml) = (ws.a[k * q + jk], ws.m[jk], ws.m[jl]);
-                    if k == l {
-                        hkl += 2.0 * r2 * ws.aty[k] * ws.aty[k];
-                        tr_skl = -2.0 * r2 * ak.dot(&ws.pa[k]);
-                    }
-                    2.0 * r4 * (mk.dot(&ws.pa[l]) * ml.dot(&ws.pa[k]) + mk.dot(&ws.pm[l]) * ak.dot(&ws.pa[l]))
-                } else if l < nf {
-                    // k = τ: tr(S⁻¹ S⁻¹S_l).
-                    -2.0 * r2 * ws.pm[l].dot(&ws.pa[l])
-                } else {
-                    p.norm_squared()
-                };
-                let mut fkl = tau * hkl;
-                if k == nf {
-                    fkl += ws.hk[l];
-                }
-                if l == nf {
-                    fkl += ws.hk[k];
-                }
-                let mut val = fkl - mu * (tr_skl - tt);
-                if k == l && k < nf {
-                    let u = ws.x[k];
-                    val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
-                }
-                ws.hess[k * n + l] = val;
-                ws.hess[l * n + k] = val;
+            for l in 0..k {
+                hess[l * n + k] = hess[k * n + l];
             }
         }
     }
@@ -684,6 +703,9 @@ impl RftcaFast {
         let ws = &mut self.ws;
         let n = ws.free.len() + 1;
         let scale = (0..n).map(|k| ws.hess[k * n + k].abs()).fold(0.0, f64::max).max(1e-300);
+        if n <= NMAX {
+            return newton_step_fixed(&ws.hess[..n * n], &ws.grad[..n], scale, &mut ws.dx[..n]);
+        }
         for shift in [0.0, 1e-12, 1e-8] {
             ws.chol[..n * n].copy_from_slice(&ws.hess[..n * n]);
             for k in 0..n {
@@ -780,6 +802,7 @@ impl RftcaFast {
             }
             ws.t_gap = 1.0;
         }
+        self.ws.eig_x_valid = false;
         let nu = (3 + 2 * nf) as f64;
         // μ₀ from the objective's scale at the start.
         let Some(pt0) = self.evaluate(rho, Some(1.0), false) else {
@@ -842,6 +865,7 @@ impl RftcaFast {
                     for k in 0..nf {
                         ws.xt[k] = ws.x[k] + alpha * ws.dx[k];
                     }
+                    let mut next = 0.5 * alpha;
                     if let Some(p) = self.evaluate(rho, Some(mu), true) {
                         let phi = p.objective + mu * p.barrier;
                         let slack = 1e-14 * (phi0.abs() + mu);
@@ -849,8 +873,15 @@ impl RftcaFast {
                             accepted = Some(p);
                             break;
                         }
+                        // Backtrack to the minimiser of the quadratic through φ(0), φ'(0) = −dec2
+                        // and φ(α), kept within [α/4, α/2] (Nocedal & Wright 2006, §3.5): one
+                        // trial where halving took two or three after a long step.
+                        let curv = phi - phi0 + alpha * dec2;
+                        if curv > 0.0 {
+                            next = (0.5 * dec2 * alpha * alpha / curv).clamp(0.25 * alpha, 0.5 * alpha);
+                        }
                     }
-                    alpha *= 0.5;
+                    alpha = next;
                 }
                 let Some(p) = accepted else {
                     // No decrease at working precision: as centred as it gets.
@@ -863,6 +894,8 @@ impl RftcaFast {
                 };
                 self.update_duals(mu, alpha);
                 std::mem::swap(&mut self.ws.x, &mut self.ws.xt);
+                self.ws.eig_x = self.ws.eig_t;
+                self.ws.eig_x_valid = true;
                 self.ws.t_gap = p.t;
                 pt = p;
                 if dec2 <= inner_tol && alpha == 1.0 {
@@ -889,7 +922,7 @@ impl RftcaFast {
 ///
 /// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
 /// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
-/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton from `guess`,
+/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
 /// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
 fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
     let eval = |t: f64| -> (f64, f64) {
@@ -919,7 +952,11 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
         } else {
             hi = hi.min(t);
         }
-        let mut next = t - phi / dphi;
+        // Newton on 1/g(t) = 1, g = 1 − φ = Σ nₖ²aₖ/(t + dₖ)² + μ Σ 1/(t + dₖ): 1/g is nearly
+        // linear or convex where g's poles dominate, so from the right the step does not
+        // overshoot into the pole region (Newton on φ itself did, half the time, and fell back
+        // to bisection). Its step is Newton's on φ times g.
+        let mut next = t - (1.0 - phi) * phi / dphi;
         if !(next > lo && next < hi && next.is_finite()) {
             next = if hi.is_finite() { if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi } } else { 2.0 * t };
         }
@@ -931,44 +968,124 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
     t
 }
 
-/// In-place Cholesky of the n×n row-major symmetric `a` (lower factor); false if not ≻ 0.
+/// Σᵢ aᵢbᵢ over the common length (slices: no bounds checks in the loop).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Σⱼ MⱼMⱼᵀ of the columns `m`, accumulated on the six distinct entries.
+fn gram_lower(m: &[Vector3<f64>]) -> Matrix3<f64> {
+    let (mut g00, mut g10, mut g20, mut g11, mut g21, mut g22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for c in m {
+        g00 += c.x * c.x;
+        g10 += c.y * c.x;
+        g20 += c.z * c.x;
+        g11 += c.y * c.y;
+        g21 += c.z * c.y;
+        g22 += c.z * c.z;
+    }
+    Matrix3::new(g00, g10, g20, g10, g11, g21, g20, g21, g22)
+}
+
+/// In-place Cholesky of the n×n row-major symmetric `a` (lower factor, row-oriented
+/// Cholesky–Crout; Golub & Van Loan §4.2); false if not ≻ 0.
 fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+        let (head, tail) = a.split_at_mut((j + 1) * n);
+        let rj = &mut head[j * n..];
+        let d = rj[j] - dot(&rj[..j], &rj[..j]);
+        if !(d > 0.0 && d.is_finite()) {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
+        rj[j] = d;
+        let rj = &rj[..j];
+        for ri in tail.chunks_exact_mut(n) {
+            ri[j] = (ri[j] - dot(&ri[..j], rj)) / d;
         }
     }
     true
 }
 
-/// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`].
-fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i * n + k] * b[k];
+/// Newton systems of up to this order (7 surfaces and τ, the ADMIRE airframe) are solved in
+/// fixed-size arrays, [`newton_step_fixed`]; larger airframes take the slice routines.
+const NMAX: usize = 8;
+
+/// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
+/// array with the identity on the padding (which solves to 0), so every loop has a constant
+/// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
+fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
+    let n = grad.len();
+    let mut h = [[0.0; NMAX]; NMAX];
+    for (i, hi) in h.iter_mut().enumerate() {
+        if i < n {
+            hi[..n].copy_from_slice(&hess[i * n..(i + 1) * n]);
+        } else {
+            hi[i] = 1.0;
         }
-        b[i] = s / l[i * n + i];
     }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * b[k];
+    let mut b = [0.0; NMAX];
+    for i in 0..n {
+        b[i] = -grad[i];
+    }
+    for shift in [0.0, 1e-12, 1e-8] {
+        let mut l = [[0.0; NMAX]; NMAX];
+        let mut ok = true;
+        for j in 0..NMAX {
+            let mut d = h[j][j] + if j < n { shift * scale } else { 0.0 };
+            for k in 0..j {
+                d -= l[j][k] * l[j][k];
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                ok = false;
+                break;
+            }
+            let d = d.sqrt();
+            l[j][j] = d;
+            for i in j + 1..NMAX {
+                let mut s = h[i][j];
+                for k in 0..j {
+                    s -= l[i][k] * l[j][k];
+                }
+                l[i][j] = s / d;
+            }
         }
-        b[i] = s / l[i * n + i];
+        if !ok {
+            continue;
+        }
+        let mut x = b;
+        for i in 0..NMAX {
+            for k in 0..i {
+                x[i] -= l[i][k] * x[k];
+            }
+            x[i] /= l[i][i];
+        }
+        for i in (0..NMAX).rev() {
+            for k in i + 1..NMAX {
+                x[i] -= l[k][i] * x[k];
+            }
+            x[i] /= l[i][i];
+        }
+        dx.copy_from_slice(&x[..n]);
+        return dx.iter().all(|v| v.is_finite());
+    }
+    false
+}
+
+/// Solve L Lᵀ x = b in place with the factor from [`cholesky_in_place`] (both
+/// substitutions by rows of L).
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    let (l, b) = (&l[..n * n], &mut b[..n]);
+    for (i, row) in l.chunks_exact(n).enumerate() {
+        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
+    }
+    for (i, row) in l.chunks_exact(n).enumerate().rev() {
+        b[i] /= row[i];
+        let bi = b[i];
+        for (bk, lk) in b[..i].iter_mut().zip(&row[..i]) {
+            *bk -= lk * bi;
+        }
     }
 }
 
@@ -1064,6 +1181,32 @@ impl Allocator for RftcaFast {
 mod tests {
     use super::*;
     use crate::airframe::Airframe;
+
+    /// Both Newton solvers (the fixed-size one of n ≤ 8 and the slice one of larger airframes)
+    /// against the residual ‖H dx + g‖ of the system itself, on SPD H = AᵀA + I.
+    #[test]
+    fn newton_solvers_solve_the_system() {
+        for n in [1, 5, 8, 11] {
+            let a = DMatrix::from_fn(n, n, |i, j| ((3 * i + 7 * j + 1) as f64).sin());
+            let h = a.transpose() * &a + DMatrix::identity(n, n);
+            let g = DVector::from_fn(n, |i, _| ((5 * i + 2) as f64).cos());
+            let flat: Vec<f64> = (0..n * n).map(|k| h[(k / n, k % n)]).collect();
+            let mut chol = flat.clone();
+            assert!(cholesky_in_place(&mut chol, n));
+            let mut slice_dx: Vec<f64> = g.iter().map(|v| -v).collect();
+            cholesky_solve(&chol, n, &mut slice_dx);
+            let mut answers = vec![slice_dx];
+            if n <= NMAX {
+                let mut dx = vec![0.0; n];
+                assert!(newton_step_fixed(&flat, g.as_slice(), 1.0, &mut dx));
+                answers.push(dx);
+            }
+            for dx in answers {
+                let r = &h * DVector::from_vec(dx) + &g;
+                assert!(r.amax() < 1e-12 * (1.0 + h.amax()), "n = {n}: residual {}", r.amax());
+            }
+        }
+    }
 
     /// Gradient and Hessian of objective + μ·barrier against central differences of the value:
     /// the per-surface structure (the rank-2 path, [`RftcaFast::derivatives_single`]).
