@@ -65,18 +65,20 @@
 //! from the others' unless it is declared (then it is the only free offset).
 
 mod model_error;
+mod signature;
 
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
 use model_error::{Gyroscopic, N_NUISANCE};
+use signature::Signatures;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
 struct Fit {
     glr: f64,
-    /// Change time: the fit covers the newest `l` samples of the window.
-    l: usize,
+    /// The onset candidate (a slot of [`Signatures`]) the fit is for.
+    slot: usize,
     coef: Vector4<f64>,
     var: Vector4<f64>,
 }
@@ -190,12 +192,8 @@ pub struct Fdi {
     p: DVector<f64>,
     cov: DMatrix<f64>,
     declared: Vec<bool>,
-    /// GLR window, per sample: S⁻¹ (3×3), S⁻¹e, δ̂.
-    ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
-    /// The moment bias b before each window sample's update.
-    bias_ring: Vec<Vector3<f64>>,
-    ring_len: usize,
-    ring_pos: usize,
+    /// The filter's failure signatures per onset candidate (the GLR bank's data).
+    sig: Signatures,
     best: Option<(Vec<usize>, usize)>,
     /// Measurements processed.
     pub samples: u64,
@@ -210,6 +208,11 @@ pub struct Fdi {
 const OFFSET_MARGIN: f64 = 2.0;
 /// At most this many surfaces declared at once (see `detect`).
 const MAX_DECLARED: usize = 2;
+
+/// Onset candidates of the GLR are started every this many samples.
+fn onset_step(window: usize) -> usize {
+    (window / 10).max(1)
+}
 
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
@@ -247,10 +250,7 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
-            bias_ring: vec![Vector3::zeros(); cfg.window.max(1)],
-            ring_len: 0,
-            ring_pos: 0,
+            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, onset_step(cfg.window)),
             best: None,
             samples: 0,
             detections: Vec::new(),
@@ -278,8 +278,7 @@ impl Fdi {
         self.declared.iter_mut().for_each(|d| *d = false);
         self.detections.clear();
         self.glr.iter_mut().for_each(|g| *g = 0.0);
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
         self.samples = 0;
         self.reset_link();
@@ -452,15 +451,6 @@ impl Fdi {
             + self.r
             + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
         let s_inv = s.try_inverse()?;
-        // GLR bank statistics for this sample, before the update.
-        let win = self.cfg.window.max(1);
-        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
-        let slot = &mut self.ring[self.ring_pos];
-        slot.0 = s_inv;
-        slot.1 = s_inv * e;
-        slot.2.copy_from(&self.delta_hat);
-        self.ring_pos = (self.ring_pos + 1) % win;
-        self.ring_len = (self.ring_len + 1).min(win);
         // Update.
         let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
         let mut k = &ph * &s_inv_d; // n × 3
@@ -474,6 +464,8 @@ impl Fdi {
         } else {
             self.cov -= &k * ph.transpose();
         }
+        // The GLR bank's data for this sample: the signatures under the gain used.
+        self.sig.push(&h, &k, &s_inv, &e, &self.b, &self.p);
         self.p += &k * ed;
         self.cov = (&self.cov + self.cov.transpose()) * 0.5;
         for i in 0..m {
@@ -503,59 +495,49 @@ impl Fdi {
     }
 
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
-    /// failed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
-    /// time (the last L samples of the window, L = N, N − N/5, …, ≥ N/5:
-    /// Willsky & Jones's GLR; samples before the change are H0 under both
-    /// hypotheses, so the explained sum of squares of the last L samples is the
-    /// log likelihood ratio for the whole window and fits of different L
+    /// changed at τ": e(k) = Σᵢ ρᵢ(k, τ) [aᵢ; cᵢ] + v(k), with ρ the filter's own
+    /// failure signature ([`signature`]), maximised over the onset candidates τ
+    /// of the window that have at least 2 `onset_step` samples (Willsky & Jones's
+    /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change.
     fn fit(&self, set: &[usize]) -> Option<Fit> {
-        let win = self.cfg.window.max(1);
-        let step = (win / 5).max(1);
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
         }
-        let mut n: Matrix4<f64> = Matrix4::zeros();
-        let mut g: Vector4<f64> = Vector4::zeros();
+        let min_len = 2 * onset_step(self.cfg.window);
         let mut best: Option<Fit> = None;
-        let mut v = [Vector3::zeros(); 4];
-        for l in 1..=self.ring_len {
-            // Newest first.
-            let (s_inv, s_e, d) = &self.ring[(self.ring_pos + win - l) % win];
-            for (k, &i) in set.iter().enumerate() {
-                let bi = Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
-                v[2 * k] = bi * d[i];
-                v[2 * k + 1] = bi;
-            }
-            for k in 0..dim {
-                let u = s_inv * v[k];
-                for j in 0..dim {
-                    n[(k, j)] += v[j].dot(&u);
-                }
-                g[k] += v[k].dot(s_e);
-            }
-            if l % step != 0 {
+        for (idx, slot) in self.sig.slots.iter().enumerate() {
+            if !slot.active || slot.len < min_len {
                 continue;
             }
-            if let Some(f) = self.fit_constrained(set, &n, &g)
+            let cols: Vec<usize> = set.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
+            let mut n: Matrix4<f64> = Matrix4::zeros();
+            let mut g: Vector4<f64> = Vector4::zeros();
+            for (r, &cr) in cols.iter().enumerate() {
+                g[r] = slot.rhs[cr];
+                for (c, &cc) in cols.iter().enumerate() {
+                    n[(r, c)] = slot.gram[(cr, cc)];
+                }
+            }
+            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g)
                 && best.as_ref().is_none_or(|b| f.glr > b.glr)
             {
-                best = Some(Fit { l, ..f });
+                best = Some(Fit { slot: idx, ..f });
             }
         }
         best
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
-    /// effectiveness φ̂ᵢ + aᵢ lies in its physical range [0, 1 + ρ]. A quadratic's
+    /// effectiveness φᵢ⁰ + aᵢ (φ⁰ = φ̂ at the onset) lies in its physical range [0, 1 + ρ]. A quadratic's
     /// maximum over that box, when the free one is outside, lies on its boundary:
     /// an active set fixes those a there and maximises over the rest (at most
     /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
     /// nearly collinear in a short window) fitted, against JSBSim, as eff −1.6
     /// with a stuck position of 12 deg for a lost surface.
-    fn fit_constrained(&self, set: &[usize], n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
+    fn fit_constrained(&self, set: &[usize], phi0: &DVector<f64>, n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
         let dim = 2 * set.len();
         let mut fixed: Vec<(usize, f64)> = Vec::with_capacity(dim);
         let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
@@ -594,9 +576,9 @@ impl Fdi {
                 .enumerate()
                 .filter(|&(k, _)| fixed.iter().all(|f| f.0 != 2 * k))
                 .filter_map(|(k, &i)| {
-                    let eff = self.p[i] + theta[2 * k];
+                    let eff = phi0[i] + theta[2 * k];
                     let lim = eff.clamp(0.0, 1.0 + self.rho);
-                    (lim != eff).then_some((2 * k, lim - self.p[i]))
+                    (lim != eff).then_some((2 * k, lim - phi0[i]))
                 })
                 .collect();
             if out.is_empty() {
@@ -606,13 +588,13 @@ impl Fdi {
             (theta, var) = solve(&fixed)?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
-        Some(Fit { glr, l: 0, coef: theta, var })
+        Some(Fit { glr, slot: 0, coef: theta, var })
     }
 
     fn detect(&mut self) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        if self.ring_len < self.cfg.window.max(1) {
+        if self.sig.count() < self.cfg.window.max(1) {
             return None;
         }
         let free: Vec<usize> = (0..m).filter(|&i| !self.declared[i]).collect();
@@ -641,7 +623,10 @@ impl Fdi {
         let pass: Vec<(usize, f64, f64, f64, f64)> = set
             .iter()
             .enumerate()
-            .map(|(k, &i)| (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]))
+            .map(|(k, &i)| {
+                let phi0 = self.sig.slots[fit.slot].phi0[i];
+                (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1])
+            })
             .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
             // Plausibility: a fitted position outside the surface's limits is model error.
             .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
@@ -667,15 +652,14 @@ impl Fdi {
         if count < self.cfg.confirm.max(1) {
             return None;
         }
-        // The bias has been following the fault's moment since the change (it is
-        // slow, not blind): back to its value before the change, so that the
-        // declared surface's parameters take the fault (Willsky & Jones's state
-        // correction on detection).
-        let win = self.cfg.window.max(1);
-        if fit.l >= 1 && fit.l <= self.ring_len {
-            let b0 = self.bias_ring[(self.ring_pos + win - fit.l) % win];
-            for j in 0..3 {
-                self.p[2 * m + j] = b0[j];
+        // The other states (φⱼ, the bias b, ψ) have been absorbing the change since
+        // τ: correct them by its estimated effect Δp = G θ̂ (Willsky & Jones's state
+        // correction on detection, eq. 3.13), so that the declared surfaces'
+        // parameters take the fault.
+        let g = &self.sig.slots[fit.slot].g;
+        for (k, &i) in set.iter().enumerate() {
+            for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
+                self.p.axpy(th, &g.column(col), 1.0);
             }
         }
         let mut first = None;
@@ -696,8 +680,7 @@ impl Fdi {
             self.detections.push(det.clone());
             first.get_or_insert(det);
         }
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
         first
     }
