@@ -60,6 +60,19 @@ fn fly(
         plant.step(&u, &DVector::from_element(m, 1.0));
     }
     let f = fc.fdi().unwrap();
+    if std::env::var("SWEEP_VERBOSE").is_ok() {
+        for d in &f.detections {
+            println!(
+                "  surface {} seed {seed} onset {onset}: declared {} at {:.2} s, eff {:.2}, offset {:.2}, glr {:.0}",
+                surface + 1,
+                d.surface + 1,
+                d.sample as f64 * af.ts,
+                d.eff,
+                d.offset,
+                d.glr
+            );
+        }
+    }
     (first, f.fault_flags(), f.position_estimate(surface).unwrap_or(f64::NAN))
 }
 

@@ -70,8 +70,8 @@ mod signature;
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
 use model_error::{Gyroscopic, N_NUISANCE};
-use signature::Signatures;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
+use signature::Signatures;
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
@@ -209,9 +209,14 @@ const OFFSET_MARGIN: f64 = 2.0;
 /// At most this many surfaces declared at once (see `detect`).
 const MAX_DECLARED: usize = 2;
 
-/// Onset candidates of the GLR are started every this many samples.
-fn onset_step(window: usize) -> usize {
-    (window / 10).max(1)
+/// Onset candidates of the GLR are started every this many samples: every
+/// sample. A strong change (a stuck surface's GLR is 2e4) fitted from a τ even a
+/// few samples off leaves a misfit larger than the gap between two near-parallel
+/// hypotheses: with a candidate every 5 samples the sweep of every surface stuck
+/// (tests/fdi_stuck_sweep.rs) ended with a wrong set in 12 of 42 runs, with one
+/// every sample in none of 56.
+fn onset_step(_window: usize) -> usize {
+    1
 }
 
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
@@ -497,7 +502,7 @@ impl Fdi {
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
     /// changed at τ": e(k) = Σᵢ ρᵢ(k, τ) [aᵢ; cᵢ] + v(k), with ρ the filter's own
     /// failure signature ([`signature`]), maximised over the onset candidates τ
-    /// of the window that have at least 2 `onset_step` samples (Willsky & Jones's
+    /// of the window that have at least N/5 samples (Willsky & Jones's
     /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change.
@@ -506,7 +511,7 @@ impl Fdi {
         if dim == 0 || dim > 4 {
             return None;
         }
-        let min_len = 2 * onset_step(self.cfg.window);
+        let min_len = (self.cfg.window / 5).max(1);
         let mut best: Option<Fit> = None;
         for (idx, slot) in self.sig.slots.iter().enumerate() {
             if !slot.active || slot.len < min_len {
