@@ -95,31 +95,49 @@ fn paper_cases_isolated_within_two_seconds_and_rms_ratio_at_most_1_3() {
 fn stuck_surface_detected_and_its_position_estimated_within_one_degree() {
     let (af, ctrl) = setup();
     let m = af.n_surfaces();
-    // (seed, surface, tolerance deg). δlie's estimate regressed to 3.3 deg (1.7 off)
-    // with the 6-DoF nuisance model (model_error): the issue's 1 deg holds for δrie
-    // only; README "Fault detection on board", Not done.
-    for (seed, surface, tol) in [(1u64, 3usize, 1.0), (2, 3, 1.0), (3, 4, 2.0)] {
+    // Every surface stuck at +5 deg in turn, each with its own seed, θ and onset (in
+    // the return roll, 6.5 s, or half a second later), the near-parallel pairs
+    // (δroe/δrie, δlie/δloe, 13° apart) included.
+    for surface in 0..m {
+        let seed = 1 + surface as u64;
+        let onset = if surface % 2 == 0 { 6.5 } else { 7.0 };
         let mut c = cfg(&af, FaultCase::None, seed, theta_on_sphere(af.rho, seed + 40, m), true);
-        c.surface_fault = Some(SurfaceFault { surface, onset: 6.5, eff: 1.0, stuck_at: Some(5.0) });
-        let tr = run(&af, &ctrl, &c).unwrap();
-        let t = flagged_at(&tr, surface).expect("stuck surface never flagged");
-        // The plant's truth: the surface position it applied.
-        let last = tr.samples.last().unwrap();
-        assert_eq!(last.delta[surface], 5.0);
-        // The estimator's position estimate at the end of the same run.
-        let (pos, eff) = stuck_estimate(&af, &ctrl, &c);
+        c.surface_fault = Some(SurfaceFault { surface, onset, eff: 1.0, stuck_at: Some(5.0) });
+        let s = stuck_run(&af, &ctrl, &c);
+        let t = s.flagged.unwrap_or_else(|| panic!("stuck surface {} never flagged", surface + 1));
         println!(
-            "stuck surface {} at +5 deg: flagged {:.2} s after onset, position estimate {pos:.3} deg, eff_hat {eff:.3}",
+            "stuck surface {} at +5 deg (seed {seed}, onset {onset} s): flagged {:.2} s after onset, position \
+             estimate {:.3} deg, eff_hat {:.3}, declared at the end {:07b}",
             surface + 1,
-            t - 6.5
+            t - onset,
+            s.position,
+            s.eff,
+            s.flags
         );
-        assert!(t - 6.5 <= 2.0);
-        assert!((pos - 5.0).abs() < tol, "position estimate {pos}");
+        // The plant's truth: the surface position it applied.
+        assert_eq!(s.delta_true, 5.0);
+        assert!(t > onset && t - onset <= 2.0, "surface {}: flagged at {t}", surface + 1);
+        assert!((s.position - 5.0).abs() < 1.0, "surface {}: position estimate {}", surface + 1, s.position);
+        // Only the stuck surface is declared at the end.
+        assert_eq!(s.flags, 1 << surface, "surface {}: declared {:07b}", surface + 1, s.flags);
     }
 }
 
+/// What [`stuck_run`] measured.
+struct Stuck {
+    /// First time (s) the stuck surface is declared.
+    flagged: Option<f64>,
+    /// The estimator's position estimate and eff_hat of it at the end.
+    position: f64,
+    eff: f64,
+    /// The fault flags at the end.
+    flags: u32,
+    /// The plant's position of the surface at the end.
+    delta_true: f64,
+}
+
 /// Run the loop by hand to read the estimator's position estimate at the end.
-fn stuck_estimate(af: &Airframe, ctrl: &VirtualController, c: &SimConfig) -> (f64, f64) {
+fn stuck_run(af: &Airframe, ctrl: &VirtualController, c: &SimConfig) -> Stuck {
     use nalgebra::DVector;
     use rftca::flight_control::FlightControl;
     use rftca::simulation::plant::Plant;
@@ -129,17 +147,27 @@ fn stuck_estimate(af: &Airframe, ctrl: &VirtualController, c: &SimConfig) -> (f6
     fc.enable_fdi(c.fdi.clone().unwrap());
     let none = vec![None; af.n_surfaces()];
     let steps = (c.duration / af.ts).round() as u64;
+    let mut flagged = None;
     for k in 0..=steps {
         let t = k as f64 * af.ts;
         if sf.active(k, af.ts) {
-            plant.actuators.set_stuck(sf.surface, Some(5.0));
+            plant.actuators.set_stuck(sf.surface, sf.stuck_at);
         }
         let r = DVector::from_row_slice(&c.scenario.reference(t));
-        let out = fc.step_fdi(&plant.x, &r, &none, None).unwrap();
-        plant.step(&out.allocation.u, &DVector::from_element(af.n_surfaces(), 1.0));
+        let u = fc.step_fdi(&plant.x, &r, &none, None).unwrap().allocation.u.clone();
+        if flagged.is_none() && fc.fdi().unwrap().declared()[sf.surface] {
+            flagged = Some(t);
+        }
+        plant.step(&u, &DVector::from_element(af.n_surfaces(), 1.0));
     }
     let f = fc.fdi().unwrap();
-    (f.position_estimate(sf.surface).unwrap_or(f64::NAN), f.eff_hat()[sf.surface])
+    Stuck {
+        flagged,
+        position: f.position_estimate(sf.surface).unwrap_or(f64::NAN),
+        eff: f.eff_hat()[sf.surface],
+        flags: f.fault_flags(),
+        delta_true: plant.actuators.position()[sf.surface],
+    }
 }
 
 #[test]
@@ -173,11 +201,13 @@ fn no_false_alarm_in_100_fault_free_runs_of_50_s() {
 
 #[test]
 fn smallest_reliably_detected_loss() {
-    // Partial losses of the right inner elevon at 6.5 s: detected in every seed
-    // down to a 50 % loss (eff 0.5); the gate (eff + 3σ < 0.6) sets the floor.
+    // Partial losses of the right inner elevon at 6.5 s: detected within 2 s in every
+    // seed down to a 70 % loss (eff 0.3); a 50 % loss in every seed, but only within
+    // 4 s (the gate, eff + 3σ < 0.6, needs σ < 0.03 of an unbiased estimate of about
+    // 0.5 (1 + θᵢ)). README "Fault detection on board".
     let (af, ctrl) = setup();
     let m = af.n_surfaces();
-    for eff in [0.0, 0.3, 0.5] {
+    for (eff, bound) in [(0.0, 2.0), (0.3, 2.0), (0.5, 4.0)] {
         let mut delays = vec![];
         for seed in 1..=4u64 {
             let mut c = cfg(&af, FaultCase::None, seed, theta_on_sphere(af.rho, seed + 70, m), true);
@@ -187,6 +217,6 @@ fn smallest_reliably_detected_loss() {
             delays.push(t - 6.5);
         }
         println!("loss to eff {eff}: delays {delays:.2?} s");
-        assert!(delays.iter().all(|&d| d > 0.0 && d <= 2.0), "{delays:?}");
+        assert!(delays.iter().all(|&d| d > 0.0 && d <= bound), "{delays:?}");
     }
 }

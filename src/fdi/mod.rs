@@ -81,6 +81,9 @@ struct Fit {
     slot: usize,
     coef: Vector4<f64>,
     var: Vector4<f64>,
+    /// The unconstrained fit's coefficients and variances, for the gate.
+    coef_free: Vector4<f64>,
+    var_free: Vector4<f64>,
 }
 
 /// Tuning of the estimator and detector.
@@ -195,6 +198,8 @@ pub struct Fdi {
     /// The filter's failure signatures per onset candidate (the GLR bank's data).
     sig: Signatures,
     best: Option<(Vec<usize>, usize)>,
+    /// The best hypothesis's GLR exceeded the threshold at the last sample (gate or not).
+    testing: bool,
     /// Measurements processed.
     pub samples: u64,
     /// Every declaration so far, in order.
@@ -257,6 +262,7 @@ impl Fdi {
             declared: vec![false; m],
             sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, onset_step(cfg.window)),
             best: None,
+            testing: false,
             samples: 0,
             detections: Vec::new(),
             glr: vec![0.0; m],
@@ -285,6 +291,7 @@ impl Fdi {
         self.glr.iter_mut().for_each(|g| *g = 0.0);
         self.sig.reset();
         self.best = None;
+        self.testing = false;
         self.samples = 0;
         self.reset_link();
     }
@@ -401,10 +408,11 @@ impl Fdi {
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        // While a change is under test (a hypothesis passed the threshold and the
-        // gate at the last sample) the bias is frozen, so that it does not absorb the
-        // change being tested.
-        let frozen = self.best.is_some();
+        // While a change is under test (the best hypothesis passed the threshold at
+        // the last sample, gate or not) the bias is frozen, so that it does not absorb
+        // the change being tested: a constant moment is what separates c from b only
+        // while b does not follow it.
+        let frozen = self.best.is_some() || self.testing;
         if !frozen {
             // A declared surface's free offset cᵢ and b are not separately observable
             // along bᵢ: no random walk of b there (process noise in an unobservable
@@ -575,6 +583,7 @@ impl Fdi {
             Some((nci * gc, var))
         };
         let (mut theta, mut var) = solve(&fixed)?;
+        let (coef_free, var_free) = (theta, var);
         for _ in 0..set.len() {
             let out: Vec<(usize, f64)> = set
                 .iter()
@@ -593,7 +602,7 @@ impl Fdi {
             (theta, var) = solve(&fixed)?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
-        Some(Fit { glr, slot: 0, coef: theta, var })
+        Some(Fit { glr, slot: 0, coef: theta, var, coef_free, var_free })
     }
 
     fn detect(&mut self) -> Option<Detection> {
@@ -625,14 +634,23 @@ impl Fdi {
                 }
             }
         }
+        self.testing = fit.glr > self.cfg.glr_threshold;
         let pass: Vec<(usize, f64, f64, f64, f64)> = set
             .iter()
             .enumerate()
+            // The gate on the unconstrained fit: an effectiveness fixed on its bound 0
+            // has variance 0, and so a weak hypothesis (GLR 59, fitted below 0) passed
+            // the gate on the linear model, declaring a healthy rudder 30 s after
+            // another surface stuck. The free fit's upper bound is the tail of the
+            // posterior that the bound truncates.
+            .filter(|&(k, _)| {
+                let phi0 = self.sig.slots[fit.slot].phi0[set[k]];
+                phi0 + fit.coef_free[2 * k] + self.cfg.gate_z * fit.var_free[2 * k].max(0.0).sqrt() < self.cfg.fault_eff
+            })
             .map(|(k, &i)| {
                 let phi0 = self.sig.slots[fit.slot].phi0[i];
                 (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1])
             })
-            .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
             // Plausibility: a fitted position outside the surface's limits is model error.
             .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
             .collect();
@@ -687,6 +705,7 @@ impl Fdi {
         }
         self.sig.reset();
         self.best = None;
+        self.testing = false;
         first
     }
 

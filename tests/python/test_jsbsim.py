@@ -339,10 +339,8 @@ def test_fdi_on_by_default_declares_nothing_in_the_fault_free_manoeuvre(tmp_path
         assert ev == [], ev
 
 
-# (case, lost servo, damaged servo, bound on the isolation delay, s). Case 2 misses the
-# issue's 2 s on seed 8 (δlie, 12° from δloe, declared first and withdrawn later; δloe
-# at 2.88 s): its bound is what was measured, README "Fault detection on board".
-@pytest.mark.parametrize("case,lost,damaged,bound", [("case1", 4, 7, 2.0), ("case2", 6, 7, 3.0)])
+# (case, lost servo, damaged servo, bound on the isolation delay, s): the issue's 2 s.
+@pytest.mark.parametrize("case,lost,damaged,bound", [("case1", 4, 7, 2.0), ("case2", 6, 7, 2.0)])
 def test_fdi_told_nothing_isolates_the_lost_surface(tmp_path_factory, case, lost, damaged, bound):
     """Paper cases 1 (δrie lost, rudder 0.8) and 2 (δloe lost, rudder 0.7) at 6.5 s, the
     gateway told nothing, FDI on by default: the lost surface is declared within the bound
