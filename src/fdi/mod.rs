@@ -36,8 +36,10 @@
 //! 2. **A bank of GLR tests** (Willsky & Jones 1976; Basseville & Nikiforov,
 //!    *Detection of Abrupt Changes*, 1993, §2.4 and §7.2), one per surface, on
 //!    the filter's innovations e(k) (covariance S(k) = H P Hᵀ + R): hypothesis
-//!    i is "surface i changed": e(k) = bᵢ (a δ̂ᵢ(k) + c) + v with unknown (a, c)
-//!    over a sliding window of N samples. The generalised likelihood ratio is
+//!    (i, τ) is "surface i changed at τ": e(k) = ρᵢ(k, τ) [a; c] + v with unknown
+//!    (a, c), ρ the filter's own failure signature ([`signature`]: at τ it is
+//!    bᵢ (δ̂ᵢ(k), 1), afterwards less what the filter absorbs), τ any sample of
+//!    a sliding window of N samples. The generalised likelihood ratio is
 //!    the weighted LS fit's explained sum of squares, χ²(2) under no change:
 //!    P(GLR > h) = exp(−h/2) in closed form. GLR and not CUSUM because the size
 //!    of the change is unknown (a partial loss, a loss, a surface stuck
@@ -220,9 +222,7 @@ const MAX_DECLARED: usize = 2;
 /// hypotheses: with a candidate every 5 samples the sweep of every surface stuck
 /// (tests/fdi_stuck_sweep.rs) ended with a wrong set in 12 of 42 runs, with one
 /// every sample in none of 56.
-fn onset_step(_window: usize) -> usize {
-    1
-}
+const ONSET_STEP: usize = 1;
 
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
@@ -260,7 +260,7 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, onset_step(cfg.window)),
+            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, ONSET_STEP),
             best: None,
             testing: false,
             samples: 0,

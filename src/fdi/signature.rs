@@ -89,7 +89,7 @@ impl Signatures {
         phi: &DVector<f64>,
     ) {
         let m = self.m;
-        if self.count % self.step == 0 {
+        if self.count.is_multiple_of(self.step) {
             let n_slots = self.slots.len();
             let s = &mut self.slots[self.next];
             self.next = (self.next + 1) % n_slots;
