@@ -36,8 +36,10 @@
 //! 2. **A bank of GLR tests** (Willsky & Jones 1976; Basseville & Nikiforov,
 //!    *Detection of Abrupt Changes*, 1993, §2.4 and §7.2), one per surface, on
 //!    the filter's innovations e(k) (covariance S(k) = H P Hᵀ + R): hypothesis
-//!    i is "surface i changed": e(k) = bᵢ (a δ̂ᵢ(k) + c) + v with unknown (a, c)
-//!    over a sliding window of N samples. The generalised likelihood ratio is
+//!    (i, τ) is "surface i changed at τ": e(k) = ρᵢ(k, τ) [a; c] + v with unknown
+//!    (a, c), ρ the filter's own failure signature ([`signature`]: at τ it is
+//!    bᵢ (δ̂ᵢ(k), 1), afterwards less what the filter absorbs), τ any sample of
+//!    a sliding window of N samples. The generalised likelihood ratio is
 //!    the weighted LS fit's explained sum of squares, χ²(2) under no change:
 //!    P(GLR > h) = exp(−h/2) in closed form. GLR and not CUSUM because the size
 //!    of the change is unknown (a partial loss, a loss, a surface stuck
@@ -65,20 +67,25 @@
 //! from the others' unless it is declared (then it is the only free offset).
 
 mod model_error;
+mod signature;
 
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
 use model_error::{Gyroscopic, N_NUISANCE};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
+use signature::Signatures;
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
 struct Fit {
     glr: f64,
-    /// Change time: the fit covers the newest `l` samples of the window.
-    l: usize,
+    /// The onset candidate (a slot of [`Signatures`]) the fit is for.
+    slot: usize,
     coef: Vector4<f64>,
     var: Vector4<f64>,
+    /// The unconstrained fit's coefficients and variances, for the gate.
+    coef_free: Vector4<f64>,
+    var_free: Vector4<f64>,
 }
 
 /// Tuning of the estimator and detector.
@@ -190,13 +197,11 @@ pub struct Fdi {
     p: DVector<f64>,
     cov: DMatrix<f64>,
     declared: Vec<bool>,
-    /// GLR window, per sample: S⁻¹ (3×3), S⁻¹e, δ̂.
-    ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
-    /// The moment bias b before each window sample's update.
-    bias_ring: Vec<Vector3<f64>>,
-    ring_len: usize,
-    ring_pos: usize,
+    /// The filter's failure signatures per onset candidate (the GLR bank's data).
+    sig: Signatures,
     best: Option<(Vec<usize>, usize)>,
+    /// The best hypothesis's GLR exceeded the threshold at the last sample (gate or not).
+    testing: bool,
     /// Measurements processed.
     pub samples: u64,
     /// Every declaration so far, in order.
@@ -210,6 +215,14 @@ pub struct Fdi {
 const OFFSET_MARGIN: f64 = 2.0;
 /// At most this many surfaces declared at once (see `detect`).
 const MAX_DECLARED: usize = 2;
+
+/// Onset candidates of the GLR are started every this many samples: every
+/// sample. A strong change (a stuck surface's GLR is 2e4) fitted from a τ even a
+/// few samples off leaves a misfit larger than the gap between two near-parallel
+/// hypotheses: with a candidate every 5 samples the sweep of every surface stuck
+/// (tests/fdi_stuck_sweep.rs) ended with a wrong set in 12 of 42 runs, with one
+/// every sample in none of 56.
+const ONSET_STEP: usize = 1;
 
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
@@ -247,11 +260,9 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
-            bias_ring: vec![Vector3::zeros(); cfg.window.max(1)],
-            ring_len: 0,
-            ring_pos: 0,
+            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, ONSET_STEP),
             best: None,
+            testing: false,
             samples: 0,
             detections: Vec::new(),
             glr: vec![0.0; m],
@@ -278,9 +289,9 @@ impl Fdi {
         self.declared.iter_mut().for_each(|d| *d = false);
         self.detections.clear();
         self.glr.iter_mut().for_each(|g| *g = 0.0);
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
+        self.testing = false;
         self.samples = 0;
         self.reset_link();
     }
@@ -397,10 +408,11 @@ impl Fdi {
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        // While a change is under test (a hypothesis passed the threshold and the
-        // gate at the last sample) the bias is frozen, so that it does not absorb the
-        // change being tested.
-        let frozen = self.best.is_some();
+        // While a change is under test (the best hypothesis passed the threshold at
+        // the last sample, gate or not) the bias is frozen, so that it does not absorb
+        // the change being tested: a constant moment is what separates c from b only
+        // while b does not follow it.
+        let frozen = self.best.is_some() || self.testing;
         if !frozen {
             // A declared surface's free offset cᵢ and b are not separately observable
             // along bᵢ: no random walk of b there (process noise in an unobservable
@@ -452,15 +464,6 @@ impl Fdi {
             + self.r
             + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
         let s_inv = s.try_inverse()?;
-        // GLR bank statistics for this sample, before the update.
-        let win = self.cfg.window.max(1);
-        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
-        let slot = &mut self.ring[self.ring_pos];
-        slot.0 = s_inv;
-        slot.1 = s_inv * e;
-        slot.2.copy_from(&self.delta_hat);
-        self.ring_pos = (self.ring_pos + 1) % win;
-        self.ring_len = (self.ring_len + 1).min(win);
         // Update.
         let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
         let mut k = &ph * &s_inv_d; // n × 3
@@ -474,6 +477,8 @@ impl Fdi {
         } else {
             self.cov -= &k * ph.transpose();
         }
+        // The GLR bank's data for this sample: the signatures under the gain used.
+        self.sig.push(&h, &k, &s_inv, &e, &self.b, &self.p);
         self.p += &k * ed;
         self.cov = (&self.cov + self.cov.transpose()) * 0.5;
         for i in 0..m {
@@ -503,59 +508,49 @@ impl Fdi {
     }
 
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
-    /// failed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
-    /// time (the last L samples of the window, L = N, N − N/5, …, ≥ N/5:
-    /// Willsky & Jones's GLR; samples before the change are H0 under both
-    /// hypotheses, so the explained sum of squares of the last L samples is the
-    /// log likelihood ratio for the whole window and fits of different L
+    /// changed at τ": e(k) = Σᵢ ρᵢ(k, τ) [aᵢ; cᵢ] + v(k), with ρ the filter's own
+    /// failure signature ([`signature`]), maximised over the onset candidates τ
+    /// of the window that have at least N/5 samples (Willsky & Jones's
+    /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change.
     fn fit(&self, set: &[usize]) -> Option<Fit> {
-        let win = self.cfg.window.max(1);
-        let step = (win / 5).max(1);
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
         }
-        let mut n: Matrix4<f64> = Matrix4::zeros();
-        let mut g: Vector4<f64> = Vector4::zeros();
+        let min_len = (self.cfg.window / 5).max(1);
         let mut best: Option<Fit> = None;
-        let mut v = [Vector3::zeros(); 4];
-        for l in 1..=self.ring_len {
-            // Newest first.
-            let (s_inv, s_e, d) = &self.ring[(self.ring_pos + win - l) % win];
-            for (k, &i) in set.iter().enumerate() {
-                let bi = Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
-                v[2 * k] = bi * d[i];
-                v[2 * k + 1] = bi;
-            }
-            for k in 0..dim {
-                let u = s_inv * v[k];
-                for j in 0..dim {
-                    n[(k, j)] += v[j].dot(&u);
-                }
-                g[k] += v[k].dot(s_e);
-            }
-            if l % step != 0 {
+        for (idx, slot) in self.sig.slots.iter().enumerate() {
+            if !slot.active || slot.len < min_len {
                 continue;
             }
-            if let Some(f) = self.fit_constrained(set, &n, &g)
+            let cols: Vec<usize> = set.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
+            let mut n: Matrix4<f64> = Matrix4::zeros();
+            let mut g: Vector4<f64> = Vector4::zeros();
+            for (r, &cr) in cols.iter().enumerate() {
+                g[r] = slot.rhs[cr];
+                for (c, &cc) in cols.iter().enumerate() {
+                    n[(r, c)] = slot.gram[(cr, cc)];
+                }
+            }
+            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g)
                 && best.as_ref().is_none_or(|b| f.glr > b.glr)
             {
-                best = Some(Fit { l, ..f });
+                best = Some(Fit { slot: idx, ..f });
             }
         }
         best
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
-    /// effectiveness φ̂ᵢ + aᵢ lies in its physical range [0, 1 + ρ]. A quadratic's
+    /// effectiveness φᵢ⁰ + aᵢ (φ⁰ = φ̂ at the onset) lies in its physical range [0, 1 + ρ]. A quadratic's
     /// maximum over that box, when the free one is outside, lies on its boundary:
     /// an active set fixes those a there and maximises over the rest (at most
     /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
     /// nearly collinear in a short window) fitted, against JSBSim, as eff −1.6
     /// with a stuck position of 12 deg for a lost surface.
-    fn fit_constrained(&self, set: &[usize], n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
+    fn fit_constrained(&self, set: &[usize], phi0: &DVector<f64>, n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
         let dim = 2 * set.len();
         let mut fixed: Vec<(usize, f64)> = Vec::with_capacity(dim);
         let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
@@ -588,15 +583,16 @@ impl Fdi {
             Some((nci * gc, var))
         };
         let (mut theta, mut var) = solve(&fixed)?;
+        let (coef_free, var_free) = (theta, var);
         for _ in 0..set.len() {
             let out: Vec<(usize, f64)> = set
                 .iter()
                 .enumerate()
                 .filter(|&(k, _)| fixed.iter().all(|f| f.0 != 2 * k))
                 .filter_map(|(k, &i)| {
-                    let eff = self.p[i] + theta[2 * k];
+                    let eff = phi0[i] + theta[2 * k];
                     let lim = eff.clamp(0.0, 1.0 + self.rho);
-                    (lim != eff).then_some((2 * k, lim - self.p[i]))
+                    (lim != eff).then_some((2 * k, lim - phi0[i]))
                 })
                 .collect();
             if out.is_empty() {
@@ -606,13 +602,13 @@ impl Fdi {
             (theta, var) = solve(&fixed)?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
-        Some(Fit { glr, l: 0, coef: theta, var })
+        Some(Fit { glr, slot: 0, coef: theta, var, coef_free, var_free })
     }
 
     fn detect(&mut self) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        if self.ring_len < self.cfg.window.max(1) {
+        if self.sig.count() < self.cfg.window.max(1) {
             return None;
         }
         let free: Vec<usize> = (0..m).filter(|&i| !self.declared[i]).collect();
@@ -638,11 +634,23 @@ impl Fdi {
                 }
             }
         }
+        self.testing = fit.glr > self.cfg.glr_threshold;
         let pass: Vec<(usize, f64, f64, f64, f64)> = set
             .iter()
             .enumerate()
-            .map(|(k, &i)| (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]))
-            .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
+            // The gate on the unconstrained fit: an effectiveness fixed on its bound 0
+            // has variance 0, and so a weak hypothesis (GLR 59, fitted below 0) passed
+            // the gate on the linear model, declaring a healthy rudder 30 s after
+            // another surface stuck. The free fit's upper bound is the tail of the
+            // posterior that the bound truncates.
+            .filter(|&(k, _)| {
+                let phi0 = self.sig.slots[fit.slot].phi0[set[k]];
+                phi0 + fit.coef_free[2 * k] + self.cfg.gate_z * fit.var_free[2 * k].max(0.0).sqrt() < self.cfg.fault_eff
+            })
+            .map(|(k, &i)| {
+                let phi0 = self.sig.slots[fit.slot].phi0[i];
+                (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1])
+            })
             // Plausibility: a fitted position outside the surface's limits is model error.
             .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
             .collect();
@@ -667,15 +675,14 @@ impl Fdi {
         if count < self.cfg.confirm.max(1) {
             return None;
         }
-        // The bias has been following the fault's moment since the change (it is
-        // slow, not blind): back to its value before the change, so that the
-        // declared surface's parameters take the fault (Willsky & Jones's state
-        // correction on detection).
-        let win = self.cfg.window.max(1);
-        if fit.l >= 1 && fit.l <= self.ring_len {
-            let b0 = self.bias_ring[(self.ring_pos + win - fit.l) % win];
-            for j in 0..3 {
-                self.p[2 * m + j] = b0[j];
+        // The other states (φⱼ, the bias b, ψ) have been absorbing the change since
+        // τ: correct them by its estimated effect Δp = G θ̂ (Willsky & Jones's state
+        // correction on detection, eq. 3.13), so that the declared surfaces'
+        // parameters take the fault.
+        let g = &self.sig.slots[fit.slot].g;
+        for (k, &i) in set.iter().enumerate() {
+            for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
+                self.p.axpy(th, &g.column(col), 1.0);
             }
         }
         let mut first = None;
@@ -696,9 +703,9 @@ impl Fdi {
             self.detections.push(det.clone());
             first.get_or_insert(det);
         }
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
+        self.testing = false;
         first
     }
 
