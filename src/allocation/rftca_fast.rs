@@ -67,6 +67,10 @@ use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
+#[path = "rftca_polish.rs"]
+mod polish;
+pub use polish::PolishStats;
+
 /// Default uniqueness weight ε, the same as the SDP's.
 pub use super::rftca::DEFAULT_EPSILON;
 
@@ -259,6 +263,8 @@ pub struct RftcaFast {
     /// Start each solve from the previous answer (default false; see [`RftcaFast::with_warm_start`]).
     warm_start: bool,
     warm: WarmState,
+    /// The exact warm path and polish ([`polish`]).
+    polish: polish::Polish,
 }
 
 impl RftcaFast {
@@ -281,6 +287,7 @@ impl RftcaFast {
             fallback: super::pinv::Pinv::new(af),
             warm_start: false,
             warm: WarmState::new(m),
+            polish: polish::Polish::new(m, q),
         }
     }
 
@@ -323,12 +330,19 @@ impl RftcaFast {
     pub fn with_warm_start(mut self, on: bool) -> Self {
         self.warm_start = on;
         self.warm.valid = false;
+        self.polish.invalidate();
         self
     }
 
     /// Forget the previous optimum: the next solve starts cold.
     pub fn reset_warm_start(&mut self) {
         self.warm.valid = false;
+        self.polish.invalidate();
+    }
+
+    /// Counters of the warm path (attempts, certified answers, Newton steps) since construction.
+    pub fn polish_stats(&self) -> PolishStats {
+        self.polish.stats
     }
 
     /// Set the bound on Newton steps.
@@ -707,21 +721,22 @@ impl RftcaFast {
     /// not end [`Status::Optimal`], the cold start answers (its steps are counted too).
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
-        let warm = self.warm_start
-            && self.warm.valid
-            && self.warm.sigma == self.ws.sigma
-            && self.warm.free.as_slice() == self.ws.free.as_slice();
         let mut spent = 0;
-        if warm {
-            let out = self.centre_path(req.rho, true);
-            if out.1 == Status::Optimal {
-                self.remember(out.1);
-                return out;
+        if self.warm_start {
+            // The exact warm path first ([`polish`]); the cold solve answers if it is not certified.
+            match self.polish_warm(req.rho) {
+                Ok(out) => return out,
+                Err(steps) => spent = steps,
             }
-            spent = out.2;
         }
         let out = self.centre_path(req.rho, false);
         self.remember(out.1);
+        if self.warm_start && out.1 == Status::Optimal {
+            // Polish the barrier's answer and keep its structure for the next warm solve.
+            if let Some(lambda) = self.polish_cold(req.rho) {
+                return (lambda, out.1, out.2 + spent);
+            }
+        }
         (out.0, out.1, out.2 + spent)
     }
 

@@ -1,0 +1,709 @@
+//! The exact warm start and polish of [`RftcaFast`] (issue 12): Newton's method on the
+//! optimality system of the minimax form of RFTCA, accepted only under an exact certificate.
+//!
+//! # The minimax form (SPEC §3, the paper's Eq. 10)
+//!
+//! With N(u) = BWu − d and M(u) = [B₁Wu … B_qWu] (σ-scaled as in [`RftcaFast`], M = M₀ +
+//! Σₖ uₖAₖ linear in u), RFTCA is min over the box of
+//! F(u) = max_{‖φ‖≤1} g_φ(u) + Σ εₖ(uₖ − u₀ₖ)², g_φ(u) = ‖N(u) + ρM(u)φ‖².
+//! Each g_φ is a convex quadratic in u. The worst φ lies in the range of Mᵀ: φ = ρMᵀr/τ
+//! for the worst residual r = N + ρMφ ∈ ℝ³ and the multiplier τ of ‖φ‖ ≤ 1, so with
+//! G = ρ²M Mᵀ a maximiser is a solution (r, τ) of
+//!
+//! ```text
+//! (τI − G) r = τN,   rᵀG r = τ²          (inner stationarity and ‖φ‖ = 1),
+//! ```
+//!
+//! the global one when τ ≥ λ_max(G). At the optimum the inner problem is almost always in
+//! the trust-region *hard case* τ = λ_max(G), N ⊥ v_max (measured: 4,000 of 4,002 solves of
+//! the paper loop), where it has two maximisers r± = r₀ ± s v_max and F has a kink.
+//! Danskin's theorem: u* is optimal iff, for the maximisers r₁ … r_k at u* (k ≤ 2 for a
+//! simple λ_max) and convex weights w, u* minimises the convex QP
+//! Σᵢ wᵢ g_{φᵢ}(u) + Σ εₖ(uₖ − u₀ₖ)² over the box.
+//!
+//! # Newton on a smooth square system
+//!
+//! With the active bounds fixed, the unknowns are the inactive uₖ, (rᵢ, τᵢ) for each of the
+//! k maximisers and, for k = 2, the weight w (w₁ = w, w₂ = 1 − w); the equations are the
+//! inner stationarity of each maximiser (4 each), equal values ‖r₁‖² = ‖r₂‖² (k = 2), and
+//! the QP's stationarity on the inactive set,
+//! Dₖ = Σᵢ wᵢ [cₖᵀrᵢ + (ρ²/τᵢ) Σⱼ (A_{k,j}ᵀrᵢ)(Mⱼᵀrᵢ)] + εₖ(uₖ − u₀ₖ) = 0 (½∂g/∂uₖ at fixed φᵢ).
+//! All of it is polynomial in the unknowns, the Jacobian exact (formulas at
+//! [`Polish::newton_system`]); at a strict hard-case optimum (s > 0, 0 < w < 1) it is
+//! nonsingular, so Newton converges quadratically from the previous control step's answer.
+//! Between Newton runs the active set and the structure change as a primal active-set
+//! method would: an inactive uₖ that leaves its box is fixed at the bound, an active one
+//! whose multiplier has the wrong sign is released, w outside [0, 1] drops to the one
+//! maximiser of larger weight (k = 1), and a k = 1 point whose τ < λ_max(G) (a maximiser
+//! that is not the global one) goes over to the hard case (k = 2).
+//!
+//! # The certificate (what makes an answer exact)
+//!
+//! For any φᵢ with ‖φᵢ‖ ≤ 1, w ∈ [0, 1] and u in the box, q(v) = Σᵢ wᵢ g_{φᵢ}(v) + ε-term
+//! is convex and below F(v) everywhere (a max is at least any convex combination), so
+//! L = q(u) + Σₖ min(∂ₖq(u)(loₖ − uₖ), ∂ₖq(u)(hiₖ − uₖ)) ≤ min_box q ≤ F* (the linearisation
+//! of a convex function bounds it below; the Frank–Wolfe gap). An upper bound is
+//! U = F(u), with r²(u) from the S-lemma dual of [`max_over_gram`] (an upper bound on the
+//! worst case, tight at its minimiser). The answer is accepted only when U − L ≤ 1e-11 +
+//! 1e-9·|U|, the cold barrier's own stopping tolerance on its gap bound νμ
+//! ([`super::GAP_ABS`], [`super::GAP_REL`]), so a warm answer is as exact as a cold one;
+//! the λ reported is that dual upper bound on r²(u). Otherwise the cold solve answers.
+
+use super::{GAP_ABS, GAP_REL, RftcaFast, Status, Workspace};
+use crate::allocation::sym3::sym_eigen3;
+use crate::allocation::worst_case::max_over_gram;
+use nalgebra::{Matrix3, Vector3};
+
+/// Newton steps of one warm solve (all active-set and structure changes included).
+const MAX_STEPS: u32 = 10;
+/// Steps after which a Newton run still making relative steps above 1e-2 is given up.
+const DIVERGING: u32 = 4;
+/// Active-set and structure changes of one warm solve.
+const MAX_CHANGES: u32 = 6;
+/// A step this small (relative) leaves an error of its square: time to check the certificate.
+const STEP_CHECK: f64 = 1e-5;
+/// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
+const HARD_GAP: f64 = 1e-4;
+/// A free surface within this fraction of its box width of a bound counts as active.
+const ACTIVE_FRAC: f64 = 1e-7;
+
+/// Counters of the warm path since construction (for measurement).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PolishStats {
+    /// Warm solves tried (a previous answer with the same free set existed).
+    pub attempts: u64,
+    /// Warm solves whose certificate held (the others fell back to the cold solve).
+    pub accepted: u64,
+    /// Newton steps of the warm path, accepted or not.
+    pub steps: u64,
+    /// Polishes of a cold answer tried, and certified.
+    pub crossovers: u64,
+    pub crossovers_certified: u64,
+}
+
+/// The problem data of one solve (the σ-scaled workspace of [`RftcaFast`], free surfaces only).
+pub(super) struct Problem<'a> {
+    pub rho: f64,
+    pub q: usize,
+    pub c: &'a [Vector3<f64>],
+    /// A_{k,j}, flat [k·q + j], with its sparsity.
+    pub a: &'a [Vector3<f64>],
+    pub a_nz: &'a [bool],
+    pub nz: &'a [usize],
+    pub nz_off: &'a [usize],
+    pub m0: &'a [Vector3<f64>],
+    pub n0: Vector3<f64>,
+    pub lo: &'a [f64],
+    pub hi: &'a [f64],
+    pub u0: &'a [f64],
+    pub eps: &'a [f64],
+}
+
+impl Problem<'_> {
+    fn nf(&self) -> usize {
+        self.lo.len()
+    }
+
+    fn js(&self, k: usize) -> &[usize] {
+        &self.nz[self.nz_off[k]..self.nz_off[k + 1]]
+    }
+}
+
+/// State and work arrays of the warm path.
+pub(super) struct Polish {
+    /// A previous certified point exists for the free set `free` and scale σ (an uncertified
+    /// barrier point is kept too, for the record, but not started from: measured, Newton from
+    /// it mostly fails where the crossover did).
+    valid: bool,
+    free: Vec<usize>,
+    sigma: f64,
+    /// The point: u (free surfaces), where each sat in its box, and the active bounds
+    /// (−1 lower, +1 upper, 0 inactive).
+    u: Vec<f64>,
+    frac: Vec<f64>,
+    act: Vec<i8>,
+    /// Number of maximisers k, their (rᵢ, τᵢ), and the weight w of the first.
+    k: usize,
+    r: [Vector3<f64>; 2],
+    tau: [f64; 2],
+    w: f64,
+    // Work arrays.
+    mcol: Vec<Vector3<f64>>,
+    inact: Vec<usize>,
+    /// Per maximiser i and free surface k, flat [i·m + k]: βᵢₖ = ρ²Σⱼ(A_{k,j}ᵀrᵢ)(Mⱼᵀrᵢ),
+    /// gᵢₖ = ∂(Grᵢ)/∂uₖ = ρ²Σⱼ(A_{k,j}Mⱼᵀrᵢ + MⱼA_{k,j}ᵀrᵢ), hᵢₖ = cₖᵀrᵢ + βᵢₖ/τᵢ.
+    beta: Vec<f64>,
+    gk: Vec<Vector3<f64>>,
+    h: Vec<f64>,
+    /// Gradient of the certificate's QP at u (free surfaces).
+    grad: Vec<f64>,
+    jac: Vec<f64>,
+    rhs: Vec<f64>,
+    m: usize,
+    pub(super) stats: PolishStats,
+}
+
+impl Polish {
+    pub(super) fn new(m: usize, q: usize) -> Self {
+        let n = m + 9;
+        Self {
+            valid: false,
+            free: Vec::with_capacity(m),
+            sigma: 1.0,
+            u: vec![0.0; m],
+            frac: vec![0.0; m],
+            act: vec![0; m],
+            k: 1,
+            r: [Vector3::zeros(); 2],
+            tau: [0.0; 2],
+            w: 1.0,
+            mcol: vec![Vector3::zeros(); q],
+            inact: Vec::with_capacity(m),
+            beta: vec![0.0; 2 * m],
+            gk: vec![Vector3::zeros(); 2 * m],
+            h: vec![0.0; 2 * m],
+            grad: vec![0.0; m],
+            jac: vec![0.0; n * n],
+            rhs: vec![0.0; n],
+            m,
+            stats: PolishStats::default(),
+        }
+    }
+
+    pub(super) fn invalidate(&mut self) {
+        self.valid = false;
+    }
+
+    /// N(u) and G(u) = ρ²M Mᵀ at the current u, with the columns of M in `mcol`.
+    fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
+        let mut n = p.n0;
+        self.mcol.copy_from_slice(p.m0);
+        for k in 0..p.nf() {
+            let u = self.u[k];
+            n += p.c[k] * u;
+            for &j in p.js(k) {
+                self.mcol[j] += p.a[k * p.q + j] * u;
+            }
+        }
+        let mut g = Matrix3::zeros();
+        for mj in &self.mcol {
+            g += mj * mj.transpose();
+        }
+        (n, g * (p.rho * p.rho))
+    }
+
+    /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
+    fn per_surface(&mut self, p: &Problem) {
+        let r2 = p.rho * p.rho;
+        for i in 0..self.k {
+            let r = self.r[i];
+            for k in 0..p.nf() {
+                let (mut beta, mut gk) = (0.0, Vector3::zeros());
+                for &j in p.js(k) {
+                    let a = p.a[k * p.q + j];
+                    let (ar, mr) = (a.dot(&r), self.mcol[j].dot(&r));
+                    beta += ar * mr;
+                    gk += a * mr + self.mcol[j] * ar;
+                }
+                let o = i * self.m + k;
+                self.beta[o] = r2 * beta;
+                self.gk[o] = gk * r2;
+                self.h[o] = p.c[k].dot(&r) + r2 * beta / self.tau[i];
+            }
+        }
+    }
+
+    fn weight(&self, i: usize) -> f64 {
+        match (self.k, i) {
+            (1, _) => 1.0,
+            (_, 0) => self.w,
+            _ => 1.0 - self.w,
+        }
+    }
+
+    /// Fill the Newton system J Δ = −F at the current point (unknowns [u_I, r₁, τ₁, (r₂, τ₂,
+    /// w)], equations [D_I, E₁, e₁, (E₂, e₂, V)]); returns its size.
+    ///
+    /// Eᵢ = τᵢrᵢ − Grᵢ − τᵢN, eᵢ = rᵢᵀGrᵢ − τᵢ², V = ‖r₁‖² − ‖r₂‖², Dₖ as in the module
+    /// documentation. Derivatives, with βᵢₖ, gᵢₖ, hᵢₖ as in [`Polish`]:
+    /// ∂Dₖ/∂u_l = Σᵢ wᵢ(ρ²/τᵢ)Σⱼ(A_{k,j}ᵀrᵢ)(A_{l,j}ᵀrᵢ) + εₖδₖₗ, ∂Dₖ/∂rᵢ = wᵢ(cₖ + gᵢₖ/τᵢ),
+    /// ∂Dₖ/∂τᵢ = −wᵢβᵢₖ/τᵢ², ∂Dₖ/∂w = h₁ₖ − h₂ₖ; ∂Eᵢ/∂u_l = −gᵢₗ − τᵢc_l, ∂Eᵢ/∂rᵢ = τᵢI − G,
+    /// ∂Eᵢ/∂τᵢ = rᵢ − N; ∂eᵢ/∂u_l = 2βᵢₗ, ∂eᵢ/∂rᵢ = 2(Grᵢ)ᵀ, ∂eᵢ/∂τᵢ = −2τᵢ;
+    /// ∂V/∂r₁ = 2r₁ᵀ, ∂V/∂r₂ = −2r₂ᵀ.
+    fn newton_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+        let ni = self.inact.len();
+        let dim = ni + 4 * self.k + usize::from(self.k == 2);
+        self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
+        let r2 = p.rho * p.rho;
+        let m = self.m;
+        for (row, &k) in self.inact.iter().enumerate() {
+            let mut d = p.eps[k] * (self.u[k] - p.u0[k]);
+            for i in 0..self.k {
+                let (wi, ri, ti) = (self.weight(i), self.r[i], self.tau[i]);
+                let o = i * m + k;
+                d += wi * self.h[o];
+                for (col, &l) in self.inact.iter().enumerate() {
+                    let mut s = 0.0;
+                    for &j in p.js(k) {
+                        if p.a_nz[l * p.q + j] {
+                            s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
+                        }
+                    }
+                    self.jac[row * dim + col] += wi * r2 * s / ti;
+                }
+                let dr = (p.c[k] + self.gk[o] / ti) * wi;
+                let c0 = ni + 4 * i;
+                for x in 0..3 {
+                    self.jac[row * dim + c0 + x] = dr[x];
+                }
+                self.jac[row * dim + c0 + 3] = -wi * self.beta[o] / (ti * ti);
+            }
+            self.jac[row * dim + row] += p.eps[k];
+            if self.k == 2 {
+                self.jac[row * dim + dim - 1] = self.h[k] - self.h[m + k];
+            }
+            self.rhs[row] = -d;
+        }
+        for i in 0..self.k {
+            let (ri, ti) = (self.r[i], self.tau[i]);
+            let gr = g * ri;
+            let e = ri * ti - gr - n * ti;
+            let c0 = ni + 4 * i;
+            for x in 0..3 {
+                let row = c0 + x;
+                for (col, &l) in self.inact.iter().enumerate() {
+                    self.jac[row * dim + col] = -self.gk[i * m + l][x] - ti * p.c[l][x];
+                }
+                for y in 0..3 {
+                    self.jac[row * dim + c0 + y] = if x == y { ti } else { 0.0 } - g[(x, y)];
+                }
+                self.jac[row * dim + c0 + 3] = ri[x] - n[x];
+                self.rhs[row] = -e[x];
+            }
+            let row = c0 + 3;
+            for (col, &l) in self.inact.iter().enumerate() {
+                self.jac[row * dim + col] = 2.0 * self.beta[i * m + l];
+            }
+            for y in 0..3 {
+                self.jac[row * dim + c0 + y] = 2.0 * gr[y];
+            }
+            self.jac[row * dim + c0 + 3] = -2.0 * ti;
+            self.rhs[row] = -(ri.dot(&gr) - ti * ti);
+        }
+        if self.k == 2 {
+            let row = dim - 1;
+            for y in 0..3 {
+                self.jac[row * dim + ni + y] = 2.0 * self.r[0][y];
+                self.jac[row * dim + ni + 4 + y] = -2.0 * self.r[1][y];
+            }
+            self.rhs[row] = -(self.r[0].norm_squared() - self.r[1].norm_squared());
+        }
+        dim
+    }
+
+    /// The certificate at the current point (module documentation): Some(λ) when
+    /// U − L ≤ the cold path's tolerance, λ = the dual upper bound on r²(u). Leaves the QP's
+    /// gradient in `grad` (for the active-set decisions).
+    fn certify(&mut self, p: &Problem) -> Option<f64> {
+        let nf = p.nf();
+        let (n, g) = self.eval(p);
+        let r2 = max_over_gram(&g, &n);
+        let mut reg = 0.0;
+        for k in 0..nf {
+            let du = self.u[k] - p.u0[k];
+            reg += p.eps[k] * du * du;
+            self.grad[k] = 2.0 * p.eps[k] * du;
+        }
+        let upper = r2 + reg;
+        let mut lower = reg;
+        let rho2 = p.rho * p.rho;
+        for i in 0..self.k {
+            let (ri, ti) = (self.r[i], self.tau[i]);
+            let wi = self.weight(i).clamp(0.0, 1.0);
+            if !(ti > 0.0 && ti.is_finite()) {
+                return None;
+            }
+            let gr = g * ri;
+            // ρMφᵢ = Grᵢ/τᵢ for φᵢ = ρMᵀrᵢ/τᵢ, scaled into the unit ball.
+            let scale = 1.0 / (ti * (ri.dot(&gr).max(0.0).sqrt() / ti).max(1.0));
+            let res = n + gr * scale;
+            lower += wi * res.norm_squared();
+            for k in 0..nf {
+                let mut col = p.c[k];
+                for &j in p.js(k) {
+                    col += p.a[k * p.q + j] * (rho2 * self.mcol[j].dot(&ri) * scale);
+                }
+                self.grad[k] += 2.0 * wi * col.dot(&res);
+            }
+        }
+        for k in 0..nf {
+            let gk = self.grad[k];
+            lower += (gk * (p.lo[k] - self.u[k])).min(gk * (p.hi[k] - self.u[k]));
+        }
+        let ok = upper.is_finite() && lower.is_finite() && upper - lower <= GAP_ABS + GAP_REL * upper.abs();
+        ok.then_some(r2)
+    }
+
+    /// Maximisers of the inner problem at `u` from a barrier point's τ: the hard case's two
+    /// (r₀ ± s v_max, w from the barrier's worst residual) when (τ − λ_max)/τ < [`HARD_GAP`],
+    /// else the one r = τ(τI − G)⁻¹N.
+    fn structure_from(&mut self, n: &Vector3<f64>, g: &Matrix3<f64>, tau_b: f64) {
+        let (p, v) = sym_eigen3(g);
+        let nk = v.transpose() * n;
+        let pmax = p[2];
+        let t = tau_b - pmax;
+        if t <= HARD_GAP * tau_b && pmax > 0.0 {
+            let tau = pmax;
+            let mut r0 = Vector3::zeros();
+            let mut phi2 = 0.0;
+            for j in 0..2 {
+                if tau - p[j] > 1e-12 * tau {
+                    let rj = tau * nk[j] / (tau - p[j]);
+                    r0 += v.column(j) * rj;
+                    phi2 += p[j].max(0.0) * rj * rj / (tau * tau);
+                }
+            }
+            let s = tau * ((1.0 - phi2).max(0.0) / pmax).sqrt();
+            if s > 1e-8 * (r0.norm() + tau.sqrt()) {
+                let vt: Vector3<f64> = v.column(2).into_owned();
+                let alpha = if t > 0.0 { tau_b * nk[2] / t } else { 0.0 };
+                self.k = 2;
+                self.r = [r0 + vt * s, r0 - vt * s];
+                self.tau = [tau, tau];
+                self.w = (0.5 * (1.0 + alpha / s)).clamp(0.02, 0.98);
+                return;
+            }
+            self.k = 1;
+            self.r[0] = r0;
+            self.tau[0] = tau;
+            self.w = 1.0;
+            return;
+        }
+        let mut r = Vector3::zeros();
+        for j in 0..3 {
+            r += v.column(j) * (tau_b * nk[j] / (tau_b - p[j]));
+        }
+        self.k = 1;
+        self.r[0] = r;
+        self.tau[0] = tau_b;
+        self.w = 1.0;
+    }
+
+    /// The maximisers afresh at the current u (the start of a warm solve). A hard case stays one:
+    /// r₀ ± s v_max at τ = λ_max(G(u)) with the previous weight, labelled as before (at the new
+    /// u, N ⊥ v_max holds only to first order, so the secular τ*(u) would say otherwise). A
+    /// single maximiser is recomputed at τ*(u) = argmin f(u, τ), by the secular equation.
+    fn reinit_inner(&mut self, p: &Problem) {
+        let (n, g) = self.eval(p);
+        let (a, v) = sym_eigen3(&g);
+        let nk = v.transpose() * n;
+        let a_max = a[2];
+        if self.k == 1 {
+            let d = a.map(|ak| a_max - ak);
+            let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
+            self.structure_from(&n, &g, a_max + t);
+            return;
+        }
+        if a_max.is_nan() || a_max <= 0.0 {
+            return;
+        }
+        // r₀ and s as in [`Self::structure_from`]; s from the previous one (scaled with √τ) when
+        // the new u is outside the hard case's region (1 − ‖φ₀‖² ≤ 0 there).
+        let tau = a_max;
+        let mut r0 = Vector3::zeros();
+        let mut phi2 = 0.0;
+        for j in 0..2 {
+            if tau - a[j] > 1e-12 * tau {
+                let rj = tau * nk[j] / (tau - a[j]);
+                r0 += v.column(j) * rj;
+                phi2 += a[j].max(0.0) * rj * rj / (tau * tau);
+            }
+        }
+        let s_old = 0.5 * (self.r[0] - self.r[1]).norm();
+        let s_pred = s_old * (tau / self.tau[0]).abs().sqrt();
+        let s2 = tau * tau * (1.0 - phi2) / a_max;
+        let s = if s2 > 0.25 * s_pred * s_pred { s2.sqrt() } else { s_pred };
+        let mut vt: Vector3<f64> = v.column(2).into_owned();
+        if vt.dot(&(self.r[0] - self.r[1])) < 0.0 {
+            vt = -vt;
+        }
+        self.r = [r0 + vt * s, r0 - vt * s];
+        self.tau = [tau, tau];
+    }
+
+    /// The point `x` of a barrier solve, its surfaces within [`ACTIVE_FRAC`] of a bound put
+    /// on it and made active.
+    fn classify(&mut self, p: &Problem, x: &[f64]) {
+        for k in 0..p.nf() {
+            let (lo, hi, u) = (p.lo[k], p.hi[k], x[k]);
+            let frac = (u - lo) / (hi - lo);
+            (self.u[k], self.act[k]) = if frac < ACTIVE_FRAC {
+                (lo, -1)
+            } else if frac > 1.0 - ACTIVE_FRAC {
+                (hi, 1)
+            } else {
+                (u, 0)
+            };
+        }
+    }
+
+    /// Keep the point as the start of the next warm solve.
+    fn keep(&mut self, p: &Problem, free: &[usize], sigma: f64) {
+        self.free.clear();
+        self.free.extend_from_slice(free);
+        self.sigma = sigma;
+        for k in 0..p.nf() {
+            self.frac[k] = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
+        }
+        self.valid = true;
+    }
+
+    /// Newton with active-set and structure changes from the current state until the
+    /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
+    fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
+        let mut steps = 0;
+        let out = self.newton_counted(p, &mut steps);
+        (out, steps)
+    }
+
+    fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
+        let nf = p.nf();
+        let mut changes = 0u32;
+        loop {
+            self.inact.clear();
+            self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
+            if self.k == 2 && self.inact.is_empty() {
+                // No free direction along which the weight is determined: the cold solve.
+                return None;
+            }
+            if *steps >= MAX_STEPS {
+                return None;
+            }
+            let (n, g) = self.eval(p);
+            self.per_surface(p);
+            let dim = self.newton_system(p, &n, &g);
+            if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
+                return None;
+            }
+            *steps += 1;
+            // Apply the step; its size relative to the point decides when to check.
+            let ni = self.inact.len();
+            let mut rel: f64 = 0.0;
+            for (row, &k) in self.inact.iter().enumerate() {
+                let du = self.rhs[row];
+                rel = rel.max(du.abs() / (p.hi[k] - p.lo[k]));
+                self.u[k] += du;
+            }
+            for i in 0..self.k {
+                let c0 = ni + 4 * i;
+                let dr = Vector3::new(self.rhs[c0], self.rhs[c0 + 1], self.rhs[c0 + 2]);
+                rel = rel.max(dr.norm() / self.r[i].norm().max(1e-300));
+                self.r[i] += dr;
+                rel = rel.max(self.rhs[c0 + 3].abs() / self.tau[i].abs().max(1e-300));
+                self.tau[i] += self.rhs[c0 + 3];
+            }
+            if self.k == 2 {
+                rel = rel.max(self.rhs[dim - 1].abs());
+                self.w += self.rhs[dim - 1];
+            }
+            if !rel.is_finite() {
+                return None;
+            }
+            if rel > STEP_CHECK {
+                if *steps >= DIVERGING && rel > 1e-2 {
+                    // Not in Newton's region of fast convergence: the cold solve is cheaper.
+                    return None;
+                }
+                continue;
+            }
+            // Near a solution of this system: structure first, then the certificate.
+            let mut out = false;
+            for &k in &self.inact {
+                if self.u[k] < p.lo[k] {
+                    (self.u[k], self.act[k], out) = (p.lo[k], -1, true);
+                } else if self.u[k] > p.hi[k] {
+                    (self.u[k], self.act[k], out) = (p.hi[k], 1, true);
+                }
+            }
+            if self.k == 2 && !(0.0..=1.0).contains(&self.w) {
+                // One maximiser carries the optimum: keep it alone.
+                if self.w < 0.0 {
+                    self.r[0] = self.r[1];
+                    self.tau[0] = self.tau[1];
+                }
+                (self.k, self.w) = (1, 1.0);
+                out = true;
+            }
+            if out {
+                changes += 1;
+                if changes > MAX_CHANGES {
+                    return None;
+                }
+                continue;
+            }
+            if let Some(lambda) = self.certify(p) {
+                return Some(lambda);
+            }
+            if rel > 1e-12 {
+                // Not yet at the precision the certificate needs.
+                continue;
+            }
+            changes += 1;
+            if changes > MAX_CHANGES {
+                return None;
+            }
+            // Converged but not certified: a bound whose multiplier has the wrong sign, or a
+            // single maximiser that is not the global one.
+            let mut worst = None;
+            let mut worst_val = 0.0;
+            for k in 0..nf {
+                let v = -f64::from(self.act[k]) * self.grad[k];
+                if v < worst_val {
+                    (worst, worst_val) = (Some(k), v);
+                }
+            }
+            if let Some(k) = worst {
+                self.act[k] = 0;
+                let frac = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
+                self.u[k] = p.lo[k] + frac.clamp(1e-6, 1.0 - 1e-6) * (p.hi[k] - p.lo[k]);
+                continue;
+            }
+            if self.k == 1 {
+                let p_max = sym_eigen3(&g).0[2];
+                if self.tau[0] < p_max {
+                    self.structure_from(&n, &g, p_max);
+                    continue;
+                }
+            }
+            return None;
+        }
+    }
+}
+
+/// The free-surface view of the workspace `ws` of [`RftcaFast`] (q uncertainty directions).
+fn problem(ws: &Workspace, q: usize, rho: f64) -> Problem<'_> {
+    let nf = ws.free.len();
+    Problem {
+        rho,
+        q,
+        c: &ws.c[..nf],
+        a: &ws.a[..nf * q],
+        a_nz: &ws.a_nz[..nf * q],
+        nz: &ws.nz,
+        nz_off: &ws.nz_off[..nf + 1],
+        m0: &ws.m0,
+        n0: ws.n0,
+        lo: &ws.lo[..nf],
+        hi: &ws.hi[..nf],
+        u0: &ws.u0[..nf],
+        eps: &ws.eps[..nf],
+    }
+}
+
+impl RftcaFast {
+    /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
+    /// Newton on the minimax optimality system; Some((λ, Optimal, steps)) with u in `ws.x`
+    /// when the certificate holds; else None, the previous point forgotten, and the steps spent.
+    pub(super) fn polish_warm(&mut self, rho: f64) -> Result<(f64, Status, u32), u32> {
+        let nf = self.ws.free.len();
+        let pol = &mut self.polish;
+        if !pol.valid || pol.sigma != self.ws.sigma || pol.free.as_slice() != self.ws.free.as_slice() || rho == 0.0 {
+            pol.valid = false;
+            return Err(0);
+        }
+        pol.stats.attempts += 1;
+        let p = problem(&self.ws, self.b_unc.len(), rho);
+        // The same place in the new box: an active bound stays active, and in a rate window
+        // u_prev ± rate·Ts centred on the last answer an inactive surface moves on by its last step.
+        for k in 0..nf {
+            let (lo, hi) = (p.lo[k], p.hi[k]);
+            pol.u[k] = match pol.act[k] {
+                -1 => lo,
+                1 => hi,
+                _ => lo + pol.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
+            };
+        }
+        pol.reinit_inner(&p);
+        let (out, steps) = pol.newton(&p);
+        pol.stats.steps += u64::from(steps);
+        let Some(lambda) = out else {
+            pol.valid = false;
+            return Err(steps);
+        };
+        pol.stats.accepted += 1;
+        pol.keep(&p, &self.ws.free, self.ws.sigma);
+        self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
+        Ok((lambda, Status::Optimal, steps))
+    }
+
+    /// After an optimal cold solve (u, τ in `ws.x`): the structure from the barrier point,
+    /// then Newton on the same problem (the crossover). When certified, the polished u
+    /// replaces the barrier's in `ws.x` and Some(λ) is returned; either way the point is kept
+    /// for the next warm solve.
+    pub(super) fn polish_cold(&mut self, rho: f64) -> Option<f64> {
+        let nf = self.ws.free.len();
+        let pol = &mut self.polish;
+        pol.valid = false;
+        if rho == 0.0 || nf == 0 {
+            return None;
+        }
+        let p = problem(&self.ws, self.b_unc.len(), rho);
+        let tau_b = self.ws.x[nf];
+        pol.classify(&p, &self.ws.x[..nf]);
+        let (n, g) = pol.eval(&p);
+        pol.structure_from(&n, &g, tau_b);
+        pol.stats.crossovers += 1;
+        let (out, _) = pol.newton(&p);
+        if out.is_some() {
+            pol.stats.crossovers_certified += 1;
+            pol.keep(&p, &self.ws.free, self.ws.sigma);
+            self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
+            return out;
+        }
+        // Not certified (measured: mostly a double λ_max(G) at the optimum, where the maximisers
+        // form a circle and this system is singular): the next solve starts cold.
+        pol.valid = false;
+        None
+    }
+}
+
+/// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
+/// Gaussian elimination with partial pivoting (Golub & Van Loan, Alg. 3.4.1); false if a
+/// pivot is zero or not finite.
+fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+    for c in 0..n {
+        let mut piv = c;
+        for r in c + 1..n {
+            if a[r * n + c].abs() > a[piv * n + c].abs() {
+                piv = r;
+            }
+        }
+        let d = a[piv * n + c];
+        if d == 0.0 || !d.is_finite() {
+            return false;
+        }
+        if piv != c {
+            for x in 0..n {
+                a.swap(c * n + x, piv * n + x);
+            }
+            b.swap(c, piv);
+        }
+        for r in c + 1..n {
+            let f = a[r * n + c] / d;
+            if f != 0.0 {
+                for x in c + 1..n {
+                    a[r * n + x] -= f * a[c * n + x];
+                }
+                b[r] -= f * b[c];
+            }
+        }
+    }
+    for c in (0..n).rev() {
+        let mut s = b[c];
+        for x in c + 1..n {
+            s -= a[c * n + x] * b[x];
+        }
+        b[c] = s / a[c * n + c];
+    }
+    b.iter().all(|x| x.is_finite())
+}
