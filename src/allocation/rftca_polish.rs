@@ -51,7 +51,6 @@
 
 use super::{GAP_ABS, GAP_REL, RftcaFast, Status, Workspace};
 use crate::allocation::sym3::sym_eigen3;
-use crate::allocation::worst_case::max_over_gram;
 use nalgebra::{Matrix3, Vector3};
 
 /// Newton steps of one warm solve (all active-set and structure changes included).
@@ -64,6 +63,11 @@ const MAX_CHANGES: u32 = 6;
 const STEP_CHECK: f64 = 1e-5;
 /// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
 const HARD_GAP: f64 = 1e-4;
+/// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
+/// in the paper loop (fault case 1, about 6 to 13 s): λ_max is double at the optimum to 1e-10
+/// relative, N ⊥ its eigenspace, and the maximisers form a circle; the system here (k ≤ 2
+/// points) is then singular, so neither the crossover nor the warm path is tried there.
+const DOUBLE_GAP: f64 = 1e-6;
 /// A free surface within this fraction of its box width of a bound counts as active.
 const ACTIVE_FRAC: f64 = 1e-7;
 
@@ -79,6 +83,15 @@ pub struct PolishStats {
     /// Polishes of a cold answer tried, and certified.
     pub crossovers: u64,
     pub crossovers_certified: u64,
+}
+
+/// The certificate of a polished answer, in the units of λ, for the demand d the solver
+/// allocated for (d_des scaled into the attainable set): lower ≤ min_box F ≤ F(u) ≤ upper,
+/// F(u) = r²(u; d) + Σ εₖ(uₖ − u₀ₖ)².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Certificate {
+    pub lower: f64,
+    pub upper: f64,
 }
 
 /// The problem data of one solve (the σ-scaled workspace of [`RftcaFast`], free surfaces only).
@@ -141,6 +154,8 @@ pub(super) struct Polish {
     rhs: Vec<f64>,
     m: usize,
     pub(super) stats: PolishStats,
+    /// The certificate of the last solve, when the polish answered it (σ-scaled).
+    pub(super) last: Option<Certificate>,
 }
 
 impl Polish {
@@ -167,6 +182,7 @@ impl Polish {
             rhs: vec![0.0; n],
             m,
             stats: PolishStats::default(),
+            last: None,
         }
     }
 
@@ -307,7 +323,7 @@ impl Polish {
     fn certify(&mut self, p: &Problem) -> Option<f64> {
         let nf = p.nf();
         let (n, g) = self.eval(p);
-        let r2 = max_over_gram(&g, &n);
+        let r2 = dual_bound(&g, &n)?;
         let mut reg = 0.0;
         for k in 0..nf {
             let du = self.u[k] - p.u0[k];
@@ -341,6 +357,7 @@ impl Polish {
             lower += (gk * (p.lo[k] - self.u[k])).min(gk * (p.hi[k] - self.u[k]));
         }
         let ok = upper.is_finite() && lower.is_finite() && upper - lower <= GAP_ABS + GAP_REL * upper.abs();
+        self.last = ok.then_some(Certificate { lower, upper });
         ok.then_some(r2)
     }
 
@@ -601,12 +618,19 @@ fn problem(ws: &Workspace, q: usize, rho: f64) -> Problem<'_> {
 }
 
 impl RftcaFast {
+    /// The certificate of the last solve when the polish (warm path or crossover) answered it.
+    pub fn last_certificate(&self) -> Option<Certificate> {
+        let s2 = self.polish.sigma * self.polish.sigma;
+        self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2 })
+    }
+
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
     /// Newton on the minimax optimality system; Some((λ, Optimal, steps)) with u in `ws.x`
     /// when the certificate holds; else None, the previous point forgotten, and the steps spent.
     pub(super) fn polish_warm(&mut self, rho: f64) -> Result<(f64, Status, u32), u32> {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
+        pol.last = None;
         if !pol.valid || pol.sigma != self.ws.sigma || pol.free.as_slice() != self.ws.free.as_slice() || rho == 0.0 {
             pol.valid = false;
             return Err(0);
@@ -628,6 +652,7 @@ impl RftcaFast {
         pol.stats.steps += u64::from(steps);
         let Some(lambda) = out else {
             pol.valid = false;
+            pol.last = None;
             return Err(steps);
         };
         pol.stats.accepted += 1;
@@ -644,6 +669,7 @@ impl RftcaFast {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
         pol.valid = false;
+        pol.last = None;
         if rho == 0.0 || nf == 0 {
             return None;
         }
@@ -651,6 +677,11 @@ impl RftcaFast {
         let tau_b = self.ws.x[nf];
         pol.classify(&p, &self.ws.x[..nf]);
         let (n, g) = pol.eval(&p);
+        let a = sym_eigen3(&g).0;
+        if a[2] - a[1] <= DOUBLE_GAP * a[2] {
+            // A double λ_max(G): the maximisers form a circle, outside this method (see `DOUBLE_GAP`).
+            return None;
+        }
         pol.structure_from(&n, &g, tau_b);
         pol.stats.crossovers += 1;
         let (out, _) = pol.newton(&p);
@@ -660,11 +691,30 @@ impl RftcaFast {
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
             return out;
         }
+        pol.last = None;
         // Not certified (measured: mostly a double λ_max(G) at the optimum, where the maximisers
         // form a circle and this system is singular): the next solve starts cold.
         pol.valid = false;
         None
     }
+}
+
+/// min over τ > λ_max(G) of the S-lemma dual f(τ) = τ(1 + Nᵀ(τI − G)⁻¹N) ≥ r² (the λ of the
+/// cold path's certificate at μ = 0), in the eigenbasis of G as [`RftcaFast`] evaluates it:
+/// an upper bound on the worst case for any τ, so also where the minimiser is only
+/// approximate. None if it is not finite.
+fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
+    if g.amax() == 0.0 {
+        return Some(n.norm_squared());
+    }
+    let (a, v) = sym_eigen3(g);
+    let nk = v.transpose() * n;
+    let a_max = a[2];
+    let d = a.map(|ak| a_max - ak);
+    let n2 = nk.component_mul(&nk);
+    let t = super::centre_tau(&a, &d, &n2, 0.0, f64::NAN);
+    let f = (a_max + t) * (1.0 + (0..3).map(|k| n2[k] / (t + d[k])).sum::<f64>());
+    (t > 0.0 && f.is_finite()).then_some(f)
 }
 
 /// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by

@@ -1,0 +1,165 @@
+//! The exact warm path of the fast RFTCA solver (`rftca_polish`, issue 12).
+//!
+//! - Its certificate against an independent computation: wherever the polish answers, the
+//!   clarabel SDP of Theorem 3 (run to 1e-10) lies between its bounds — the objective J at
+//!   the SDP's u, recomputed by the trust-region route of `worst_case`, is ≥ the lower bound
+//!   (a feasible point cannot beat a valid lower bound), and the polished u is no worse than
+//!   the SDP's beyond the certificate's width.
+//! - Warm answers equal cold ones (the barrier alone) to the cold path's tolerance on the
+//!   paper's closed loop (fault cases none, 1, 2: 6,003 solves in order), with the warm path's
+//!   acceptance rate and Newton steps reported.
+
+mod common;
+
+use nalgebra::DVector;
+use rftca::airframe::Airframe;
+use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, RftcaSdp, epsilon_weights, scaled_demand};
+use rftca::allocation::rftca_fast::RftcaFast;
+use rftca::allocation::worst_case::Effectiveness;
+use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request, Status};
+use rftca::controller::VirtualController;
+use rftca::simulation::actuators::ActuatorModel;
+use rftca::simulation::closed_loop::{SimConfig, run};
+use rftca::simulation::faults::FaultCase;
+
+/// The requests the paper loop made, replayed from its trajectory (u_prev = the previous
+/// command, u(−1) = neutral, as `FlightControl` does with rate limits on).
+fn paper_requests(af: &Airframe, case: FaultCase) -> Vec<Request> {
+    let ctrl = VirtualController::from_airframe(af).unwrap();
+    let mut cfg = SimConfig::paper_with(af, case, Method::Rftca, ActuatorModel::PHYSICAL);
+    cfg.duration = 20.0;
+    let traj = run(af, &ctrl, &cfg).unwrap();
+    let mut prev = af.u_neutral();
+    let mut out = Vec::new();
+    for s in &traj.samples {
+        out.push(Request {
+            d_des: DVector::from_vec(s.d_des.clone()),
+            eff: DVector::from_vec(s.eff.clone()),
+            rho: cfg.rho,
+            u_prev: Some(prev.clone()),
+        });
+        prev = DVector::from_vec(s.u.clone());
+    }
+    out
+}
+
+/// J(u) = r²(u; d) + Σ εᵢ(uᵢ − u₀ᵢ)² over the free surfaces (the held ones add a constant the
+/// solvers leave out), for the demand d the solvers allocate for, by the trust-region route
+/// of `worst_case` (independent of both solvers).
+fn objective(af: &Airframe, req: &Request) -> impl Fn(&DVector<f64>) -> f64 {
+    let e = Effectiveness::of(af);
+    let bounds = Bounds::new(af, req);
+    let d = scaled_demand(&af.b, (&af.u_min(), &af.u_max()), req, &bounds, &mut Vec::new()).d;
+    let d = DVector::from_column_slice(d.as_slice());
+    let eps = epsilon_weights(af, DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, req.rho);
+    let u0 = af.u_neutral();
+    let (eff, rho, free) = (req.eff.clone(), req.rho, bounds.free.clone());
+    move |u: &DVector<f64>| {
+        e.squared_residual(&eff, rho, u, &d)
+            + (0..u.len()).filter(|&i| free[i]).map(|i| eps[i] * (u[i] - u0[i]).powi(2)).sum::<f64>()
+    }
+}
+
+/// Check one polished answer against the SDP; true if the polish answered it.
+fn check_against_sdp(af: &Airframe, sdp: &mut RftcaSdp, s: &RftcaFast, req: &Request, a: &Allocation) -> bool {
+    let Some(c) = s.last_certificate() else {
+        return false;
+    };
+    let j = objective(af, req);
+    let sd = sdp.allocate(af, req).unwrap();
+    assert_eq!(sd.status, Status::Optimal, "{req:?}");
+    let (j_sdp, j_pol) = (j(&sd.u), j(&a.u));
+    let tol = 1e-11 + 1e-9 * c.upper.abs();
+    assert!(c.upper - c.lower <= tol * (1.0 + 1e-9), "width {} ({req:?})", c.upper - c.lower);
+    // A feasible point is never below a valid lower bound (roundoff of J: 1e-13 relative).
+    assert!(j_sdp >= c.lower - 1e-13 * j_sdp.abs(), "J(u_sdp) = {j_sdp} below the lower bound {} ({req:?})", c.lower);
+    // The polished u's own J is within its upper bound, hence within the width of the SDP's.
+    assert!(j_pol <= c.upper + 1e-13 * j_pol.abs(), "J(u) = {j_pol} above the upper bound {}", c.upper);
+    assert!(j_pol <= j_sdp + tol, "J(u) = {j_pol} vs J(u_sdp) = {j_sdp}");
+    let b = Bounds::new(af, req);
+    assert!(b.contains(&a.u, 0.0));
+    true
+}
+
+#[test]
+fn certificate_brackets_the_sdp_optimum() {
+    let af = Airframe::admire();
+    let mut sdp = RftcaSdp::new(&af).with_tolerance(1e-10);
+    // Unrelated random problems: each one is a cold solve polished by the crossover.
+    let mut rng = common::rng(77);
+    let mut s = RftcaFast::new(&af).with_warm_start(true);
+    let mut polished = 0;
+    for _ in 0..300 {
+        let req = common::random_request(&af, &mut rng);
+        s.reset_warm_start();
+        let a = s.allocate(&af, &req).unwrap();
+        if a.status == Status::Optimal {
+            polished += usize::from(check_against_sdp(&af, &mut sdp, &s, &req, &a));
+        }
+    }
+    // The paper loop: warm answers (and crossovers), every 10th step.
+    let reqs = paper_requests(&af, FaultCase::Case1);
+    let mut s = RftcaFast::new(&af).with_warm_start(true);
+    let mut warm = 0;
+    for (k, req) in reqs.iter().enumerate() {
+        let before = s.polish_stats().accepted;
+        let a = s.allocate(&af, req).unwrap();
+        if k % 10 == 0 && check_against_sdp(&af, &mut sdp, &s, req, &a) && s.polish_stats().accepted > before {
+            warm += 1;
+        }
+    }
+    eprintln!("certificate vs SDP: {polished} of 300 random problems polished, {warm} warm paper-loop answers checked");
+    assert!(polished >= 100 && warm >= 30, "{polished} {warm}");
+}
+
+#[test]
+fn warm_equals_cold_on_the_paper_loop() {
+    let af = Airframe::admire();
+    for case in [FaultCase::None, FaultCase::Case1, FaultCase::Case2] {
+        let reqs = paper_requests(&af, case);
+        let mut warm = RftcaFast::new(&af).with_warm_start(true);
+        let mut cold = RftcaFast::new(&af).with_warm_start(false);
+        let e = Effectiveness::of(&af);
+        let (mut steps_accepted, mut accepted, mut max_dj, mut max_du) = (0u64, 0u64, 0.0f64, 0.0f64);
+        for req in &reqs {
+            let before = warm.polish_stats();
+            let w = warm.allocate(&af, req).unwrap();
+            let c = cold.allocate(&af, req).unwrap();
+            assert_eq!(w.status, Status::Optimal);
+            assert_eq!(c.status, Status::Optimal);
+            if warm.polish_stats().accepted > before.accepted {
+                accepted += 1;
+                steps_accepted += u64::from(w.iterations);
+            }
+            let j = objective(&af, req);
+            let (jw, jc) = (j(&w.u), j(&c.u));
+            // Both within 1e-9 relative + 1e-11 of the optimum (the cold path's gap bound; the
+            // cold solve measured up to ~4e-9 above it where its line search stalls, see
+            // tests/rftca_warm_start.rs): agreement to 1e-8 relative.
+            let tol = 4e-11 + 1e-8 * jc.abs();
+            assert!((jw - jc).abs() <= tol, "J warm {jw} vs cold {jc} ({req:?})");
+            max_dj = max_dj.max((jw - jc).abs() / jc.abs().max(1e-300));
+            max_du = max_du.max((&w.u - &c.u).amax());
+            // λ: an upper bound on the independent r²(u) against d_des, tight.
+            let r2 = e.squared_residual(&req.eff, req.rho, &w.u, &req.d_des);
+            assert!(
+                r2 <= w.lambda + 1e-12 * (1.0 + r2) && w.lambda - r2 <= 1e-9 * (1.0 + r2),
+                "λ {} vs {r2}",
+                w.lambda
+            );
+        }
+        let st = warm.polish_stats();
+        eprintln!(
+            "paper loop {case:?}: {} solves, warm path accepted {accepted} ({:.1} %), {:.2} Newton steps per accepted \
+             solve, {} fallbacks to the cold solve; crossovers certified {} of {}; max |ΔJ|/J {max_dj:.2e}, \
+             max |u_warm − u_cold| {max_du:.2e} deg",
+            reqs.len(),
+            100.0 * accepted as f64 / reqs.len() as f64,
+            steps_accepted as f64 / accepted.max(1) as f64,
+            st.attempts - st.accepted,
+            st.crossovers_certified,
+            st.crossovers
+        );
+        assert!(accepted as f64 >= 0.2 * reqs.len() as f64, "warm path accepted only {accepted}");
+    }
+}
