@@ -181,7 +181,8 @@ fn explicit_uncertainty_structures_agree_too() {
 fn the_iteration_bound_gives_a_defined_answer() {
     let af = Airframe::admire();
     let e = Effectiveness::of(&af);
-    let mut fast = RftcaFast::new(&af).with_max_iter(3);
+    // The barrier's bound (the warm path's Newton steps come on top of it).
+    let mut fast = RftcaFast::new(&af).with_max_iter(3).with_warm_start(false);
     for case in 0..200 {
         let req = random_case(&af, 2_000_000 + case);
         let bounds = Bounds::new(&af, &req);

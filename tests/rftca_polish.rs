@@ -163,3 +163,33 @@ fn warm_equals_cold_on_the_paper_loop() {
         assert!(accepted as f64 >= 0.2 * reqs.len() as f64, "warm path accepted only {accepted}");
     }
 }
+
+/// How far the crossover reaches: the barrier stopped after K Newton steps, then polished.
+#[test]
+#[ignore = "measurement: cargo test --release --test rftca_polish -- --ignored --nocapture"]
+fn measure_crossover_from_coarse_barrier_iterates() {
+    let af = Airframe::admire();
+    let mut rng = common::rng(5);
+    let reqs: Vec<Request> = (0..1000).map(|_| common::random_request(&af, &mut rng)).collect();
+    let loop_reqs = paper_requests(&af, FaultCase::Case1);
+    for k in [4u32, 6, 8, 10, 12, 14, 16, 150] {
+        let mut count = |set: &[Request]| {
+            let (mut certified, mut total) = (0, 0);
+            for req in set {
+                let mut s = RftcaFast::new(&af).with_max_iter(k).with_warm_start(true);
+                let a = s.allocate(&af, req).unwrap();
+                if Bounds::new(&af, req).all_lost() || a.status == Status::Fallback {
+                    continue;
+                }
+                total += 1;
+                certified += usize::from(s.last_certificate().is_some());
+            }
+            (certified, total)
+        };
+        let (c1, t1) = count(&reqs);
+        let (c2, t2) = count(&loop_reqs);
+        eprintln!(
+            "barrier stopped after {k} steps: polish certified {c1} of {t1} random problems, {c2} of {t2} paper-loop ones"
+        );
+    }
+}

@@ -50,8 +50,9 @@
 //! The Newton iterations allocate nothing: all work arrays are sized at
 //! S⁻¹ and log det S come from the closed-form eigendecomposition of ρ²M Mᵀ
 //! ([`super::sym3`]: Smith 1961 / Kopp 2008 eigenvalues, Eberly 2014 vectors, one Jacobi
-//! sweep). [`RftcaFast::with_warm_start`] starts from the previous optimum, with the same
-//! stopping rule (off by default, see there).
+//! sweep). [`RftcaFast::with_warm_start`] (on by default) starts from the previous answer by
+//! the exact Newton polish of `rftca_polish.rs`, under a certificate as tight
+//! as this method's stopping rule, and falls back to the barrier.
 //!
 //! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
 //! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
@@ -260,7 +261,7 @@ pub struct RftcaFast {
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
     fallback: super::pinv::Pinv,
-    /// Start each solve from the previous answer (default false; see [`RftcaFast::with_warm_start`]).
+    /// Start each solve from the previous answer (default true; see [`RftcaFast::with_warm_start`]).
     warm_start: bool,
     warm: WarmState,
     /// The exact warm path and polish ([`polish`]).
@@ -285,7 +286,7 @@ impl RftcaFast {
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
-            warm_start: false,
+            warm_start: true,
             warm: WarmState::new(m),
             polish: polish::Polish::new(m, q),
         }
@@ -320,13 +321,11 @@ impl RftcaFast {
         Self::new(af).with_epsilon(0.0).with_speed_weight(0.0).with_direction_preservation(false)
     }
 
-    /// Warm start across calls: start from the previous optimum (its place in its box) when the
-    /// free set and scale are the same, at μ₀ = min(μ_cold, 1e7·μ_prev); the same stopping rule
-    /// on the gap bound ν μ as a cold start, and a cold start if the warm one does not end
-    /// optimal within 8 Newton steps per μ. Off by default: in the paper loop it saves 1.3 of
-    /// 21 Newton steps on average but the restarts after jumps cost more (callgrind: +8 %
-    /// instructions per solve), since a barrier method is not near-central at a small μ
-    /// from the previous optimum (issue 12; `tests/rftca_warm_start.rs`, `benches/peer.rs`).
+    /// Warm start across calls (default on; issue 12): from the previous answer, Newton on the
+    /// minimax optimality system of `rftca_polish.rs`, accepted only when its certificate holds to the
+    /// cold path's gap tolerance; otherwise the cold barrier solve answers, and its answer is
+    /// polished the same way (crossover) to start the next call. Off: the barrier alone, as
+    /// before (`tests/rftca_polish.rs`, `tests/rftca_warm_start.rs`, `benches/peer.rs`).
     pub fn with_warm_start(mut self, on: bool) -> Self {
         self.warm_start = on;
         self.warm.valid = false;
@@ -731,10 +730,11 @@ impl RftcaFast {
         }
         let out = self.centre_path(req.rho, false);
         self.remember(out.1);
-        if self.warm_start && out.1 == Status::Optimal {
-            // Polish the barrier's answer and keep its structure for the next warm solve.
+        if self.warm_start && out.1 != Status::Fallback {
+            // Polish the barrier's answer (also one stopped at the iteration bound: a certified
+            // polish is exact) and keep its structure for the next warm solve.
             if let Some(lambda) = self.polish_cold(req.rho) {
-                return (lambda, out.1, out.2 + spent);
+                return (lambda, Status::Optimal, out.2 + spent);
             }
         }
         (out.0, out.1, out.2 + spent)
