@@ -173,7 +173,7 @@ fn measure_crossover_from_coarse_barrier_iterates() {
     let reqs: Vec<Request> = (0..1000).map(|_| common::random_request(&af, &mut rng)).collect();
     let loop_reqs = paper_requests(&af, FaultCase::Case1);
     for k in [4u32, 6, 8, 10, 12, 14, 16, 150] {
-        let mut count = |set: &[Request]| {
+        let count = |set: &[Request]| {
             let (mut certified, mut total) = (0, 0);
             for req in set {
                 let mut s = RftcaFast::new(&af).with_max_iter(k).with_warm_start(true);
