@@ -193,3 +193,46 @@ fn measure_crossover_from_coarse_barrier_iterates() {
         );
     }
 }
+
+/// Wall time of the warm path in the paper loop (fault case 1, 5 passes), split into the
+/// solves it answered and the fallbacks; reported, not asserted.
+#[test]
+#[ignore = "measurement: cargo test --release --test rftca_polish -- --ignored --nocapture"]
+fn measure_warm_path_time_in_the_paper_loop() {
+    let af = Airframe::admire();
+    let reqs = paper_requests(&af, FaultCase::Case1);
+    let pct = |v: &mut Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * p).round() as usize] }
+    };
+    for warm_on in [false, true] {
+        let mut s = RftcaFast::new(&af).with_warm_start(warm_on);
+        let mut out = Allocation::neutral(&af);
+        let mut bounds = Bounds::new(&af, &reqs[0]);
+        let (mut all, mut acc, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..5 {
+            s.reset_warm_start();
+            for req in &reqs {
+                let before = s.polish_stats().accepted;
+                let t0 = std::time::Instant::now();
+                bounds.update(&af, req);
+                s.solve_into(req, &bounds, &mut out);
+                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                all.push(dt);
+                if s.polish_stats().accepted > before { acc.push(dt) } else { rest.push(dt) }
+            }
+        }
+        let (na, nr) = (acc.len(), rest.len());
+        eprintln!(
+            "warm start {warm_on}: all {} solves median {:.2} / p99 {:.2} µs; warm path answered {na}: median {:.2} / p99 {:.2} µs; \
+             the others {nr}: median {:.2} / p99 {:.2} µs",
+            all.len(),
+            pct(&mut all, 0.5),
+            pct(&mut all, 0.99),
+            pct(&mut acc, 0.5),
+            pct(&mut acc, 0.99),
+            pct(&mut rest, 0.5),
+            pct(&mut rest, 0.99)
+        );
+    }
+}

@@ -152,6 +152,9 @@ pub(super) struct Polish {
     grad: Vec<f64>,
     jac: Vec<f64>,
     rhs: Vec<f64>,
+    /// The Schur complement onto (r, τ, w) and its right-hand side ([`schur_solve`]).
+    schur: Vec<f64>,
+    schur_rhs: Vec<f64>,
     m: usize,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
@@ -180,6 +183,8 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             rhs: vec![0.0; n],
+            schur: vec![0.0; 81],
+            schur_rhs: vec![0.0; 9],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -499,12 +504,17 @@ impl Polish {
             let (n, g) = self.eval(p);
             self.per_surface(p);
             let dim = self.newton_system(p, &n, &g);
-            if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
+            let ni = self.inact.len();
+            let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
+            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur, &mut self.schur_rhs) {
+                Some(ok) => ok,
+                None => lu_solve(jac, rhs, dim),
+            };
+            if !solved {
                 return None;
             }
             *steps += 1;
             // Apply the step; its size relative to the point decides when to check.
-            let ni = self.inact.len();
             let mut rel: f64 = 0.0;
             for (row, &k) in self.inact.iter().enumerate() {
                 let du = self.rhs[row];
@@ -627,6 +637,7 @@ impl RftcaFast {
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
     /// Newton on the minimax optimality system; Some((λ, Optimal, steps)) with u in `ws.x`
     /// when the certificate holds; else None, the previous point forgotten, and the steps spent.
+    #[inline(never)]
     pub(super) fn polish_warm(&mut self, rho: f64) -> Result<(f64, Status, u32), u32> {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
@@ -665,6 +676,7 @@ impl RftcaFast {
     /// then Newton on the same problem (the crossover). When certified, the polished u
     /// replaces the barrier's in `ws.x` and Some(λ) is returned; either way the point is kept
     /// for the next warm solve.
+    #[inline(never)]
     pub(super) fn polish_cold(&mut self, rho: f64) -> Option<f64> {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
@@ -715,6 +727,52 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
     let t = super::centre_tau(&a, &d, &n2, 0.0, f64::NAN);
     let f = (a_max + t) * (1.0 + (0..3).map(|k| n2[k] / (t + d[k])).sum::<f64>());
     (t > 0.0 && f.is_finite()).then_some(f)
+}
+
+/// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
+/// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
+/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most 9×9, in `s`, with
+/// partial pivoting) for the trailing unknowns, then the leading ones by D⁻¹. None (b
+/// unchanged) when the block is not of that form or S is singular: the caller then solves
+/// densely; Some(false) if the solution is not finite.
+fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: &mut [f64]) -> Option<bool> {
+    let m = n - ni;
+    if m > 9 {
+        return None;
+    }
+    for k in 0..ni {
+        let d = a[k * n + k];
+        if !(d > 0.0 && d.is_finite()) || (0..ni).any(|l| l != k && a[k * n + l] != 0.0) {
+            return None;
+        }
+    }
+    for r in 0..m {
+        let row = (ni + r) * n;
+        let mut gr = b[ni + r];
+        for k in 0..ni {
+            gr -= a[row + k] * b[k] / a[k * n + k];
+        }
+        g[r] = gr;
+        for c in 0..m {
+            let mut v = a[row + ni + c];
+            for k in 0..ni {
+                v -= a[row + k] * a[k * n + ni + c] / a[k * n + k];
+            }
+            s[r * m + c] = v;
+        }
+    }
+    if !lu_solve(&mut s[..m * m], &mut g[..m], m) {
+        return None;
+    }
+    for k in 0..ni {
+        let mut v = b[k];
+        for c in 0..m {
+            v -= a[k * n + ni + c] * g[c];
+        }
+        b[k] = v / a[k * n + k];
+    }
+    b[ni..n].copy_from_slice(&g[..m]);
+    Some(b.iter().all(|x| x.is_finite()))
 }
 
 /// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
