@@ -183,7 +183,7 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             rhs: vec![0.0; n],
-            schur: vec![0.0; 81],
+            schur: vec![0.0; 81 + 9 * m],
             schur_rhs: vec![0.0; 9],
             m,
             stats: PolishStats::default(),
@@ -732,7 +732,7 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
 /// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most 9×9, in `s`, with
-/// partial pivoting) for the trailing unknowns, then the leading ones by D⁻¹. None (b
+/// partial pivoting; `s` holds S and then D⁻¹B) for the trailing unknowns, then the leading ones by D⁻¹. None (b
 /// unchanged) when the block is not of that form or S is singular: the caller then solves
 /// densely; Some(false) if the solution is not finite.
 fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: &mut [f64]) -> Option<bool> {
@@ -746,20 +746,28 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
             return None;
         }
     }
+    // D⁻¹B row by row (into the tail of `s`'s buffer after S), then S = E − C·D⁻¹B.
+    let (s, bi) = s.split_at_mut(m * m);
+    for k in 0..ni {
+        let dk = a[k * n + k];
+        for (x, &v) in bi[k * m..(k + 1) * m].iter_mut().zip(&a[k * n + ni..(k + 1) * n]) {
+            *x = v / dk;
+        }
+    }
     for r in 0..m {
-        let row = (ni + r) * n;
+        let row = &a[(ni + r) * n..(ni + r + 1) * n];
+        let srow = &mut s[r * m..(r + 1) * m];
+        srow.copy_from_slice(&row[ni..]);
         let mut gr = b[ni + r];
-        for k in 0..ni {
-            gr -= a[row + k] * b[k] / a[k * n + k];
+        for (k, &ck) in row[..ni].iter().enumerate() {
+            if ck != 0.0 {
+                gr -= ck * b[k] / a[k * n + k];
+                for (x, &v) in srow.iter_mut().zip(&bi[k * m..(k + 1) * m]) {
+                    *x -= ck * v;
+                }
+            }
         }
         g[r] = gr;
-        for c in 0..m {
-            let mut v = a[row + ni + c];
-            for k in 0..ni {
-                v -= a[row + k] * a[k * n + ni + c] / a[k * n + k];
-            }
-            s[r * m + c] = v;
-        }
     }
     if !lu_solve(&mut s[..m * m], &mut g[..m], m) {
         return None;
@@ -796,13 +804,15 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
             }
             b.swap(c, piv);
         }
-        for r in c + 1..n {
-            let f = a[r * n + c] / d;
+        let (top, rest) = a.split_at_mut((c + 1) * n);
+        let pivot_row = &top[c * n + c + 1..(c + 1) * n];
+        for (i, row) in rest.chunks_exact_mut(n).enumerate() {
+            let f = row[c] / d;
             if f != 0.0 {
-                for x in c + 1..n {
-                    a[r * n + x] -= f * a[c * n + x];
+                for (x, &p) in row[c + 1..].iter_mut().zip(pivot_row) {
+                    *x -= f * p;
                 }
-                b[r] -= f * b[c];
+                b[c + 1 + i] -= f * b[c];
             }
         }
     }
