@@ -825,3 +825,74 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     }
     b.iter().all(|x| x.is_finite())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::airframe::Airframe;
+    use crate::allocation::{Bounds, Request};
+    use nalgebra::DVector;
+
+    /// The Newton system's Jacobian against central differences of its residual, for one and
+    /// two maximisers, at an arbitrary point (not a solution).
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let af = Airframe::admire();
+        let mut s = RftcaFast::new(&af);
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[1] = 0.4;
+        eff[3] = 0.0;
+        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.2, u_prev: None };
+        let bounds = Bounds::new(&af, &req);
+        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        s.setup(&req, &bounds, &d);
+        let p = problem(&s.ws, s.b_unc.len(), req.rho);
+        let nf = p.nf();
+        for k in [1usize, 2] {
+            let mut pol = Polish::new(7, 7);
+            for i in 0..nf {
+                pol.u[i] = 0.3 * p.lo[i] + 0.7 * p.hi[i] - 0.5 * i as f64;
+                pol.act[i] = if i == 2 { 1 } else { 0 };
+            }
+            pol.k = k;
+            pol.r = [Vector3::new(0.3, -1.2, 0.7), Vector3::new(-0.8, 0.4, 1.1)];
+            pol.tau = [2.5, 1.7];
+            pol.w = if k == 2 { 0.35 } else { 1.0 };
+            pol.inact.clear();
+            pol.inact.extend((0..nf).filter(|&i| pol.act[i] == 0));
+            let residual = |pol: &mut Polish| -> (Vec<f64>, Vec<f64>) {
+                let (n, g) = pol.eval(&p);
+                pol.per_surface(&p);
+                let dim = pol.newton_system(&p, &n, &g);
+                (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].iter().map(|x| -x).collect())
+            };
+            let (jac, _) = residual(&mut pol);
+            let dim = pol.inact.len() + 4 * k + usize::from(k == 2);
+            let ni = pol.inact.len();
+            // Unknown c of [u_I, (r_i, τ_i), w] moved by h.
+            let shift = |pol: &mut Polish, c: usize, h: f64| {
+                if c < ni {
+                    pol.u[pol.inact[c]] += h;
+                } else if c < ni + 4 * k {
+                    let (i, x) = ((c - ni) / 4, (c - ni) % 4);
+                    if x < 3 { pol.r[i][x] += h } else { pol.tau[i] += h }
+                } else {
+                    pol.w += h;
+                }
+            };
+            for c in 0..dim {
+                let h = 1e-6;
+                shift(&mut pol, c, h);
+                let (_, fp) = residual(&mut pol);
+                shift(&mut pol, c, -2.0 * h);
+                let (_, fm) = residual(&mut pol);
+                shift(&mut pol, c, h);
+                for r in 0..dim {
+                    let fd = (fp[r] - fm[r]) / (2.0 * h);
+                    let an = jac[r * dim + c];
+                    assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "k {k}: J[{r},{c}] = {an} vs fd {fd}");
+                }
+            }
+        }
+    }
+}
