@@ -1,4 +1,5 @@
-//! Warm start of the fast RFTCA solver (issue 12): on the paper's closed loop (physical
+//! Warm start of the fast RFTCA solver (issue 12; since the polish, the Newton method of
+//! `rftca_polish.rs` under its certificate, with the barrier as fallback): on the paper's closed loop (physical
 //! actuators, rate-limited allocation, fault cases 1 and 2), on nearby random walks and
 //! on jumps, warm and cold solves agree to the stopping rule's gap tolerance, and the
 //! warm start takes fewer Newton steps. Independent check: each answer's λ is recomputed
