@@ -249,9 +249,8 @@ impl FlightControl {
             check_vector("told_offset", o, 3)?;
         }
         fdi.observe(x);
-        let est = fdi.eff_hat();
-        for (i, e) in eff.iter_mut().enumerate() {
-            *e = told(i).unwrap_or(est[i]);
+        for (i, (e, est)) in eff.iter_mut().zip(fdi.eff_hat_iter()).enumerate() {
+            *e = told(i).unwrap_or(est);
         }
         let mut offset = std::mem::replace(&mut self.offset_buf, DVector::zeros(0));
         match told_offset {

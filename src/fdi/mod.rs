@@ -180,7 +180,9 @@ pub struct Fdi {
     servo: Actuators,
     /// Position δ̂ that moved the state into the last measurement.
     delta_hat: DVector<f64>,
-    x_prev: Option<DVector<f64>>,
+    /// x(k−1), valid when `has_prev`.
+    x_prev: DVector<f64>,
+    has_prev: bool,
     u_last: DVector<f64>,
     /// Gyroscopic regressor and its columns for the last measurement.
     gyro: Gyroscopic,
@@ -196,7 +198,8 @@ pub struct Fdi {
     bias_ring: Vec<Vector3<f64>>,
     ring_len: usize,
     ring_pos: usize,
-    best: Option<(Vec<usize>, usize)>,
+    /// The hypothesis that passed at the last samples and for how many in a row.
+    best: Option<(Set, usize)>,
     /// Measurements processed.
     pub samples: u64,
     /// Every declaration so far, in order.
@@ -204,12 +207,130 @@ pub struct Fdi {
     /// The last GLR statistic per surface.
     pub glr: Vec<f64>,
     excite_k: u64,
+    /// Buffers of the per-sample work, sized at construction (issue 12: no heap
+    /// allocation per sample).
+    ws: Workspace,
+}
+
+/// One or two surfaces: a GLR hypothesis, or the surfaces of a declaration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Set {
+    idx: [usize; 2],
+    len: usize,
+}
+
+impl Set {
+    fn of(idx: &[usize]) -> Self {
+        let mut s = Self { idx: [0; 2], len: idx.len().min(2) };
+        s.idx[..s.len].copy_from_slice(&idx[..s.len]);
+        s
+    }
+
+    fn as_slice(&self) -> &[usize] {
+        &self.idx[..self.len]
+    }
+}
+
+/// The dynamic matrices of one sample's filter update and excitation, reused (the
+/// products go through nalgebra's `mul_to`, the routine behind `*`, so the answers are
+/// those of the expressions they replace). n = 2m + 9 parameters, m surfaces, ns states.
+struct Workspace {
+    /// A x(k−1), Bv⁺(·) (3), B δ̂ (3), x(k) − A x(k−1).
+    ax: DVector<f64>,
+    mk: DVector<f64>,
+    b_delta: DVector<f64>,
+    dx: DVector<f64>,
+    y: DVector<f64>,
+    /// H (3 × n), Hᵀ, H p (3), P Hᵀ (n × 3), H P Hᵀ (3 × 3).
+    h: DMatrix<f64>,
+    ht: DMatrix<f64>,
+    pred: DVector<f64>,
+    ph: DMatrix<f64>,
+    hph: DMatrix<f64>,
+    /// S⁻¹, the gain K (n × 3), e, K e (n), (P Hᵀ)ᵀ (3 × n).
+    s_inv: DMatrix<f64>,
+    k: DMatrix<f64>,
+    e: DVector<f64>,
+    ke: DVector<f64>,
+    pht: DMatrix<f64>,
+    /// Joseph's form: K S (n × 3), Kᵀ (3 × n), two n × n products.
+    kr: DMatrix<f64>,
+    kt: DMatrix<f64>,
+    nn_a: DMatrix<f64>,
+    nn_b: DMatrix<f64>,
+    /// The bias's process noise projector I − Bd (BdᵀBd)⁻¹ Bdᵀ over the declared
+    /// surfaces' columns Bd, and the declared set it was computed for.
+    q_bias: Matrix3<f64>,
+    q_for: Option<u64>,
+    /// The excitation: the multisine s (m), B diag(eff) (3 × m), its transpose, M Mᵀ and
+    /// its inverse (3 × 3), M s, (M Mᵀ)⁻¹ M s (3), the projection Mᵀ(…) (m), the result.
+    s: DVector<f64>,
+    bw: DMatrix<f64>,
+    bwt: DMatrix<f64>,
+    mmt: DMatrix<f64>,
+    mmt_inv: DMatrix<f64>,
+    bws: DVector<f64>,
+    inv_bws: DVector<f64>,
+    proj: DVector<f64>,
+    excitation: DVector<f64>,
+}
+
+impl Workspace {
+    /// The regression has 3 rows (the moments); `empty` has none.
+    fn new(m: usize, ns: usize, n: usize, nm: usize) -> Self {
+        Self::sized(m, ns, n, nm, 3)
+    }
+
+    /// A placeholder while the workspace is out of `Fdi` for a call: allocates nothing.
+    fn empty() -> Self {
+        Self::sized(0, 0, 0, 0, 0)
+    }
+
+    fn sized(m: usize, ns: usize, n: usize, nm: usize, ny: usize) -> Self {
+        let z = DMatrix::zeros;
+        let v = DVector::zeros;
+        Self {
+            ax: v(ns),
+            mk: v(nm),
+            b_delta: v(nm),
+            dx: v(ns),
+            y: v(nm),
+            h: z(ny, n),
+            ht: z(n, ny),
+            pred: v(ny),
+            ph: z(n, ny),
+            hph: z(ny, ny),
+            s_inv: z(ny, ny),
+            k: z(n, ny),
+            e: v(ny),
+            ke: v(n),
+            pht: z(ny, n),
+            kr: z(n, ny),
+            kt: z(ny, n),
+            nn_a: z(n, n),
+            nn_b: z(n, n),
+            q_bias: Matrix3::identity(),
+            q_for: None,
+            s: v(m),
+            bw: z(nm, m),
+            bwt: z(m, nm),
+            mmt: z(nm, nm),
+            mmt_inv: z(nm, nm),
+            bws: v(nm),
+            inv_bws: v(nm),
+            proj: v(m),
+            excitation: v(m),
+        }
+    }
 }
 
 /// Tolerance on a fitted or estimated offset beyond the surface's limits, deg.
 const OFFSET_MARGIN: f64 = 2.0;
 /// At most this many surfaces declared at once (see `detect`).
 const MAX_DECLARED: usize = 2;
+/// Room for this many declarations in [`Fdi::detections`] before it grows (a push within
+/// it allocates nothing; a run declares a handful).
+const DETECTIONS_RESERVED: usize = 64;
 
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
@@ -239,7 +360,8 @@ impl Fdi {
             rate_step: af.rate() * af.ts,
             servo: Actuators::new(af, cfg.actuators),
             delta_hat: af.u_neutral(),
-            x_prev: None,
+            x_prev: DVector::zeros(af.a.nrows()),
+            has_prev: false,
             u_last: af.u_neutral(),
             gyro: Gyroscopic::new(af, &bv_pinv),
             gyro_cols: [Vector3::zeros(); 6],
@@ -253,9 +375,10 @@ impl Fdi {
             ring_pos: 0,
             best: None,
             samples: 0,
-            detections: Vec::new(),
+            detections: Vec::with_capacity(DETECTIONS_RESERVED),
             glr: vec![0.0; m],
             excite_k: 0,
+            ws: Workspace::new(m, af.a.nrows(), 2 * m + N_NUISANCE, af.b.nrows()),
             cfg,
         };
         s.restart();
@@ -291,7 +414,7 @@ impl Fdi {
         self.servo.reset();
         self.delta_hat.copy_from(&self.neutral);
         self.u_last.copy_from(&self.neutral);
-        self.x_prev = None;
+        self.has_prev = false;
     }
 
     pub fn n_surfaces(&self) -> usize {
@@ -306,9 +429,15 @@ impl Fdi {
         }
     }
 
-    /// Effectiveness estimate per surface, clipped to [0, 1].
+    /// Effectiveness estimate per surface, clipped to [0, 1] (a new vector: see
+    /// [`eff_hat_iter`](Self::eff_hat_iter) for the allocation-free read).
     pub fn eff_hat(&self) -> DVector<f64> {
-        DVector::from_fn(self.m, |i, _| self.p[i].clamp(0.0, 1.0))
+        DVector::from_iterator(self.m, self.eff_hat_iter())
+    }
+
+    /// The values of [`eff_hat`](Self::eff_hat), surface by surface.
+    pub fn eff_hat_iter(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        self.p.as_slice()[..self.m].iter().map(|v| v.clamp(0.0, 1.0))
     }
 
     /// The raw estimate φ̂ (in [0, 1 + ρ]).
@@ -353,29 +482,37 @@ impl Fdi {
     pub fn observe(&mut self, x: &DVector<f64>) -> Option<Detection> {
         if x.len() != self.a.nrows() || !x.iter().all(|v| v.is_finite()) {
             // A refused measurement breaks the chain of differences.
-            self.x_prev = None;
+            self.has_prev = false;
             return None;
         }
-        let prev = self.x_prev.replace(x.clone());
         // δ̂(k): the servo after u(k−1).
-        let d = self.servo.step(&self.u_last).clone();
-        self.delta_hat.copy_from(&d);
-        let xp = prev?;
+        self.delta_hat.copy_from(self.servo.step(&self.u_last));
+        if !std::mem::replace(&mut self.has_prev, true) {
+            self.x_prev.copy_from(x);
+            return None;
+        }
+        let (xp, w) = (&self.x_prev, &mut self.ws);
         self.gyro_cols = self.gyro.columns(xp.as_slice());
         // The nominal aerodynamic moment m₀ = Bv⁺ (A − I) x(k−1) + B δ̂(k).
-        let ax = &self.a * &xp - &xp;
-        let mk = &self.bv_pinv * ax + &self.b * &self.delta_hat;
-        self.scale_col = Vector3::new(mk[0], mk[1], mk[2]);
-        let dx = x - &self.a * xp;
-        let y = &self.bv_pinv * dx;
-        let y = Vector3::new(y[0], y[1], y[2]);
+        self.a.mul_to(xp, &mut w.ax);
+        w.dx.copy_from(x);
+        w.dx -= &w.ax; // x(k) − A x(k−1)
+        w.ax -= xp; // (A − I) x(k−1)
+        self.bv_pinv.mul_to(&w.ax, &mut w.mk);
+        self.b.mul_to(&self.delta_hat, &mut w.b_delta);
+        w.mk += &w.b_delta;
+        self.scale_col = Vector3::new(w.mk[0], w.mk[1], w.mk[2]);
+        self.bv_pinv.mul_to(&w.dx, &mut w.y);
+        let y = Vector3::new(w.y[0], w.y[1], w.y[2]);
+        self.x_prev.copy_from(x);
         self.samples += 1;
         self.update(&y)
     }
 
-    fn regressor(&self) -> DMatrix<f64> {
+    /// The regressor H (3 × n) of [φ; c; b; ψ], into `h`.
+    fn regressor(&self, h: &mut DMatrix<f64>) {
         let m = self.m;
-        let mut h = DMatrix::zeros(3, 2 * m + N_NUISANCE);
+        h.fill(0.0);
         for i in 0..m {
             for r in 0..3 {
                 h[(r, i)] = self.b[(r, i)] * self.delta_hat[i];
@@ -391,7 +528,56 @@ impl Fdi {
                 h[(r, 2 * m + 3 + j)] = c[r];
             }
         }
-        h
+    }
+
+    /// The bias's process noise shape I − Bd (BdᵀBd)⁻¹ Bdᵀ, Bd the declared surfaces'
+    /// columns of B (at most [`MAX_DECLARED`]), recomputed when the declared set changes.
+    fn bias_noise_shape(&mut self) -> Matrix3<f64> {
+        let key = self.declared_mask();
+        if key.is_none() || self.ws.q_for != key {
+            let col = |i: usize| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
+            let mut cols = [Vector3::zeros(); 3];
+            let mut k = 0;
+            for i in (0..self.m).filter(|&i| self.declared[i]) {
+                if k < 3 {
+                    cols[k] = col(i);
+                }
+                k += 1;
+            }
+            let mut q = Matrix3::identity();
+            match k {
+                0 => {}
+                1 => {
+                    let bm = nalgebra::Matrix3x1::from_columns(&cols[..1]);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                2 => {
+                    let bm = nalgebra::Matrix3x2::from_columns(&cols[..2]);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                3 => {
+                    let bm = Matrix3::from_columns(&cols);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                // More columns than moments: BdᵀBd is singular (and `detect` never
+                // declares more than MAX_DECLARED).
+                _ => {}
+            }
+            self.ws.q_bias = q;
+            self.ws.q_for = key;
+        }
+        self.ws.q_bias
+    }
+
+    /// The declared set as a bit mask; None past 64 surfaces (then nothing is cached).
+    fn declared_mask(&self) -> Option<u64> {
+        (self.m <= 64).then(|| self.declared.iter().enumerate().filter(|(_, d)| **d).fold(0, |f, (i, _)| f | (1 << i)))
     }
 
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
@@ -405,17 +591,7 @@ impl Fdi {
             // A declared surface's free offset cᵢ and b are not separately observable
             // along bᵢ: no random walk of b there (process noise in an unobservable
             // direction would let the split drift), so cᵢ keeps the fault's moment.
-            let mut q = Matrix3::identity();
-            let cols: Vec<Vector3<f64>> = (0..m)
-                .filter(|&i| self.declared[i])
-                .map(|i| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]))
-                .collect();
-            if !cols.is_empty() {
-                let bm = nalgebra::Matrix3xX::from_columns(&cols);
-                if let Some(gi) = (bm.transpose() * &bm).try_inverse() {
-                    q -= &bm * gi * bm.transpose();
-                }
-            }
+            let q = self.bias_noise_shape();
             for r in 0..3 {
                 for c in 0..3 {
                     self.cov[(2 * m + r, 2 * m + c)] += self.cfg.q_bias * q[(r, c)];
@@ -442,40 +618,10 @@ impl Fdi {
                 }
             }
         }
-        let h = self.regressor();
-        let pred = &h * &self.p;
-        let e = y - Vector3::new(pred[0], pred[1], pred[2]);
-        let ph = &self.cov * h.transpose(); // 2m × 3
-        let hph = &h * &ph;
-        // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
-        let s = Matrix3::from_fn(|r, c| hph[(r, c)])
-            + self.r
-            + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
-        let s_inv = s.try_inverse()?;
-        // GLR bank statistics for this sample, before the update.
-        let win = self.cfg.window.max(1);
-        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
-        let slot = &mut self.ring[self.ring_pos];
-        slot.0 = s_inv;
-        slot.1 = s_inv * e;
-        slot.2.copy_from(&self.delta_hat);
-        self.ring_pos = (self.ring_pos + 1) % win;
-        self.ring_len = (self.ring_len + 1).min(win);
-        // Update.
-        let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
-        let mut k = &ph * &s_inv_d; // n × 3
-        let ed = DVector::from_column_slice(e.as_slice());
-        if frozen {
-            // A suboptimal gain (no bias update): Joseph's form keeps P its covariance.
-            k.rows_mut(2 * m, 3).fill(0.0);
-            let ikh = DMatrix::identity(n, n) - &k * &h;
-            let rd = DMatrix::from_fn(3, 3, |r, c| (s - Matrix3::from_fn(|i, j| hph[(i, j)]))[(r, c)]);
-            self.cov = &ikh * &self.cov * ikh.transpose() + &k * rd * k.transpose();
-        } else {
-            self.cov -= &k * ph.transpose();
-        }
-        self.p += &k * ed;
-        self.cov = (&self.cov + self.cov.transpose()) * 0.5;
+        let mut w = std::mem::replace(&mut self.ws, Workspace::empty());
+        let s_inv = self.filter_update(&mut w, y, frozen);
+        self.ws = w;
+        s_inv?;
         for i in 0..m {
             self.p[i] = self.p[i].clamp(0.0, 1.0 + self.rho);
             // Plausibility: a surface's offset (its stuck position) lies within its limits.
@@ -500,6 +646,70 @@ impl Fdi {
             }
         }
         self.detect()
+    }
+
+    /// The Kalman filter's measurement update with y, in the workspace `w` (taken out of
+    /// `self` for the call): the innovation e, S = H P Hᵀ + R + σₘ² m₀ m₀ᵀ, the GLR ring's
+    /// sample, then p and P (Joseph's form with the bias gain zeroed while `frozen`).
+    /// None, and nothing updated past the ring, when S is singular.
+    fn filter_update(&mut self, w: &mut Workspace, y: &Vector3<f64>, frozen: bool) -> Option<()> {
+        let m = self.m;
+        self.regressor(&mut w.h);
+        w.h.mul_to(&self.p, &mut w.pred);
+        let e = y - Vector3::new(w.pred[0], w.pred[1], w.pred[2]);
+        w.h.transpose_to(&mut w.ht);
+        self.cov.mul_to(&w.ht, &mut w.ph); // n × 3
+        w.h.mul_to(&w.ph, &mut w.hph);
+        let hph = Matrix3::from_fn(|r, c| w.hph[(r, c)]);
+        // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
+        let s = hph + self.r + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
+        let s_inv = s.try_inverse()?;
+        // GLR bank statistics for this sample, before the update.
+        let win = self.cfg.window.max(1);
+        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
+        let slot = &mut self.ring[self.ring_pos];
+        slot.0 = s_inv;
+        slot.1 = s_inv * e;
+        slot.2.copy_from(&self.delta_hat);
+        self.ring_pos = (self.ring_pos + 1) % win;
+        self.ring_len = (self.ring_len + 1).min(win);
+        // Update.
+        w.s_inv.copy_from(&s_inv);
+        w.ph.mul_to(&w.s_inv, &mut w.k); // n × 3
+        w.e.copy_from(&e);
+        if frozen {
+            // A suboptimal gain: no bias update.
+            w.k.rows_mut(2 * m, 3).fill(0.0);
+        }
+        w.ph.transpose_to(&mut w.pht);
+        w.k.mul_to(&w.pht, &mut w.nn_a); // K H P
+        if frozen {
+            // Joseph's form keeps P the covariance of a suboptimal gain:
+            // P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ = P − K H P − P Hᵀ Kᵀ + K S Kᵀ
+            // (S = H P Hᵀ + R, P symmetric): rank-3 products, no n × n × n one.
+            self.cov -= &w.nn_a;
+            w.nn_a.transpose_to(&mut w.nn_b);
+            self.cov -= &w.nn_b;
+            w.s_inv.copy_from(&s); // S, into the 3 × 3 buffer
+            w.k.mul_to(&w.s_inv, &mut w.kr);
+            w.k.transpose_to(&mut w.kt);
+            w.kr.mul_to(&w.kt, &mut w.nn_a);
+            self.cov += &w.nn_a;
+        } else {
+            self.cov -= &w.nn_a;
+        }
+        w.k.mul_to(&w.e, &mut w.ke);
+        self.p += &w.ke;
+        // Symmetric again: (P + Pᵀ)/2, in place.
+        let n = self.cov.nrows();
+        for c in 0..n {
+            for r in 0..c {
+                let v = (self.cov[(r, c)] + self.cov[(c, r)]) * 0.5;
+                self.cov[(r, c)] = v;
+                self.cov[(c, r)] = v;
+            }
+        }
+        Some(())
     }
 
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
@@ -557,7 +767,9 @@ impl Fdi {
     /// with a stuck position of 12 deg for a lost surface.
     fn fit_constrained(&self, set: &[usize], n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
         let dim = 2 * set.len();
-        let mut fixed: Vec<(usize, f64)> = Vec::with_capacity(dim);
+        // The coefficients fixed at a bound: at most one per surface of the set.
+        let mut fixed = [(0usize, 0.0f64); 2];
+        let mut n_fixed = 0;
         let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
             let mut nc = *n;
             let mut gc = *g;
@@ -587,23 +799,24 @@ impl Fdi {
             }
             Some((nci * gc, var))
         };
-        let (mut theta, mut var) = solve(&fixed)?;
+        let (mut theta, mut var) = solve(&fixed[..0])?;
         for _ in 0..set.len() {
-            let out: Vec<(usize, f64)> = set
-                .iter()
-                .enumerate()
-                .filter(|&(k, _)| fixed.iter().all(|f| f.0 != 2 * k))
-                .filter_map(|(k, &i)| {
-                    let eff = self.p[i] + theta[2 * k];
-                    let lim = eff.clamp(0.0, 1.0 + self.rho);
-                    (lim != eff).then_some((2 * k, lim - self.p[i]))
-                })
-                .collect();
-            if out.is_empty() {
+            let before = n_fixed;
+            for (k, &i) in set.iter().enumerate().take(2) {
+                if fixed[..before].iter().any(|f| f.0 == 2 * k) {
+                    continue;
+                }
+                let eff = self.p[i] + theta[2 * k];
+                let lim = eff.clamp(0.0, 1.0 + self.rho);
+                if lim != eff {
+                    fixed[n_fixed] = (2 * k, lim - self.p[i]);
+                    n_fixed += 1;
+                }
+            }
+            if n_fixed == before {
                 break;
             }
-            fixed.extend(out);
-            (theta, var) = solve(&fixed)?;
+            (theta, var) = solve(&fixed[..n_fixed])?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
         Some(Fit { glr, l: 0, coef: theta, var })
@@ -615,37 +828,45 @@ impl Fdi {
         if self.ring_len < self.cfg.window.max(1) {
             return None;
         }
-        let free: Vec<usize> = (0..m).filter(|&i| !self.declared[i]).collect();
-        let mut single: Option<(Vec<usize>, Fit)> = None;
-        for &i in &free {
+        let free = |i: usize| !self.declared[i];
+        let mut single: Option<(Set, Fit)> = None;
+        for i in (0..m).filter(|&i| free(i)) {
             let Some(f) = self.fit(&[i]) else { continue };
             self.glr[i] = f.glr;
             if single.as_ref().is_none_or(|b| f.glr > b.1.glr) {
-                single = Some((vec![i], f));
+                single = Some((Set::of(&[i]), f));
             }
         }
         let (mut set, mut fit) = single?;
         // Two simultaneous changes (a loss and a damaged rudder, say) only when
         // they explain clearly more than the best single one.
-        for (x, &i) in free.iter().enumerate() {
-            for &j in &free[x + 1..] {
+        for i in (0..m).filter(|&i| free(i)) {
+            for j in (i + 1..m).filter(|&j| free(j)) {
                 if let Some(f) = self.fit(&[i, j])
                     && f.glr > fit.glr + self.cfg.pair_margin
-                    && (set.len() == 1 || f.glr > fit.glr)
+                    && (set.len == 1 || f.glr > fit.glr)
                 {
-                    set = vec![i, j];
+                    set = Set::of(&[i, j]);
                     fit = f;
                 }
             }
         }
-        let pass: Vec<(usize, f64, f64, f64, f64)> = set
-            .iter()
-            .enumerate()
-            .map(|(k, &i)| (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]))
-            .filter(|&(_, eff, _, va, _)| eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff)
+        // The surfaces of the set that pass the gate: (i, eff, c, var a, var c).
+        let mut pass = [(0usize, 0.0f64, 0.0f64, 0.0f64, 0.0f64); 2];
+        let mut n_pass = 0;
+        for (k, &i) in set.as_slice().iter().enumerate() {
+            let cand = (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]);
+            let (_, eff, c, va, _) = cand;
             // Plausibility: a fitted position outside the surface's limits is model error.
-            .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
-            .collect();
+            if eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff
+                && c >= self.u_min[i] - OFFSET_MARGIN
+                && c <= self.u_max[i] + OFFSET_MARGIN
+            {
+                pass[n_pass] = cand;
+                n_pass += 1;
+            }
+        }
+        let pass = &pass[..n_pass];
         // Plausibility: more than MAX_DECLARED surfaces failed at once is far likelier
         // to be model error (an unmodelled coupling) than a real multiple failure, and
         // declaring them would cascade: the allocation would drop healthy surfaces.
@@ -658,7 +879,10 @@ impl Fdi {
             self.best = None;
             return None;
         }
-        let key: Vec<usize> = pass.iter().map(|p| p.0).collect();
+        let mut key = Set { idx: [0; 2], len: pass.len() };
+        for (k, p) in pass.iter().enumerate() {
+            key.idx[k] = p.0;
+        }
         let count = match &self.best {
             Some((k, n)) if *k == key => n + 1,
             _ => 1,
@@ -679,7 +903,7 @@ impl Fdi {
             }
         }
         let mut first = None;
-        for (i, eff, c, va, vc) in pass {
+        for &(i, eff, c, va, vc) in pass {
             // Declare: reset surface i's parameters to the fit.
             self.declared[i] = true;
             for j in 0..n {
@@ -704,36 +928,58 @@ impl Fdi {
 
     /// The excitation to add to the command at sample `k`: a multisine
     /// projected on the null space of B diag(eff) (zero moment under `eff`).
-    /// Zero when off or when B diag(eff) has lost rank.
+    /// Zero when off or when B diag(eff) has lost rank. A new vector: see
+    /// [`excitation_into`](Self::excitation_into).
     pub fn excitation(&mut self, eff: &DVector<f64>) -> DVector<f64> {
+        let mut out = DVector::zeros(self.m);
+        self.excitation_into(eff, &mut out);
+        out
+    }
+
+    /// [`excitation`](Self::excitation) into `out` (resized to m if needed).
+    pub fn excitation_into(&mut self, eff: &DVector<f64>, out: &mut DVector<f64>) {
         let k = self.excite_k;
         self.excite_k += 1;
         let m = self.m;
+        if out.len() != m {
+            *out = DVector::zeros(m);
+        }
+        out.fill(0.0);
         if self.cfg.excitation <= 0.0 || eff.len() != m {
-            return DVector::zeros(m);
+            return;
         }
         let t = k as f64 * 0.01;
-        let s = DVector::from_fn(m, |i, _| {
+        let w = &mut self.ws;
+        for (i, s) in w.s.iter_mut().enumerate() {
             let f = EXCITE_HZ[i % EXCITE_HZ.len()] * (1.0 + 0.1 * (i / EXCITE_HZ.len()) as f64);
-            self.cfg.excitation * (std::f64::consts::TAU * f * t + i as f64).sin()
-        });
-        let mut bw = self.b.clone();
+            *s = self.cfg.excitation * (std::f64::consts::TAU * f * t + i as f64).sin();
+        }
+        w.bw.copy_from(&self.b);
         for i in 0..m {
-            bw.column_mut(i).scale_mut(eff[i]);
+            w.bw.column_mut(i).scale_mut(eff[i]);
         }
-        let mmt = &bw * bw.transpose();
-        if mmt.determinant().abs() < 1e-6 {
-            return DVector::zeros(m);
+        w.bw.transpose_to(&mut w.bwt);
+        w.bw.mul_to(&w.bwt, &mut w.mmt);
+        // The closed-form determinant of a 3 × 3 (nalgebra's LU for larger ones allocates).
+        if w.mmt.determinant().abs() < 1e-6 {
+            return;
         }
-        let Some(inv) = mmt.try_inverse() else { return DVector::zeros(m) };
-        let proj = bw.transpose() * (inv * (&bw * &s));
-        s - proj
+        w.mmt_inv.copy_from(&w.mmt);
+        if !w.mmt_inv.try_inverse_mut() {
+            return;
+        }
+        w.bw.mul_to(&w.s, &mut w.bws);
+        w.mmt_inv.mul_to(&w.bws, &mut w.inv_bws);
+        w.bwt.mul_to(&w.inv_bws, &mut w.proj);
+        out.copy_from(&w.s);
+        *out -= &w.proj;
     }
 
     /// Add the excitation to an allocated command, then clamp to the rate
     /// window around `u_prev` (when given) and the position limits.
     pub fn excite(&mut self, u: &mut DVector<f64>, eff: &DVector<f64>, u_prev: Option<&DVector<f64>>) {
-        let e = self.excitation(eff);
+        let mut e = std::mem::replace(&mut self.ws.excitation, DVector::zeros(0)); // empty: no allocation
+        self.excitation_into(eff, &mut e);
         for i in 0..self.m.min(u.len()) {
             let mut v = u[i] + e[i];
             if let Some(p) = u_prev {
@@ -741,6 +987,7 @@ impl Fdi {
             }
             u[i] = v.clamp(self.u_min[i], self.u_max[i]);
         }
+        self.ws.excitation = e;
     }
 }
 

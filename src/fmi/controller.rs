@@ -60,8 +60,9 @@ impl ControllerModel {
     fn write_fdi(store: &mut Store, fc: &FlightControl) {
         match fc.fdi() {
             Some(f) => {
-                // eff_hat() allocates: the FDI-on path is not yet allocation-free (src/fdi).
-                store.set_reals(&v::EFF_HAT, f.eff_hat().as_slice());
+                for (&vr, e) in v::EFF_HAT.iter().zip(f.eff_hat_iter()) {
+                    store.reals[vr as usize] = e;
+                }
                 store.integers[v::FAULT_FLAGS as usize] = f.fault_flags() as i32;
             }
             None => {
