@@ -11,6 +11,7 @@ use crate::faults::{Faults, Reply, Servo};
 use crate::framing::Frame;
 use crate::mapping::{self, N_SURFACES, StateLimits};
 use crate::params::{self, ParamError, Params};
+use arrayvec::ArrayString;
 use mavlink::dialects::common::*;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
@@ -18,6 +19,7 @@ use rftca::allocation::Status;
 use rftca::fdi::FdiConfig;
 use rftca::flight_control::FlightControl;
 use rftca::simulation::actuators::ActuatorModel;
+use std::fmt::Write;
 use std::time::{Duration, Instant};
 use tracing::{debug, info, warn};
 
@@ -493,22 +495,28 @@ impl Gateway {
             self.fdi_flags = 0;
             return;
         }
-        let hat = f.eff_hat();
-        for (p, h) in self.params.eff_hat.iter_mut().zip(hat.iter()) {
-            *p = *h;
+        for (p, h) in self.params.eff_hat.iter_mut().zip(f.eff_hat_iter()) {
+            *p = h;
         }
+        let hat = &self.params.eff_hat;
         let flags = f.fault_flags();
         let new = flags & !self.fdi_flags;
+        // The texts are formatted on the stack (a STATUSTEXT holds 50 bytes): a declaration
+        // allocates nothing either (issue 12).
         for i in (0..N_SURFACES).filter(|i| new & (1 << i) != 0) {
-            let pos = f.position_estimate(i).map(|p| format!(", at {p:.1} deg")).unwrap_or_default();
-            let text = format!("RFTCA FDI: servo {} fault, eff {:.2}{pos}", i + 1, hat[i]);
+            let mut text = ArrayString::<64>::new();
+            let _ = write!(text, "RFTCA FDI: servo {} fault, eff {:.2}", i + 1, hat[i]);
+            if let Some(p) = f.position_estimate(i) {
+                let _ = write!(text, ", at {p:.1} deg");
+            }
             warn!("{text}");
             push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text));
         }
         // A declaration withdrawn (the data show the surface healthy again).
         let cleared = if self.params.fdi { self.fdi_flags & !flags } else { 0 };
         for i in (0..N_SURFACES).filter(|i| cleared & (1 << i) != 0) {
-            let text = format!("RFTCA FDI: servo {} healthy, eff {:.2}", i + 1, hat[i]);
+            let mut text = ArrayString::<64>::new();
+            let _ = write!(text, "RFTCA FDI: servo {} healthy, eff {:.2}", i + 1, hat[i]);
             info!("{text}");
             push(out, Route::Notice, mapping::statustext(MavSeverity::MAV_SEVERITY_NOTICE, &text));
         }
