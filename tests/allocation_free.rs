@@ -1,7 +1,8 @@
 //! The fast RFTCA solver makes no heap allocation per call in the steady state
 //! (issue 5), cold and warm-started, and neither do `Wls`, `Pinv` and the λ certificate
 //! (issue 12): counted by a global allocator over many different requests. Nor does a
-//! whole control step, `FlightControl::step` (issue 12, the real-time path).
+//! whole control step, `FlightControl::step` (issue 12, the real-time path), with the
+//! on-board estimator off and on (through a fault's declaration).
 
 mod common;
 
@@ -13,52 +14,22 @@ use rftca::allocation::wls::Wls;
 use rftca::allocation::worst_case::{Effectiveness, squared_residual};
 use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request, Status};
 use rftca::controller::VirtualController;
+use rftca::fdi::{Fdi, FdiConfig};
 use rftca::flight_control::FlightControl;
+use rftca::simulation::actuators::ActuatorModel;
+use rftca::simulation::faults::FaultCase;
 use rftca::simulation::plant::Plant;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use rftca::simulation::scenario::Scenario;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Allocations made by this thread (the test harness allocates on its own threads).
-    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
-}
-
-fn note() {
-    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    let _ = MINE.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::{Counting, count};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
 /// The tests take turns, so that one test's set-up cannot overlap another's counted calls.
 static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// Heap allocations made by `f`.
-fn count(f: impl FnOnce()) -> usize {
-    let before = MINE.with(|c| c.get());
-    f();
-    MINE.with(|c| c.get()) - before
-}
 
 #[test]
 fn solve_into_allocates_nothing_per_call() {
@@ -221,5 +192,84 @@ fn flight_control_step_allocates_nothing() {
         }
         assert!(saturated > 50, "{method}: only {saturated} steps reached a bound");
         assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over 1200 control steps");
+    }
+}
+
+/// `FlightControl::step_fdi` with the estimator on (the gateway's default), in the paper's
+/// closed loop with physical actuators and fault case 1 (δrie lost, δr at 80 % from 6.5 s),
+/// the estimator told nothing: after a warm-up (the GLR window filling) no step allocates,
+/// through the estimator's declaration of the lost surface, its covariance reset and the
+/// frozen-bias (Joseph) updates before it. What the loop ran is checked against the plant's
+/// truth (the surface declared is the one lost, after the onset) and against a second
+/// estimator fed the same measurements and sent commands through the allocating accessors
+/// (`eff_hat()`, a fresh `excitation()` on a third one): the same estimates at every step, and
+/// every command is the allocator's answer plus that excitation, within the rate window and
+/// the limits.
+#[test]
+fn flight_control_step_fdi_allocates_nothing_through_a_declaration() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let case = FaultCase::Case1;
+    let lost = 3;
+    let onset = case.fault().unwrap().0;
+    for method in [Method::Rftca, Method::Pinv] {
+        let cfg = FdiConfig::for_airframe(&af);
+        let mut fc = FlightControl::new(&af, ctrl.clone(), method);
+        fc.enable_fdi(cfg.clone());
+        let (mut shadow, mut exciter) = (Fdi::new(&af, cfg.clone()), Fdi::new(&af, cfg.clone()));
+        let mut fresh = method.build(&af);
+        let mut d_des = DVector::zeros(3);
+        let mut plant =
+            Plant::with_actuators(&af, &vec![0.0; af.b_unc.len()], 0.3, 4, ActuatorModel::PHYSICAL).unwrap();
+        let none = [None; 7];
+        const WARMUP: usize = 100;
+        let (mut allocations, mut u, mut declared_at) = (0, af.u_neutral(), None);
+        let mut u_prev = af.u_neutral();
+        for k in 0..900u64 {
+            let t = k as f64 * af.ts;
+            let r = DVector::from_row_slice(&Scenario::Paper.reference(t));
+            let x = plant.x.clone();
+            let n = count(|| {
+                let out = fc.step_fdi(&x, &r, &none, None).unwrap();
+                u.copy_from(&out.allocation.u);
+                d_des.copy_from(&out.d_des);
+            });
+            if k as usize >= WARMUP {
+                allocations += n;
+            }
+            // The same estimator through the allocating API, on the same inputs.
+            shadow.observe(&x);
+            let est = fc.fdi().unwrap();
+            assert_eq!(est.eff_hat(), shadow.eff_hat(), "{method} k = {k}");
+            assert_eq!(est.fault_flags(), shadow.fault_flags(), "{method} k = {k}");
+            // The allocator's answer for the estimates (d_des less the declared offsets'
+            // moment), plus the excitation, within the rate window and the limits.
+            let eff = shadow.eff_hat();
+            let req = Request {
+                d_des: &d_des - shadow.offset_moment(),
+                eff: eff.clone(),
+                rho: af.rho,
+                u_prev: Some(u_prev.clone()),
+            };
+            let alloc = fresh.allocate(&af, &req).unwrap();
+            let e = exciter.excitation(&eff);
+            for (i, s) in af.surfaces.iter().enumerate() {
+                let step = s.rate * af.ts;
+                let want = (alloc.u[i] + e[i]).clamp(u_prev[i] - step, u_prev[i] + step).clamp(s.min, s.max);
+                assert_eq!(u[i], want, "{method} k = {k} surface {i}");
+            }
+            shadow.commanded(&u);
+            if est.fault_flags() != 0 && declared_at.is_none() {
+                declared_at = Some((k, t, est.fault_flags()));
+            }
+            u_prev.copy_from(&u);
+            plant.step(&u, &DVector::from_vec(case.effectiveness(k, af.ts, 7)));
+        }
+        let (k, t, flags) = declared_at.unwrap_or_else(|| panic!("{method}: nothing declared"));
+        println!("{method}: flags {flags:#b} from t = {t:.2} s (onset {onset} s)");
+        assert_eq!(flags, 1 << lost, "{method}: the declared set is the lost surface");
+        assert!(t > onset && k as usize > WARMUP, "{method}: declared at {t} s, within the counted steps");
+        assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over {} FDI-on steps", 900 - WARMUP);
     }
 }

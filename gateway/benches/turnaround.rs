@@ -9,7 +9,7 @@
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
 use mavlink::MavHeader;
-use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
+use mavlink::dialects::common::MANUAL_CONTROL_DATA;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::simulation::plant::Plant;
@@ -18,23 +18,11 @@ use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const WARMUP: usize = 200;
+#[path = "../tests/support/mod.rs"]
+mod support;
+use support::state;
 
-fn state(t: u64, x: &DVector<f64>) -> MavMessage {
-    let (a, b) = (x[0].to_radians(), x[1].to_radians());
-    let v = 300.0;
-    MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
-        time_usec: t,
-        attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
-        rollspeed: x[2].to_radians() as f32,
-        pitchspeed: x[3].to_radians() as f32,
-        yawspeed: x[4].to_radians() as f32,
-        vx: (v * a.cos() * b.cos() * 100.0).round() as i16,
-        vy: (v * b.sin() * 100.0).round() as i16,
-        vz: (v * a.sin() * b.cos() * 100.0).round() as i16,
-        ..Default::default()
-    })
-}
+const WARMUP: usize = 200;
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;

@@ -14,80 +14,27 @@ use gateway::mapping::{self, RefScales, StateLimits};
 use gateway::params::Params;
 use gateway::runner::Runner;
 use mavlink::MavHeader;
-use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
+use mavlink::dialects::common::MANUAL_CONTROL_DATA;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
 use rftca::flight_control::FlightControl;
 use rftca::simulation::plant::Plant;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::io::{Read, Write};
 use std::net::TcpListener;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (the test harness allocates on its own threads).
-    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
-    /// This thread runs the gateway's runner: its allocations go to RUNNER.
-    static IS_RUNNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Allocations made by the runner's thread, read from the peer's.
-static RUNNER: AtomicUsize = AtomicUsize::new(0);
-
-fn note() {
-    let _ = MINE.try_with(|c| c.set(c.get() + 1));
-    if IS_RUNNER.try_with(|r| r.get()).unwrap_or(false) {
-        RUNNER.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "../../tests/support/counting_alloc.rs"]
+mod counting_alloc;
+mod support;
+use counting_alloc::{Counting, count};
+use support::state;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// Heap allocations made by `f`.
-fn count(f: impl FnOnce()) -> usize {
-    let before = MINE.with(|c| c.get());
-    f();
-    MINE.with(|c| c.get()) - before
-}
-
-/// The state a simulator sends for x = [α, β, p, q, r] (deg, deg/s) at 300 m/s, level.
-fn state(t: u64, x: &DVector<f64>) -> MavMessage {
-    let (a, b) = (x[0].to_radians(), x[1].to_radians());
-    let v = 300.0;
-    MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
-        time_usec: t,
-        attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
-        rollspeed: x[2].to_radians() as f32,
-        pitchspeed: x[3].to_radians() as f32,
-        yawspeed: x[4].to_radians() as f32,
-        vx: (v * a.cos() * b.cos() * 100.0).round() as i16,
-        vy: (v * b.sin() * 100.0).round() as i16,
-        vz: (v * a.sin() * b.cos() * 100.0).round() as i16,
-        ..Default::default()
-    })
-}
 
 #[test]
 fn state_to_command_allocates_nothing() {
@@ -199,7 +146,7 @@ fn the_runner_serves_states_without_allocating() {
             let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
             let mut gw = Gateway::new(&af, fc, params, cfg);
             let mut runner = Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1);
-            IS_RUNNER.with(|r| r.set(true));
+            counting_alloc::tag_this_thread();
             runner.run(&mut gw, &stop);
         })
     };
@@ -239,12 +186,12 @@ fn the_runner_serves_states_without_allocating() {
             framer.push(&buf[..n]);
         };
         if k + 1 == WARMUP {
-            at_warmup = RUNNER.load(Ordering::Relaxed);
+            at_warmup = counting_alloc::tagged();
         }
         let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
         plant.step(&u, &eff);
     }
-    let after = RUNNER.load(Ordering::Relaxed);
+    let after = counting_alloc::tagged();
     stop.store(true, Ordering::Relaxed);
     drop(s);
     runner.join().unwrap();
