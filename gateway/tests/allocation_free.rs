@@ -2,8 +2,9 @@
 //! real-time path): bytes of MANUAL_CONTROL and HIL_STATE_QUATERNION frames through
 //! the framer, the core's handling and timed duties, and the answers encoded as
 //! MAVLink 2, counted by a global allocator over a closed-loop stream of states,
-//! for rftca, pinv and wls, with a servo stuck half-way; and the runner's I/O loop
-//! serving a simulator over loopback TCP.
+//! for rftca, pinv and wls, with a servo stuck half-way (FDI off), and with the on-board
+//! estimator on (the default) through its declaration of a surface lost in the simulator;
+//! and the runner's I/O loop serving a simulator over loopback TCP (defaults, FDI on).
 
 use gateway::MavMessage;
 use gateway::connection::Endpoint;
@@ -46,7 +47,7 @@ fn state_to_command_allocates_nothing() {
     const STUCK_AT: usize = 400;
     for method in [Method::Rftca, Method::Pinv, Method::Wls] {
         let fc = FlightControl::new(&af, ctrl.clone(), method);
-        // The FDI-off path (the gateway's `--no-fdi`): the estimator allocates (README, Real-time path).
+        // The FDI-off path (the gateway's `--no-fdi`); FDI on: the test below.
         let mut params = Params::new(af.rho, method, RefScales::default());
         params.fdi = false;
         let mut gw = Gateway::new(&af, fc, params, Config::default());
@@ -141,8 +142,8 @@ fn the_runner_serves_states_without_allocating() {
         let (af, stop) = (af.clone(), stop.clone());
         std::thread::spawn(move || {
             let fc = FlightControl::new(&af, ctrl, Method::Rftca);
-            let mut params = Params::new(af.rho, Method::Rftca, RefScales::default());
-            params.fdi = false;
+            // The gateway's defaults: the on-board estimator on.
+            let params = Params::new(af.rho, Method::Rftca, RefScales::default());
             let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
             let mut gw = Gateway::new(&af, fc, params, cfg);
             let mut runner = Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1);
@@ -197,4 +198,94 @@ fn the_runner_serves_states_without_allocating() {
     runner.join().unwrap();
     assert!(at_warmup > 0, "the runner's allocations at start were not counted");
     assert_eq!(after - at_warmup, 0, "{} heap allocations in the runner over 600 states", after - at_warmup);
+}
+
+/// The gateway's default, the on-board estimator on (FDI = 1), with a surface lost in the
+/// simulator that nobody tells the gateway: no state → command allocates, through the
+/// estimator's declaration and its STATUSTEXT (formatted on the stack). Each command equals
+/// a separate `FlightControl`'s with the estimator on, fed what the gateway decodes; the
+/// declared surface is the one the plant lost, after the loss.
+#[test]
+fn state_to_command_with_fdi_on_allocates_nothing_through_a_declaration() {
+    use mavlink::dialects::common::MavSeverity;
+    use rftca::fdi::FdiConfig;
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let scale: Vec<f64> = af.surfaces.iter().map(|s| s.min.abs().max(s.max.abs())).collect();
+    let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
+    const STEPS: usize = 900;
+    const LOST_AT: usize = 400;
+    const LOST: usize = 3;
+    for method in [Method::Rftca, Method::Pinv] {
+        let fc = FlightControl::new(&af, ctrl.clone(), method);
+        let params = Params::new(af.rho, method, RefScales::default());
+        assert!(params.fdi, "FDI on by default");
+        let mut gw = Gateway::new(&af, fc, params, Config::default());
+        let mut reference = FlightControl::new(&af, ctrl.clone(), method);
+        reference.enable_fdi(FdiConfig::for_airframe(&af));
+        let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 3).unwrap();
+        let (mut framer, mut out, mut tx, mut rx) = (Framer::new(), Vec::with_capacity(64), Vec::new(), Vec::new());
+        tx.reserve(4096);
+        let t0 = Instant::now();
+        gw.connected(t0);
+        let (mut allocations, mut notices, mut declared_at) = (0, 0, None);
+        for k in 0..STEPS {
+            let mc = MANUAL_CONTROL_DATA {
+                x: if (k / 100) % 2 == 0 { 600 } else { 0 },
+                y: if (k / 150) % 2 == 0 { 1000 } else { -1000 },
+                target: 1,
+                ..Default::default()
+            };
+            let t = 1 + k as u64 * 10_000;
+            let msg = state(t, &plant.x);
+            rx.clear();
+            encode_v2(&mut rx, h, &MavMessage::MANUAL_CONTROL(mc.clone()));
+            encode_v2(&mut rx, h, &msg);
+            let now = t0 + Duration::from_millis(10 * k as u64);
+            let mut controls = None;
+            allocations += count(|| {
+                framer.push(&rx);
+                while let Some(Ok(frame)) = framer.next_frame() {
+                    gw.handle(&frame, now, &mut out);
+                }
+                gw.tick(now, &mut out);
+                tx.clear();
+                for o in &out {
+                    encode_v2(&mut tx, h, &o.msg);
+                    match &o.msg {
+                        MavMessage::HIL_ACTUATOR_CONTROLS(c) => controls = Some(c.controls),
+                        MavMessage::STATUSTEXT(s) if s.severity == MavSeverity::MAV_SEVERITY_CRITICAL => notices += 1,
+                        _ => {}
+                    }
+                }
+                out.clear();
+            });
+            let controls = controls.unwrap_or_else(|| panic!("{method} k = {k}: no command"));
+            let MavMessage::HIL_STATE_QUATERNION(m) = &msg else { unreachable!() };
+            let x = mapping::state_from_hil(m, 0.0, &StateLimits::default()).unwrap();
+            let r = mapping::refs_from_manual(&mc, &RefScales::default());
+            let o = reference
+                .step_fdi(&DVector::from_row_slice(&x), &DVector::from_row_slice(&r), &[None; 7], None)
+                .unwrap();
+            for (i, s) in af.surfaces.iter().enumerate() {
+                let want = mapping::normalize(o.allocation.u[i], s.min, s.max);
+                assert_eq!(controls[i], want, "{method} k = {k} surface {i}");
+            }
+            let flags = reference.fdi().unwrap().fault_flags();
+            if flags != 0 && declared_at.is_none() {
+                declared_at = Some((k, flags));
+            }
+            let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
+            let mut eff = DVector::from_element(7, 1.0);
+            if k >= LOST_AT {
+                eff[LOST] = 0.0;
+            }
+            plant.step(&u, &eff);
+        }
+        let (k, flags) = declared_at.unwrap_or_else(|| panic!("{method}: nothing declared"));
+        println!("{method}: flags {flags:#b} from state {k} (lost at {LOST_AT}), {notices} FDI notices");
+        assert_eq!(flags, 1 << LOST, "{method}: the declared set is the lost surface");
+        assert!(k > LOST_AT && notices >= 1, "{method}: declared at {k}, {notices} notices");
+        assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over {STEPS} states");
+    }
 }

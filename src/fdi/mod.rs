@@ -196,6 +196,12 @@ pub struct Fdi {
     ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
     /// The moment bias b before each window sample's update.
     bias_ring: Vec<Vector3<f64>>,
+    /// Per window sample, what every hypothesis's fit needs of it: G = Bᵀ S⁻¹ B (m × m)
+    /// and Bᵀ S⁻¹ e (m).
+    gram_ring: Vec<(DMatrix<f64>, DVector<f64>)>,
+    /// The window sums of [`gram_ring`](Self::gram_ring) at each change time of the GLR,
+    /// computed once per sample for all hypotheses (see [`WindowSums`]).
+    sums: WindowSums,
     ring_len: usize,
     ring_pos: usize,
     /// The hypothesis that passed at the last samples and for how many in a row.
@@ -228,6 +234,37 @@ impl Set {
 
     fn as_slice(&self) -> &[usize] {
         &self.idx[..self.len]
+    }
+}
+
+/// Window sums of the GLR bank at its change times (see `Fdi::window_sums`), flat: per
+/// change time, three m × m blocks (row-major) and two m-vectors.
+struct WindowSums {
+    m: usize,
+    /// The running sum while the window is walked, and its copies at the change times.
+    acc: Vec<f64>,
+    sums: Vec<f64>,
+    /// The change times L (samples) and how many are filled.
+    l: Vec<usize>,
+    n: usize,
+}
+
+impl WindowSums {
+    fn new(m: usize, win: usize) -> Self {
+        let stride = 3 * m * m + 2 * m;
+        let times = win / (win / 5).max(1);
+        Self { m, acc: vec![0.0; stride], sums: vec![0.0; stride * times], l: vec![0; times], n: 0 }
+    }
+
+    /// The sums at change time c: (Σ δδG, Σ δG, Σ G, Σ δ Bᵀ S⁻¹ e, Σ Bᵀ S⁻¹ e).
+    fn at(&self, c: usize) -> (&[f64], &[f64], &[f64], &[f64], &[f64]) {
+        let (m, stride) = (self.m, self.acc.len());
+        let s = &self.sums[c * stride..(c + 1) * stride];
+        let (a, rest) = s.split_at(m * m);
+        let (cd, rest) = rest.split_at(m * m);
+        let (d, rest) = rest.split_at(m * m);
+        let (gd, g) = rest.split_at(m);
+        (a, cd, d, gd, g)
     }
 }
 
@@ -371,6 +408,8 @@ impl Fdi {
             declared: vec![false; m],
             ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
             bias_ring: vec![Vector3::zeros(); cfg.window.max(1)],
+            gram_ring: vec![(DMatrix::zeros(m, m), DVector::zeros(m)); cfg.window.max(1)],
+            sums: WindowSums::new(m, cfg.window.max(1)),
             ring_len: 0,
             ring_pos: 0,
             best: None,
@@ -671,6 +710,15 @@ impl Fdi {
         slot.0 = s_inv;
         slot.1 = s_inv * e;
         slot.2.copy_from(&self.delta_hat);
+        let (gram, bse) = &mut self.gram_ring[self.ring_pos];
+        let col = |i: usize| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
+        for j in 0..m {
+            let sb = s_inv * col(j);
+            for i in 0..m {
+                gram[(i, j)] = col(i).dot(&sb);
+            }
+            bse[j] = col(j).dot(&slot.1);
+        }
         self.ring_pos = (self.ring_pos + 1) % win;
         self.ring_len = (self.ring_len + 1).min(win);
         // Update.
@@ -721,41 +769,73 @@ impl Fdi {
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change.
     fn fit(&self, set: &[usize]) -> Option<Fit> {
-        let win = self.cfg.window.max(1);
-        let step = (win / 5).max(1);
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
         }
-        let mut n: Matrix4<f64> = Matrix4::zeros();
-        let mut g: Vector4<f64> = Vector4::zeros();
+        let m = self.m;
         let mut best: Option<Fit> = None;
-        let mut v = [Vector3::zeros(); 4];
-        for l in 1..=self.ring_len {
-            // Newest first.
-            let (s_inv, s_e, d) = &self.ring[(self.ring_pos + win - l) % win];
+        for (c, &l) in self.sums.l[..self.sums.n].iter().enumerate() {
+            let (a, cd, d, gd, g) = self.sums.at(c);
+            // The normal equations of v = [bᵢ δ̂ᵢ, bᵢ, bⱼ δ̂ⱼ, bⱼ]: N = Σ vᵀ S⁻¹ v, g = Σ vᵀ S⁻¹ e.
+            let mut n: Matrix4<f64> = Matrix4::zeros();
+            let mut gv: Vector4<f64> = Vector4::zeros();
             for (k, &i) in set.iter().enumerate() {
-                let bi = Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
-                v[2 * k] = bi * d[i];
-                v[2 * k + 1] = bi;
-            }
-            for k in 0..dim {
-                let u = s_inv * v[k];
-                for j in 0..dim {
-                    n[(k, j)] += v[j].dot(&u);
+                gv[2 * k] = gd[i];
+                gv[2 * k + 1] = g[i];
+                for (k2, &j) in set.iter().enumerate() {
+                    n[(2 * k, 2 * k2)] = a[i * m + j];
+                    n[(2 * k, 2 * k2 + 1)] = cd[i * m + j];
+                    n[(2 * k + 1, 2 * k2)] = cd[j * m + i];
+                    n[(2 * k + 1, 2 * k2 + 1)] = d[i * m + j];
                 }
-                g[k] += v[k].dot(s_e);
             }
-            if l % step != 0 {
-                continue;
-            }
-            if let Some(f) = self.fit_constrained(set, &n, &g)
+            if let Some(f) = self.fit_constrained(set, &n, &gv)
                 && best.as_ref().is_none_or(|b| f.glr > b.glr)
             {
                 best = Some(Fit { l, ..f });
             }
         }
         best
+    }
+
+    /// The window sums every hypothesis's fit is built from, at each change time L
+    /// (newest first): Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ, Σ δ̂ᵢ(Bᵀ S⁻¹ e)ᵢ, Σ (Bᵀ S⁻¹ e)ᵢ.
+    fn window_sums(&mut self) {
+        let m = self.m;
+        let win = self.cfg.window.max(1);
+        let step = (win / 5).max(1);
+        let w = &mut self.sums;
+        w.acc.fill(0.0);
+        w.n = 0;
+        let mm = m * m;
+        for l in 1..=self.ring_len {
+            // Newest first.
+            let idx = (self.ring_pos + win - l) % win;
+            let (gram, bse) = &self.gram_ring[idx];
+            let d = &self.ring[idx].2;
+            let (a, rest) = w.acc.split_at_mut(mm);
+            let (cd, rest) = rest.split_at_mut(mm);
+            let (dd, rest) = rest.split_at_mut(mm);
+            let (gd, g) = rest.split_at_mut(m);
+            for j in 0..m {
+                for i in 0..m {
+                    let gij = gram[(i, j)];
+                    a[i * m + j] += d[i] * d[j] * gij;
+                    cd[i * m + j] += d[i] * gij;
+                    dd[i * m + j] += gij;
+                }
+                gd[j] += d[j] * bse[j];
+                g[j] += bse[j];
+            }
+            if l % step == 0 && w.n < w.l.len() {
+                let stride = w.acc.len();
+                let (acc, sums) = (&w.acc, &mut w.sums);
+                sums[w.n * stride..(w.n + 1) * stride].copy_from_slice(acc);
+                w.l[w.n] = l;
+                w.n += 1;
+            }
+        }
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
@@ -828,6 +908,7 @@ impl Fdi {
         if self.ring_len < self.cfg.window.max(1) {
             return None;
         }
+        self.window_sums();
         let free = |i: usize| !self.declared[i];
         let mut single: Option<(Set, Fit)> = None;
         for i in (0..m).filter(|&i| free(i)) {
