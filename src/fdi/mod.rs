@@ -256,16 +256,26 @@ impl WindowSums {
         Self { m, acc: vec![0.0; stride], sums: vec![0.0; stride * times], l: vec![0; times], n: 0 }
     }
 
-    /// The sums at change time c: (Σ δδG, Σ δG, Σ G, Σ δ Bᵀ S⁻¹ e, Σ Bᵀ S⁻¹ e).
-    fn at(&self, c: usize) -> (&[f64], &[f64], &[f64], &[f64], &[f64]) {
+    /// The sums at change time c.
+    fn at(&self, c: usize) -> Sums<'_> {
         let (m, stride) = (self.m, self.acc.len());
         let s = &self.sums[c * stride..(c + 1) * stride];
         let (a, rest) = s.split_at(m * m);
         let (cd, rest) = rest.split_at(m * m);
         let (d, rest) = rest.split_at(m * m);
         let (gd, g) = rest.split_at(m);
-        (a, cd, d, gd, g)
+        Sums { a, cd, d, gd, g }
     }
+}
+
+/// One change time's window sums: Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ (m × m, row-major),
+/// Σ δ̂ᵢ(Bᵀ S⁻¹ e)ᵢ, Σ (Bᵀ S⁻¹ e)ᵢ.
+struct Sums<'a> {
+    a: &'a [f64],
+    cd: &'a [f64],
+    d: &'a [f64],
+    gd: &'a [f64],
+    g: &'a [f64],
 }
 
 /// The dynamic matrices of one sample's filter update and excitation, reused (the
@@ -776,7 +786,7 @@ impl Fdi {
         let m = self.m;
         let mut best: Option<Fit> = None;
         for (c, &l) in self.sums.l[..self.sums.n].iter().enumerate() {
-            let (a, cd, d, gd, g) = self.sums.at(c);
+            let Sums { a, cd, d, gd, g } = self.sums.at(c);
             // The normal equations of v = [bᵢ δ̂ᵢ, bᵢ, bⱼ δ̂ⱼ, bⱼ]: N = Σ vᵀ S⁻¹ v, g = Σ vᵀ S⁻¹ e.
             let mut n: Matrix4<f64> = Matrix4::zeros();
             let mut gv: Vector4<f64> = Vector4::zeros();
