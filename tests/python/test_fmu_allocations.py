@@ -1,5 +1,5 @@
 """The controller FMU's fmi2DoStep makes no heap allocation (issue 12, the real-time
-path), and loading it starts no thread (no BLAS worker: build.rs links the serial
+path), with the on-board estimator off and on, and loading it starts no thread (no BLAS worker: build.rs links the serial
 OpenBLAS). A small C master, compiled with gcc, loads the FMU's shared object with
 dlopen and runs N steps of fmi2SetReal (new inputs) → fmi2DoStep → fmi2GetReal under
 valgrind; the total heap allocation count of the process must not depend on N.
@@ -155,12 +155,14 @@ def run(master, steps, fdi, allocator):
     return int(allocs.group(1).replace(",", "")), threads, fallbacks, u
 
 
-# Allocator codes (SPEC §4): 0 rftca, 1 pinv, 3 wls.
+# Allocator codes (SPEC §4): 0 rftca, 1 pinv, 3 wls; with the on-board estimator off and on
+# (fdi = true: the eff inputs are then ignored, the estimator runs on the states given).
+@pytest.mark.parametrize("fdi", [False, True], ids=["fdi-off", "fdi-on"])
 @pytest.mark.parametrize("allocator", [0, 1, 3])
-def test_do_step_allocates_nothing(master, allocator):
-    short, threads, fallbacks, u = run(master, 60, False, allocator)
-    long, _, fallbacks_long, _ = run(master, 600, False, allocator)
-    print(f"allocator {allocator}: {short} heap allocations in all for 60 steps, {long} for 600")
+def test_do_step_allocates_nothing(master, allocator, fdi):
+    short, threads, fallbacks, u = run(master, 60, fdi, allocator)
+    long, _, fallbacks_long, _ = run(master, 600, fdi, allocator)
+    print(f"allocator {allocator}, fdi {fdi}: {short} heap allocations in all for 60 steps, {long} for 600")
     assert fallbacks == 0 and fallbacks_long == 0
     assert all(s["min"] <= v <= s["max"] for v, s in zip(u, AIRFRAME["surfaces"])), u
     assert long == short, f"{long - short} heap allocations in 540 more steps"
