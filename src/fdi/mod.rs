@@ -238,7 +238,7 @@ impl Set {
 }
 
 /// Window sums of the GLR bank at its change times (see `Fdi::window_sums`), flat: per
-/// change time, three m × m blocks (row-major) and two m-vectors.
+/// change time, three m × m blocks (column-major) and two m-vectors.
 struct WindowSums {
     m: usize,
     /// The running sum while the window is walked, and its copies at the change times.
@@ -268,7 +268,7 @@ impl WindowSums {
     }
 }
 
-/// One change time's window sums: Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ (m × m, row-major),
+/// One change time's window sums: Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ (m × m, column-major),
 /// Σ δ̂ᵢ(Bᵀ S⁻¹ e)ᵢ, Σ (Bᵀ S⁻¹ e)ᵢ.
 struct Sums<'a> {
     a: &'a [f64],
@@ -794,10 +794,11 @@ impl Fdi {
                 gv[2 * k] = gd[i];
                 gv[2 * k + 1] = g[i];
                 for (k2, &j) in set.iter().enumerate() {
-                    n[(2 * k, 2 * k2)] = a[i * m + j];
-                    n[(2 * k, 2 * k2 + 1)] = cd[i * m + j];
-                    n[(2 * k + 1, 2 * k2)] = cd[j * m + i];
-                    n[(2 * k + 1, 2 * k2 + 1)] = d[i * m + j];
+                    // Column-major: (i, j) at i + j m.
+                    n[(2 * k, 2 * k2)] = a[i + j * m];
+                    n[(2 * k, 2 * k2 + 1)] = cd[i + j * m];
+                    n[(2 * k + 1, 2 * k2)] = cd[j + i * m];
+                    n[(2 * k + 1, 2 * k2 + 1)] = d[i + j * m];
                 }
             }
             if let Some(f) = self.fit_constrained(set, &n, &gv)
@@ -828,14 +829,20 @@ impl Fdi {
             let (cd, rest) = rest.split_at_mut(mm);
             let (dd, rest) = rest.split_at_mut(mm);
             let (gd, g) = rest.split_at_mut(m);
-            for j in 0..m {
-                for i in 0..m {
-                    let gij = gram[(i, j)];
-                    a[i * m + j] += d[i] * d[j] * gij;
-                    cd[i * m + j] += d[i] * gij;
-                    dd[i * m + j] += gij;
+            // Column by column (column-major like `gram`), contiguous slices.
+            let cols = gram.as_slice().chunks_exact(m).zip(a.chunks_exact_mut(m));
+            for (j, ((gcol, acol), (ccol, dcol))) in
+                cols.zip(cd.chunks_exact_mut(m).zip(dd.chunks_exact_mut(m))).enumerate()
+            {
+                let dj = d[j];
+                for ((((ai, ci), di), &gij), &dl) in
+                    acol.iter_mut().zip(ccol.iter_mut()).zip(dcol.iter_mut()).zip(gcol).zip(d.iter())
+                {
+                    *ai += dl * dj * gij;
+                    *ci += dl * gij;
+                    *di += gij;
                 }
-                gd[j] += d[j] * bse[j];
+                gd[j] += dj * bse[j];
                 g[j] += bse[j];
             }
             if l % step == 0 && w.n < w.l.len() {
