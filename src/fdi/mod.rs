@@ -65,18 +65,20 @@
 //! from the others' unless it is declared (then it is the only free offset).
 
 mod model_error;
+mod signature;
 
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
 use model_error::{Gyroscopic, N_NUISANCE};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
+use signature::Signatures;
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
 struct Fit {
     glr: f64,
-    /// Change time: the fit covers the newest `l` samples of the window.
-    l: usize,
+    /// The onset candidate (a slot of [`Signatures`]) the fit is for.
+    slot: usize,
     coef: Vector4<f64>,
     var: Vector4<f64>,
 }
@@ -192,18 +194,8 @@ pub struct Fdi {
     p: DVector<f64>,
     cov: DMatrix<f64>,
     declared: Vec<bool>,
-    /// GLR window, per sample: S⁻¹ (3×3), S⁻¹e, δ̂.
-    ring: Vec<(Matrix3<f64>, Vector3<f64>, DVector<f64>)>,
-    /// The moment bias b before each window sample's update.
-    bias_ring: Vec<Vector3<f64>>,
-    /// Per window sample, what every hypothesis's fit needs of it: G = Bᵀ S⁻¹ B (m × m)
-    /// and Bᵀ S⁻¹ e (m).
-    gram_ring: Vec<(DMatrix<f64>, DVector<f64>)>,
-    /// The window sums of [`gram_ring`](Self::gram_ring) at each change time of the GLR,
-    /// computed once per sample for all hypotheses (see [`WindowSums`]).
-    sums: WindowSums,
-    ring_len: usize,
-    ring_pos: usize,
+    /// The filter's failure signatures per onset candidate (the GLR bank's data).
+    sig: Signatures,
     /// The hypothesis that passed at the last samples and for how many in a row.
     best: Option<(Set, usize)>,
     /// Measurements processed.
@@ -235,47 +227,6 @@ impl Set {
     fn as_slice(&self) -> &[usize] {
         &self.idx[..self.len]
     }
-}
-
-/// Window sums of the GLR bank at its change times (see `Fdi::window_sums`), flat: per
-/// change time, three m × m blocks (column-major) and two m-vectors.
-struct WindowSums {
-    m: usize,
-    /// The running sum while the window is walked, and its copies at the change times.
-    acc: Vec<f64>,
-    sums: Vec<f64>,
-    /// The change times L (samples) and how many are filled.
-    l: Vec<usize>,
-    n: usize,
-}
-
-impl WindowSums {
-    fn new(m: usize, win: usize) -> Self {
-        let stride = 3 * m * m + 2 * m;
-        let times = win / (win / 5).max(1);
-        Self { m, acc: vec![0.0; stride], sums: vec![0.0; stride * times], l: vec![0; times], n: 0 }
-    }
-
-    /// The sums at change time c.
-    fn at(&self, c: usize) -> Sums<'_> {
-        let (m, stride) = (self.m, self.acc.len());
-        let s = &self.sums[c * stride..(c + 1) * stride];
-        let (a, rest) = s.split_at(m * m);
-        let (cd, rest) = rest.split_at(m * m);
-        let (d, rest) = rest.split_at(m * m);
-        let (gd, g) = rest.split_at(m);
-        Sums { a, cd, d, gd, g }
-    }
-}
-
-/// One change time's window sums: Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ (m × m, column-major),
-/// Σ δ̂ᵢ(Bᵀ S⁻¹ e)ᵢ, Σ (Bᵀ S⁻¹ e)ᵢ.
-struct Sums<'a> {
-    a: &'a [f64],
-    cd: &'a [f64],
-    d: &'a [f64],
-    gd: &'a [f64],
-    g: &'a [f64],
 }
 
 /// The dynamic matrices of one sample's filter update and excitation, reused (the
@@ -379,6 +330,16 @@ const MAX_DECLARED: usize = 2;
 /// it allocates nothing; a run declares a handful).
 const DETECTIONS_RESERVED: usize = 64;
 
+/// Onset candidates of the GLR are started every this many samples: every
+/// sample. A strong change (a stuck surface's GLR is 2e4) fitted from a τ even a
+/// few samples off leaves a misfit larger than the gap between two near-parallel
+/// hypotheses: with a candidate every 5 samples the sweep of every surface stuck
+/// (tests/fdi_stuck_sweep.rs) ended with a wrong set in 12 of 42 runs, with one
+/// every sample in none of 56.
+fn onset_step(_window: usize) -> usize {
+    1
+}
+
 const EXCITE_HZ: [f64; 7] = [0.71, 0.93, 1.17, 1.39, 1.61, 1.87, 2.11];
 
 impl Fdi {
@@ -416,12 +377,7 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            ring: vec![(Matrix3::zeros(), Vector3::zeros(), DVector::zeros(m)); cfg.window.max(1)],
-            bias_ring: vec![Vector3::zeros(); cfg.window.max(1)],
-            gram_ring: vec![(DMatrix::zeros(m, m), DVector::zeros(m)); cfg.window.max(1)],
-            sums: WindowSums::new(m, cfg.window.max(1)),
-            ring_len: 0,
-            ring_pos: 0,
+            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, onset_step(cfg.window)),
             best: None,
             samples: 0,
             detections: Vec::with_capacity(DETECTIONS_RESERVED),
@@ -450,8 +406,7 @@ impl Fdi {
         self.declared.iter_mut().for_each(|d| *d = false);
         self.detections.clear();
         self.glr.iter_mut().for_each(|g| *g = 0.0);
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
         self.samples = 0;
         self.reset_link();
@@ -698,9 +653,9 @@ impl Fdi {
     }
 
     /// The Kalman filter's measurement update with y, in the workspace `w` (taken out of
-    /// `self` for the call): the innovation e, S = H P Hᵀ + R + σₘ² m₀ m₀ᵀ, the GLR ring's
-    /// sample, then p and P (Joseph's form with the bias gain zeroed while `frozen`).
-    /// None, and nothing updated past the ring, when S is singular.
+    /// `self` for the call): the innovation e, S = H P Hᵀ + R + σₘ² m₀ m₀ᵀ, then P
+    /// (Joseph's form with the bias gain zeroed while `frozen`), the GLR bank's
+    /// signatures, and p. None, and nothing updated, when S is singular.
     fn filter_update(&mut self, w: &mut Workspace, y: &Vector3<f64>, frozen: bool) -> Option<()> {
         let m = self.m;
         self.regressor(&mut w.h);
@@ -713,24 +668,6 @@ impl Fdi {
         // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
         let s = hph + self.r + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
         let s_inv = s.try_inverse()?;
-        // GLR bank statistics for this sample, before the update.
-        let win = self.cfg.window.max(1);
-        self.bias_ring[self.ring_pos] = Vector3::new(self.p[2 * m], self.p[2 * m + 1], self.p[2 * m + 2]);
-        let slot = &mut self.ring[self.ring_pos];
-        slot.0 = s_inv;
-        slot.1 = s_inv * e;
-        slot.2.copy_from(&self.delta_hat);
-        let (gram, bse) = &mut self.gram_ring[self.ring_pos];
-        let col = |i: usize| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
-        for j in 0..m {
-            let sb = s_inv * col(j);
-            for i in 0..m {
-                gram[(i, j)] = col(i).dot(&sb);
-            }
-            bse[j] = col(j).dot(&slot.1);
-        }
-        self.ring_pos = (self.ring_pos + 1) % win;
-        self.ring_len = (self.ring_len + 1).min(win);
         // Update.
         w.s_inv.copy_from(&s_inv);
         w.ph.mul_to(&w.s_inv, &mut w.k); // n × 3
@@ -756,6 +693,8 @@ impl Fdi {
         } else {
             self.cov -= &w.nn_a;
         }
+        // The GLR bank's data for this sample: the signatures under the gain used.
+        self.sig.push(&w.h, &w.k, &s_inv, &e, &self.b, &self.p);
         w.k.mul_to(&w.e, &mut w.ke);
         self.p += &w.ke;
         // Symmetric again: (P + Pᵀ)/2, in place.
@@ -771,11 +710,10 @@ impl Fdi {
     }
 
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
-    /// failed": e(k) = Σᵢ bᵢ (aᵢ δ̂ᵢ(k) + cᵢ) + v(k), maximised over the change
-    /// time (the last L samples of the window, L = N, N − N/5, …, ≥ N/5:
-    /// Willsky & Jones's GLR; samples before the change are H0 under both
-    /// hypotheses, so the explained sum of squares of the last L samples is the
-    /// log likelihood ratio for the whole window and fits of different L
+    /// changed at τ": e(k) = Σᵢ ρᵢ(k, τ) [aᵢ; cᵢ] + v(k), with ρ the filter's own
+    /// failure signature ([`signature`]), maximised over the onset candidates τ
+    /// of the window that have at least N/5 samples (Willsky & Jones's
+    /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change.
     fn fit(&self, set: &[usize]) -> Option<Fit> {
@@ -783,86 +721,44 @@ impl Fdi {
         if dim == 0 || dim > 4 {
             return None;
         }
-        let m = self.m;
+        let min_len = (self.cfg.window / 5).max(1);
         let mut best: Option<Fit> = None;
-        for (c, &l) in self.sums.l[..self.sums.n].iter().enumerate() {
-            let Sums { a, cd, d, gd, g } = self.sums.at(c);
-            // The normal equations of v = [bᵢ δ̂ᵢ, bᵢ, bⱼ δ̂ⱼ, bⱼ]: N = Σ vᵀ S⁻¹ v, g = Σ vᵀ S⁻¹ e.
-            let mut n: Matrix4<f64> = Matrix4::zeros();
-            let mut gv: Vector4<f64> = Vector4::zeros();
+        for (idx, slot) in self.sig.slots.iter().enumerate() {
+            if !slot.active || slot.len < min_len {
+                continue;
+            }
+            // Columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
+            let mut cols = [0usize; 4];
             for (k, &i) in set.iter().enumerate() {
-                gv[2 * k] = gd[i];
-                gv[2 * k + 1] = g[i];
-                for (k2, &j) in set.iter().enumerate() {
-                    // Column-major: (i, j) at i + j m.
-                    n[(2 * k, 2 * k2)] = a[i + j * m];
-                    n[(2 * k, 2 * k2 + 1)] = cd[i + j * m];
-                    n[(2 * k + 1, 2 * k2)] = cd[j + i * m];
-                    n[(2 * k + 1, 2 * k2 + 1)] = d[i + j * m];
+                cols[2 * k] = 2 * i;
+                cols[2 * k + 1] = 2 * i + 1;
+            }
+            let cols = &cols[..dim];
+            let mut n: Matrix4<f64> = Matrix4::zeros();
+            let mut g: Vector4<f64> = Vector4::zeros();
+            for (r, &cr) in cols.iter().enumerate() {
+                g[r] = slot.rhs[cr];
+                for (c, &cc) in cols.iter().enumerate() {
+                    n[(r, c)] = slot.gram[(cr, cc)];
                 }
             }
-            if let Some(f) = self.fit_constrained(set, &n, &gv)
+            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g)
                 && best.as_ref().is_none_or(|b| f.glr > b.glr)
             {
-                best = Some(Fit { l, ..f });
+                best = Some(Fit { slot: idx, ..f });
             }
         }
         best
     }
 
-    /// The window sums every hypothesis's fit is built from, at each change time L
-    /// (newest first): Σ δ̂ᵢδ̂ⱼGᵢⱼ, Σ δ̂ᵢGᵢⱼ, Σ Gᵢⱼ, Σ δ̂ᵢ(Bᵀ S⁻¹ e)ᵢ, Σ (Bᵀ S⁻¹ e)ᵢ.
-    fn window_sums(&mut self) {
-        let m = self.m;
-        let win = self.cfg.window.max(1);
-        let step = (win / 5).max(1);
-        let w = &mut self.sums;
-        w.acc.fill(0.0);
-        w.n = 0;
-        let mm = m * m;
-        for l in 1..=self.ring_len {
-            // Newest first.
-            let idx = (self.ring_pos + win - l) % win;
-            let (gram, bse) = &self.gram_ring[idx];
-            let d = &self.ring[idx].2;
-            let (a, rest) = w.acc.split_at_mut(mm);
-            let (cd, rest) = rest.split_at_mut(mm);
-            let (dd, rest) = rest.split_at_mut(mm);
-            let (gd, g) = rest.split_at_mut(m);
-            // Column by column (column-major like `gram`), contiguous slices.
-            let cols = gram.as_slice().chunks_exact(m).zip(a.chunks_exact_mut(m));
-            for (j, ((gcol, acol), (ccol, dcol))) in
-                cols.zip(cd.chunks_exact_mut(m).zip(dd.chunks_exact_mut(m))).enumerate()
-            {
-                let dj = d[j];
-                for ((((ai, ci), di), &gij), &dl) in
-                    acol.iter_mut().zip(ccol.iter_mut()).zip(dcol.iter_mut()).zip(gcol).zip(d.iter())
-                {
-                    *ai += dl * dj * gij;
-                    *ci += dl * gij;
-                    *di += gij;
-                }
-                gd[j] += dj * bse[j];
-                g[j] += bse[j];
-            }
-            if l % step == 0 && w.n < w.l.len() {
-                let stride = w.acc.len();
-                let (acc, sums) = (&w.acc, &mut w.sums);
-                sums[w.n * stride..(w.n + 1) * stride].copy_from_slice(acc);
-                w.l[w.n] = l;
-                w.n += 1;
-            }
-        }
-    }
-
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
-    /// effectiveness φ̂ᵢ + aᵢ lies in its physical range [0, 1 + ρ]. A quadratic's
+    /// effectiveness φᵢ⁰ + aᵢ (φ⁰ = φ̂ at the onset) lies in its physical range [0, 1 + ρ]. A quadratic's
     /// maximum over that box, when the free one is outside, lies on its boundary:
     /// an active set fixes those a there and maximises over the rest (at most
     /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
     /// nearly collinear in a short window) fitted, against JSBSim, as eff −1.6
     /// with a stuck position of 12 deg for a lost surface.
-    fn fit_constrained(&self, set: &[usize], n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
+    fn fit_constrained(&self, set: &[usize], phi0: &DVector<f64>, n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
         let dim = 2 * set.len();
         // The coefficients fixed at a bound: at most one per surface of the set.
         let mut fixed = [(0usize, 0.0f64); 2];
@@ -903,10 +799,10 @@ impl Fdi {
                 if fixed[..before].iter().any(|f| f.0 == 2 * k) {
                     continue;
                 }
-                let eff = self.p[i] + theta[2 * k];
+                let eff = phi0[i] + theta[2 * k];
                 let lim = eff.clamp(0.0, 1.0 + self.rho);
                 if lim != eff {
-                    fixed[n_fixed] = (2 * k, lim - self.p[i]);
+                    fixed[n_fixed] = (2 * k, lim - phi0[i]);
                     n_fixed += 1;
                 }
             }
@@ -916,16 +812,15 @@ impl Fdi {
             (theta, var) = solve(&fixed[..n_fixed])?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
-        Some(Fit { glr, l: 0, coef: theta, var })
+        Some(Fit { glr, slot: 0, coef: theta, var })
     }
 
     fn detect(&mut self) -> Option<Detection> {
         let m = self.m;
         let n = self.p.len();
-        if self.ring_len < self.cfg.window.max(1) {
+        if self.sig.count() < self.cfg.window.max(1) {
             return None;
         }
-        self.window_sums();
         let free = |i: usize| !self.declared[i];
         let mut single: Option<(Set, Fit)> = None;
         for i in (0..m).filter(|&i| free(i)) {
@@ -953,7 +848,8 @@ impl Fdi {
         let mut pass = [(0usize, 0.0f64, 0.0f64, 0.0f64, 0.0f64); 2];
         let mut n_pass = 0;
         for (k, &i) in set.as_slice().iter().enumerate() {
-            let cand = (i, self.p[i] + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]);
+            let phi0 = self.sig.slots[fit.slot].phi0[i];
+            let cand = (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]);
             let (_, eff, c, va, _) = cand;
             // Plausibility: a fitted position outside the surface's limits is model error.
             if eff + self.cfg.gate_z * va.max(0.0).sqrt() < self.cfg.fault_eff
@@ -989,15 +885,14 @@ impl Fdi {
         if count < self.cfg.confirm.max(1) {
             return None;
         }
-        // The bias has been following the fault's moment since the change (it is
-        // slow, not blind): back to its value before the change, so that the
-        // declared surface's parameters take the fault (Willsky & Jones's state
-        // correction on detection).
-        let win = self.cfg.window.max(1);
-        if fit.l >= 1 && fit.l <= self.ring_len {
-            let b0 = self.bias_ring[(self.ring_pos + win - fit.l) % win];
-            for j in 0..3 {
-                self.p[2 * m + j] = b0[j];
+        // The other states (φⱼ, the bias b, ψ) have been absorbing the change since
+        // τ: correct them by its estimated effect Δp = G θ̂ (Willsky & Jones's state
+        // correction on detection, eq. 3.13), so that the declared surfaces'
+        // parameters take the fault.
+        let g = &self.sig.slots[fit.slot].g;
+        for (k, &i) in set.as_slice().iter().enumerate() {
+            for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
+                self.p.axpy(th, &g.column(col), 1.0);
             }
         }
         let mut first = None;
@@ -1018,8 +913,7 @@ impl Fdi {
             self.detections.push(det.clone());
             first.get_or_insert(det);
         }
-        self.ring_len = 0;
-        self.ring_pos = 0;
+        self.sig.reset();
         self.best = None;
         first
     }
