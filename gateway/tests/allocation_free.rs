@@ -2,8 +2,9 @@
 //! real-time path): bytes of MANUAL_CONTROL and HIL_STATE_QUATERNION frames through
 //! the framer, the core's handling and timed duties, and the answers encoded as
 //! MAVLink 2, counted by a global allocator over a closed-loop stream of states,
-//! for rftca, pinv and wls, with a servo stuck half-way; and the runner's I/O loop
-//! serving a simulator over loopback TCP.
+//! for rftca, pinv and wls, with a servo stuck half-way (FDI off), and with the on-board
+//! estimator on (the default) through its declaration of a surface lost in the simulator;
+//! and the runner's I/O loop serving a simulator over loopback TCP (defaults, FDI on).
 
 use gateway::MavMessage;
 use gateway::connection::Endpoint;
@@ -14,80 +15,27 @@ use gateway::mapping::{self, RefScales, StateLimits};
 use gateway::params::Params;
 use gateway::runner::Runner;
 use mavlink::MavHeader;
-use mavlink::dialects::common::{HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
+use mavlink::dialects::common::MANUAL_CONTROL_DATA;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
 use rftca::flight_control::FlightControl;
 use rftca::simulation::plant::Plant;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::io::{Read, Write};
 use std::net::TcpListener;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (the test harness allocates on its own threads).
-    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
-    /// This thread runs the gateway's runner: its allocations go to RUNNER.
-    static IS_RUNNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Allocations made by the runner's thread, read from the peer's.
-static RUNNER: AtomicUsize = AtomicUsize::new(0);
-
-fn note() {
-    let _ = MINE.try_with(|c| c.set(c.get() + 1));
-    if IS_RUNNER.try_with(|r| r.get()).unwrap_or(false) {
-        RUNNER.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "../../tests/support/counting_alloc.rs"]
+mod counting_alloc;
+mod support;
+use counting_alloc::{Counting, count};
+use support::state;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// Heap allocations made by `f`.
-fn count(f: impl FnOnce()) -> usize {
-    let before = MINE.with(|c| c.get());
-    f();
-    MINE.with(|c| c.get()) - before
-}
-
-/// The state a simulator sends for x = [α, β, p, q, r] (deg, deg/s) at 300 m/s, level.
-fn state(t: u64, x: &DVector<f64>) -> MavMessage {
-    let (a, b) = (x[0].to_radians(), x[1].to_radians());
-    let v = 300.0;
-    MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
-        time_usec: t,
-        attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
-        rollspeed: x[2].to_radians() as f32,
-        pitchspeed: x[3].to_radians() as f32,
-        yawspeed: x[4].to_radians() as f32,
-        vx: (v * a.cos() * b.cos() * 100.0).round() as i16,
-        vy: (v * b.sin() * 100.0).round() as i16,
-        vz: (v * a.sin() * b.cos() * 100.0).round() as i16,
-        ..Default::default()
-    })
-}
 
 #[test]
 fn state_to_command_allocates_nothing() {
@@ -99,7 +47,7 @@ fn state_to_command_allocates_nothing() {
     const STUCK_AT: usize = 400;
     for method in [Method::Rftca, Method::Pinv, Method::Wls] {
         let fc = FlightControl::new(&af, ctrl.clone(), method);
-        // The FDI-off path (the gateway's `--no-fdi`): the estimator allocates (README, Real-time path).
+        // The FDI-off path (the gateway's `--no-fdi`); FDI on: the test below.
         let mut params = Params::new(af.rho, method, RefScales::default());
         params.fdi = false;
         let mut gw = Gateway::new(&af, fc, params, Config::default());
@@ -194,12 +142,12 @@ fn the_runner_serves_states_without_allocating() {
         let (af, stop) = (af.clone(), stop.clone());
         std::thread::spawn(move || {
             let fc = FlightControl::new(&af, ctrl, Method::Rftca);
-            let mut params = Params::new(af.rho, Method::Rftca, RefScales::default());
-            params.fdi = false;
+            // The gateway's defaults: the on-board estimator on.
+            let params = Params::new(af.rho, Method::Rftca, RefScales::default());
             let cfg = Config { state_timeout: Duration::from_secs(60), ..Config::default() };
             let mut gw = Gateway::new(&af, fc, params, cfg);
             let mut runner = Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1);
-            IS_RUNNER.with(|r| r.set(true));
+            counting_alloc::tag_this_thread();
             runner.run(&mut gw, &stop);
         })
     };
@@ -239,15 +187,108 @@ fn the_runner_serves_states_without_allocating() {
             framer.push(&buf[..n]);
         };
         if k + 1 == WARMUP {
-            at_warmup = RUNNER.load(Ordering::Relaxed);
+            at_warmup = counting_alloc::tagged();
         }
         let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
         plant.step(&u, &eff);
     }
-    let after = RUNNER.load(Ordering::Relaxed);
+    let after = counting_alloc::tagged();
     stop.store(true, Ordering::Relaxed);
     drop(s);
     runner.join().unwrap();
     assert!(at_warmup > 0, "the runner's allocations at start were not counted");
     assert_eq!(after - at_warmup, 0, "{} heap allocations in the runner over 600 states", after - at_warmup);
+}
+
+/// The gateway's default, the on-board estimator on (FDI = 1), with a surface lost in the
+/// simulator that nobody tells the gateway: no state → command allocates, through the
+/// estimator's declaration and its STATUSTEXT (formatted on the stack). Each command equals
+/// a separate `FlightControl`'s with the estimator on, fed what the gateway decodes; a
+/// declaration comes after the loss, and the lost surface is declared at the end.
+#[test]
+fn state_to_command_with_fdi_on_allocates_nothing_through_a_declaration() {
+    use mavlink::dialects::common::MavSeverity;
+    use rftca::fdi::FdiConfig;
+    let af = Airframe::admire();
+    let ctrl = VirtualController::from_airframe(&af).unwrap();
+    let scale: Vec<f64> = af.surfaces.iter().map(|s| s.min.abs().max(s.max.abs())).collect();
+    let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
+    const STEPS: usize = 900;
+    const LOST_AT: usize = 400;
+    const LOST: usize = 3;
+    for method in [Method::Rftca, Method::Pinv] {
+        let fc = FlightControl::new(&af, ctrl.clone(), method);
+        let params = Params::new(af.rho, method, RefScales::default());
+        assert!(params.fdi, "FDI on by default");
+        let mut gw = Gateway::new(&af, fc, params, Config::default());
+        let mut reference = FlightControl::new(&af, ctrl.clone(), method);
+        reference.enable_fdi(FdiConfig::for_airframe(&af));
+        let mut plant = Plant::new(&af, &vec![0.0; af.b_unc.len()], 0.3, 3).unwrap();
+        let (mut framer, mut out, mut tx, mut rx) = (Framer::new(), Vec::with_capacity(64), Vec::new(), Vec::new());
+        tx.reserve(4096);
+        let t0 = Instant::now();
+        gw.connected(t0);
+        let (mut allocations, mut notices, mut declared_at) = (0, 0, None);
+        for k in 0..STEPS {
+            let mc = MANUAL_CONTROL_DATA {
+                x: if (k / 100) % 2 == 0 { 600 } else { 0 },
+                y: if (k / 150) % 2 == 0 { 1000 } else { -1000 },
+                target: 1,
+                ..Default::default()
+            };
+            let t = 1 + k as u64 * 10_000;
+            let msg = state(t, &plant.x);
+            rx.clear();
+            encode_v2(&mut rx, h, &MavMessage::MANUAL_CONTROL(mc.clone()));
+            encode_v2(&mut rx, h, &msg);
+            let now = t0 + Duration::from_millis(10 * k as u64);
+            let mut controls = None;
+            allocations += count(|| {
+                framer.push(&rx);
+                while let Some(Ok(frame)) = framer.next_frame() {
+                    gw.handle(&frame, now, &mut out);
+                }
+                gw.tick(now, &mut out);
+                tx.clear();
+                for o in &out {
+                    encode_v2(&mut tx, h, &o.msg);
+                    match &o.msg {
+                        MavMessage::HIL_ACTUATOR_CONTROLS(c) => controls = Some(c.controls),
+                        MavMessage::STATUSTEXT(s) if s.severity == MavSeverity::MAV_SEVERITY_CRITICAL => notices += 1,
+                        _ => {}
+                    }
+                }
+                out.clear();
+            });
+            let controls = controls.unwrap_or_else(|| panic!("{method} k = {k}: no command"));
+            let MavMessage::HIL_STATE_QUATERNION(m) = &msg else { unreachable!() };
+            let x = mapping::state_from_hil(m, 0.0, &StateLimits::default()).unwrap();
+            let r = mapping::refs_from_manual(&mc, &RefScales::default());
+            let o = reference
+                .step_fdi(&DVector::from_row_slice(&x), &DVector::from_row_slice(&r), &[None; 7], None)
+                .unwrap();
+            for (i, s) in af.surfaces.iter().enumerate() {
+                let want = mapping::normalize(o.allocation.u[i], s.min, s.max);
+                assert_eq!(controls[i], want, "{method} k = {k} surface {i}");
+            }
+            let flags = reference.fdi().unwrap().fault_flags();
+            if flags != 0 && declared_at.is_none() {
+                declared_at = Some((k, flags));
+            }
+            let u = DVector::from_fn(7, |i, _| f64::from(controls[i]) * scale[i]);
+            let mut eff = DVector::from_element(7, 1.0);
+            if k >= LOST_AT {
+                eff[LOST] = 0.0;
+            }
+            plant.step(&u, &eff);
+        }
+        let (k, flags) = declared_at.unwrap_or_else(|| panic!("{method}: nothing declared"));
+        let last = reference.fdi().unwrap().fault_flags();
+        println!(
+            "{method}: first flags {flags:#b} at state {k} (lost at {LOST_AT}), at the end {last:#b}, {notices} FDI notices"
+        );
+        assert!(last & (1 << LOST) != 0, "{method}: the lost surface is declared at the end ({last:#b})");
+        assert!(k > LOST_AT && notices >= 1, "{method}: declared at {k}, {notices} notices");
+        assert_eq!(allocations, 0, "{method}: {allocations} heap allocations over {STEPS} states");
+    }
 }

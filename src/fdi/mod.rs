@@ -187,7 +187,9 @@ pub struct Fdi {
     servo: Actuators,
     /// Position δ̂ that moved the state into the last measurement.
     delta_hat: DVector<f64>,
-    x_prev: Option<DVector<f64>>,
+    /// x(k−1), valid when `has_prev`.
+    x_prev: DVector<f64>,
+    has_prev: bool,
     u_last: DVector<f64>,
     /// Gyroscopic regressor and its columns for the last measurement.
     gyro: Gyroscopic,
@@ -199,7 +201,8 @@ pub struct Fdi {
     declared: Vec<bool>,
     /// The filter's failure signatures per onset candidate (the GLR bank's data).
     sig: Signatures,
-    best: Option<(Vec<usize>, usize)>,
+    /// The hypothesis that passed at the last samples and for how many in a row.
+    best: Option<(Set, usize)>,
     /// The best hypothesis's GLR exceeded the threshold at the last sample (gate or not).
     testing: bool,
     /// Measurements processed.
@@ -209,12 +212,130 @@ pub struct Fdi {
     /// The last GLR statistic per surface.
     pub glr: Vec<f64>,
     excite_k: u64,
+    /// Buffers of the per-sample work, sized at construction (issue 12: no heap
+    /// allocation per sample).
+    ws: Workspace,
+}
+
+/// One or two surfaces: a GLR hypothesis, or the surfaces of a declaration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Set {
+    idx: [usize; 2],
+    len: usize,
+}
+
+impl Set {
+    fn of(idx: &[usize]) -> Self {
+        let mut s = Self { idx: [0; 2], len: idx.len().min(2) };
+        s.idx[..s.len].copy_from_slice(&idx[..s.len]);
+        s
+    }
+
+    fn as_slice(&self) -> &[usize] {
+        &self.idx[..self.len]
+    }
+}
+
+/// The dynamic matrices of one sample's filter update and excitation, reused (the
+/// products go through nalgebra's `mul_to`, the routine behind `*`, so the answers are
+/// those of the expressions they replace). n = 2m + 9 parameters, m surfaces, ns states.
+struct Workspace {
+    /// A x(k−1), Bv⁺(·) (3), B δ̂ (3), x(k) − A x(k−1).
+    ax: DVector<f64>,
+    mk: DVector<f64>,
+    b_delta: DVector<f64>,
+    dx: DVector<f64>,
+    y: DVector<f64>,
+    /// H (3 × n), Hᵀ, H p (3), P Hᵀ (n × 3), H P Hᵀ (3 × 3).
+    h: DMatrix<f64>,
+    ht: DMatrix<f64>,
+    pred: DVector<f64>,
+    ph: DMatrix<f64>,
+    hph: DMatrix<f64>,
+    /// S⁻¹, the gain K (n × 3), e, K e (n), (P Hᵀ)ᵀ (3 × n).
+    s_inv: DMatrix<f64>,
+    k: DMatrix<f64>,
+    e: DVector<f64>,
+    ke: DVector<f64>,
+    pht: DMatrix<f64>,
+    /// Joseph's form: K S (n × 3), Kᵀ (3 × n), two n × n products.
+    kr: DMatrix<f64>,
+    kt: DMatrix<f64>,
+    nn_a: DMatrix<f64>,
+    nn_b: DMatrix<f64>,
+    /// The bias's process noise projector I − Bd (BdᵀBd)⁻¹ Bdᵀ over the declared
+    /// surfaces' columns Bd, and the declared set it was computed for.
+    q_bias: Matrix3<f64>,
+    q_for: Option<u64>,
+    /// The excitation: the multisine s (m), B diag(eff) (3 × m), its transpose, M Mᵀ and
+    /// its inverse (3 × 3), M s, (M Mᵀ)⁻¹ M s (3), the projection Mᵀ(…) (m), the result.
+    s: DVector<f64>,
+    bw: DMatrix<f64>,
+    bwt: DMatrix<f64>,
+    mmt: DMatrix<f64>,
+    mmt_inv: DMatrix<f64>,
+    bws: DVector<f64>,
+    inv_bws: DVector<f64>,
+    proj: DVector<f64>,
+    excitation: DVector<f64>,
+}
+
+impl Workspace {
+    /// The regression has 3 rows (the moments); `empty` has none.
+    fn new(m: usize, ns: usize, n: usize, nm: usize) -> Self {
+        Self::sized(m, ns, n, nm, 3)
+    }
+
+    /// A placeholder while the workspace is out of `Fdi` for a call: allocates nothing.
+    fn empty() -> Self {
+        Self::sized(0, 0, 0, 0, 0)
+    }
+
+    fn sized(m: usize, ns: usize, n: usize, nm: usize, ny: usize) -> Self {
+        let z = DMatrix::zeros;
+        let v = DVector::zeros;
+        Self {
+            ax: v(ns),
+            mk: v(nm),
+            b_delta: v(nm),
+            dx: v(ns),
+            y: v(nm),
+            h: z(ny, n),
+            ht: z(n, ny),
+            pred: v(ny),
+            ph: z(n, ny),
+            hph: z(ny, ny),
+            s_inv: z(ny, ny),
+            k: z(n, ny),
+            e: v(ny),
+            ke: v(n),
+            pht: z(ny, n),
+            kr: z(n, ny),
+            kt: z(ny, n),
+            nn_a: z(n, n),
+            nn_b: z(n, n),
+            q_bias: Matrix3::identity(),
+            q_for: None,
+            s: v(m),
+            bw: z(nm, m),
+            bwt: z(m, nm),
+            mmt: z(nm, nm),
+            mmt_inv: z(nm, nm),
+            bws: v(nm),
+            inv_bws: v(nm),
+            proj: v(m),
+            excitation: v(m),
+        }
+    }
 }
 
 /// Tolerance on a fitted or estimated offset beyond the surface's limits, deg.
 const OFFSET_MARGIN: f64 = 2.0;
 /// At most this many surfaces declared at once (see `detect`).
 const MAX_DECLARED: usize = 2;
+/// Room for this many declarations in [`Fdi::detections`] before it grows (a push within
+/// it allocates nothing; a run declares a handful).
+const DETECTIONS_RESERVED: usize = 64;
 
 /// Onset candidates of the GLR are started every this many samples: every
 /// sample. A strong change (a stuck surface's GLR is 2e4) fitted from a τ even a
@@ -252,7 +373,8 @@ impl Fdi {
             rate_step: af.rate() * af.ts,
             servo: Actuators::new(af, cfg.actuators),
             delta_hat: af.u_neutral(),
-            x_prev: None,
+            x_prev: DVector::zeros(af.a.nrows()),
+            has_prev: false,
             u_last: af.u_neutral(),
             gyro: Gyroscopic::new(af, &bv_pinv),
             gyro_cols: [Vector3::zeros(); 6],
@@ -264,9 +386,10 @@ impl Fdi {
             best: None,
             testing: false,
             samples: 0,
-            detections: Vec::new(),
+            detections: Vec::with_capacity(DETECTIONS_RESERVED),
             glr: vec![0.0; m],
             excite_k: 0,
+            ws: Workspace::new(m, af.a.nrows(), 2 * m + N_NUISANCE, af.b.nrows()),
             cfg,
         };
         s.restart();
@@ -302,7 +425,7 @@ impl Fdi {
         self.servo.reset();
         self.delta_hat.copy_from(&self.neutral);
         self.u_last.copy_from(&self.neutral);
-        self.x_prev = None;
+        self.has_prev = false;
     }
 
     pub fn n_surfaces(&self) -> usize {
@@ -317,9 +440,15 @@ impl Fdi {
         }
     }
 
-    /// Effectiveness estimate per surface, clipped to [0, 1].
+    /// Effectiveness estimate per surface, clipped to [0, 1] (a new vector: see
+    /// [`eff_hat_iter`](Self::eff_hat_iter) for the allocation-free read).
     pub fn eff_hat(&self) -> DVector<f64> {
-        DVector::from_fn(self.m, |i, _| self.p[i].clamp(0.0, 1.0))
+        DVector::from_iterator(self.m, self.eff_hat_iter())
+    }
+
+    /// The values of [`eff_hat`](Self::eff_hat), surface by surface.
+    pub fn eff_hat_iter(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        self.p.as_slice()[..self.m].iter().map(|v| v.clamp(0.0, 1.0))
     }
 
     /// The raw estimate φ̂ (in [0, 1 + ρ]).
@@ -364,29 +493,37 @@ impl Fdi {
     pub fn observe(&mut self, x: &DVector<f64>) -> Option<Detection> {
         if x.len() != self.a.nrows() || !x.iter().all(|v| v.is_finite()) {
             // A refused measurement breaks the chain of differences.
-            self.x_prev = None;
+            self.has_prev = false;
             return None;
         }
-        let prev = self.x_prev.replace(x.clone());
         // δ̂(k): the servo after u(k−1).
-        let d = self.servo.step(&self.u_last).clone();
-        self.delta_hat.copy_from(&d);
-        let xp = prev?;
+        self.delta_hat.copy_from(self.servo.step(&self.u_last));
+        if !std::mem::replace(&mut self.has_prev, true) {
+            self.x_prev.copy_from(x);
+            return None;
+        }
+        let (xp, w) = (&self.x_prev, &mut self.ws);
         self.gyro_cols = self.gyro.columns(xp.as_slice());
         // The nominal aerodynamic moment m₀ = Bv⁺ (A − I) x(k−1) + B δ̂(k).
-        let ax = &self.a * &xp - &xp;
-        let mk = &self.bv_pinv * ax + &self.b * &self.delta_hat;
-        self.scale_col = Vector3::new(mk[0], mk[1], mk[2]);
-        let dx = x - &self.a * xp;
-        let y = &self.bv_pinv * dx;
-        let y = Vector3::new(y[0], y[1], y[2]);
+        self.a.mul_to(xp, &mut w.ax);
+        w.dx.copy_from(x);
+        w.dx -= &w.ax; // x(k) − A x(k−1)
+        w.ax -= xp; // (A − I) x(k−1)
+        self.bv_pinv.mul_to(&w.ax, &mut w.mk);
+        self.b.mul_to(&self.delta_hat, &mut w.b_delta);
+        w.mk += &w.b_delta;
+        self.scale_col = Vector3::new(w.mk[0], w.mk[1], w.mk[2]);
+        self.bv_pinv.mul_to(&w.dx, &mut w.y);
+        let y = Vector3::new(w.y[0], w.y[1], w.y[2]);
+        self.x_prev.copy_from(x);
         self.samples += 1;
         self.update(&y)
     }
 
-    fn regressor(&self) -> DMatrix<f64> {
+    /// The regressor H (3 × n) of [φ; c; b; ψ], into `h`.
+    fn regressor(&self, h: &mut DMatrix<f64>) {
         let m = self.m;
-        let mut h = DMatrix::zeros(3, 2 * m + N_NUISANCE);
+        h.fill(0.0);
         for i in 0..m {
             for r in 0..3 {
                 h[(r, i)] = self.b[(r, i)] * self.delta_hat[i];
@@ -402,7 +539,56 @@ impl Fdi {
                 h[(r, 2 * m + 3 + j)] = c[r];
             }
         }
-        h
+    }
+
+    /// The bias's process noise shape I − Bd (BdᵀBd)⁻¹ Bdᵀ, Bd the declared surfaces'
+    /// columns of B (at most [`MAX_DECLARED`]), recomputed when the declared set changes.
+    fn bias_noise_shape(&mut self) -> Matrix3<f64> {
+        let key = self.declared_mask();
+        if key.is_none() || self.ws.q_for != key {
+            let col = |i: usize| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]);
+            let mut cols = [Vector3::zeros(); 3];
+            let mut k = 0;
+            for i in (0..self.m).filter(|&i| self.declared[i]) {
+                if k < 3 {
+                    cols[k] = col(i);
+                }
+                k += 1;
+            }
+            let mut q = Matrix3::identity();
+            match k {
+                0 => {}
+                1 => {
+                    let bm = nalgebra::Matrix3x1::from_columns(&cols[..1]);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                2 => {
+                    let bm = nalgebra::Matrix3x2::from_columns(&cols[..2]);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                3 => {
+                    let bm = Matrix3::from_columns(&cols);
+                    if let Some(gi) = (bm.transpose() * bm).try_inverse() {
+                        q -= bm * gi * bm.transpose();
+                    }
+                }
+                // More columns than moments: BdᵀBd is singular (and `detect` never
+                // declares more than MAX_DECLARED).
+                _ => {}
+            }
+            self.ws.q_bias = q;
+            self.ws.q_for = key;
+        }
+        self.ws.q_bias
+    }
+
+    /// The declared set as a bit mask; None past 64 surfaces (then nothing is cached).
+    fn declared_mask(&self) -> Option<u64> {
+        (self.m <= 64).then(|| self.declared.iter().enumerate().filter(|(_, d)| **d).fold(0, |f, (i, _)| f | (1 << i)))
     }
 
     fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
@@ -417,17 +603,7 @@ impl Fdi {
             // A declared surface's free offset cᵢ and b are not separately observable
             // along bᵢ: no random walk of b there (process noise in an unobservable
             // direction would let the split drift), so cᵢ keeps the fault's moment.
-            let mut q = Matrix3::identity();
-            let cols: Vec<Vector3<f64>> = (0..m)
-                .filter(|&i| self.declared[i])
-                .map(|i| Vector3::new(self.b[(0, i)], self.b[(1, i)], self.b[(2, i)]))
-                .collect();
-            if !cols.is_empty() {
-                let bm = nalgebra::Matrix3xX::from_columns(&cols);
-                if let Some(gi) = (bm.transpose() * &bm).try_inverse() {
-                    q -= &bm * gi * bm.transpose();
-                }
-            }
+            let q = self.bias_noise_shape();
             for r in 0..3 {
                 for c in 0..3 {
                     self.cov[(2 * m + r, 2 * m + c)] += self.cfg.q_bias * q[(r, c)];
@@ -454,33 +630,10 @@ impl Fdi {
                 }
             }
         }
-        let h = self.regressor();
-        let pred = &h * &self.p;
-        let e = y - Vector3::new(pred[0], pred[1], pred[2]);
-        let ph = &self.cov * h.transpose(); // 2m × 3
-        let hph = &h * &ph;
-        // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
-        let s = Matrix3::from_fn(|r, c| hph[(r, c)])
-            + self.r
-            + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
-        let s_inv = s.try_inverse()?;
-        // Update.
-        let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
-        let mut k = &ph * &s_inv_d; // n × 3
-        let ed = DVector::from_column_slice(e.as_slice());
-        if frozen {
-            // A suboptimal gain (no bias update): Joseph's form keeps P its covariance.
-            k.rows_mut(2 * m, 3).fill(0.0);
-            let ikh = DMatrix::identity(n, n) - &k * &h;
-            let rd = DMatrix::from_fn(3, 3, |r, c| (s - Matrix3::from_fn(|i, j| hph[(i, j)]))[(r, c)]);
-            self.cov = &ikh * &self.cov * ikh.transpose() + &k * rd * k.transpose();
-        } else {
-            self.cov -= &k * ph.transpose();
-        }
-        // The GLR bank's data for this sample: the signatures under the gain used.
-        self.sig.push(&h, &k, &s_inv, &e, &self.b, &self.p);
-        self.p += &k * ed;
-        self.cov = (&self.cov + self.cov.transpose()) * 0.5;
+        let mut w = std::mem::replace(&mut self.ws, Workspace::empty());
+        let s_inv = self.filter_update(&mut w, y, frozen);
+        self.ws = w;
+        s_inv?;
         for i in 0..m {
             self.p[i] = self.p[i].clamp(0.0, 1.0 + self.rho);
             // Plausibility: a surface's offset (its stuck position) lies within its limits.
@@ -507,6 +660,63 @@ impl Fdi {
         self.detect()
     }
 
+    /// The Kalman filter's measurement update with y, in the workspace `w` (taken out of
+    /// `self` for the call): the innovation e, S = H P Hᵀ + R + σₘ² m₀ m₀ᵀ, then P
+    /// (Joseph's form with the bias gain zeroed while `frozen`), the GLR bank's
+    /// signatures, and p. None, and nothing updated, when S is singular.
+    fn filter_update(&mut self, w: &mut Workspace, y: &Vector3<f64>, frozen: bool) -> Option<()> {
+        let m = self.m;
+        self.regressor(&mut w.h);
+        w.h.mul_to(&self.p, &mut w.pred);
+        let e = y - Vector3::new(w.pred[0], w.pred[1], w.pred[2]);
+        w.h.transpose_to(&mut w.ht);
+        self.cov.mul_to(&w.ht, &mut w.ph); // n × 3
+        w.h.mul_to(&w.ph, &mut w.hph);
+        let hph = Matrix3::from_fn(|r, c| w.hph[(r, c)]);
+        // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
+        let s = hph + self.r + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
+        let s_inv = s.try_inverse()?;
+        // Update.
+        w.s_inv.copy_from(&s_inv);
+        w.ph.mul_to(&w.s_inv, &mut w.k); // n × 3
+        w.e.copy_from(&e);
+        if frozen {
+            // A suboptimal gain: no bias update.
+            w.k.rows_mut(2 * m, 3).fill(0.0);
+        }
+        w.ph.transpose_to(&mut w.pht);
+        w.k.mul_to(&w.pht, &mut w.nn_a); // K H P
+        if frozen {
+            // Joseph's form keeps P the covariance of a suboptimal gain:
+            // P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ = P − K H P − P Hᵀ Kᵀ + K S Kᵀ
+            // (S = H P Hᵀ + R, P symmetric): rank-3 products, no n × n × n one.
+            self.cov -= &w.nn_a;
+            w.nn_a.transpose_to(&mut w.nn_b);
+            self.cov -= &w.nn_b;
+            w.s_inv.copy_from(&s); // S, into the 3 × 3 buffer
+            w.k.mul_to(&w.s_inv, &mut w.kr);
+            w.k.transpose_to(&mut w.kt);
+            w.kr.mul_to(&w.kt, &mut w.nn_a);
+            self.cov += &w.nn_a;
+        } else {
+            self.cov -= &w.nn_a;
+        }
+        // The GLR bank's data for this sample: the signatures under the gain used.
+        self.sig.push(&w.h, &w.k, &s_inv, &e, &self.b, &self.p);
+        w.k.mul_to(&w.e, &mut w.ke);
+        self.p += &w.ke;
+        // Symmetric again: (P + Pᵀ)/2, in place.
+        let n = self.cov.nrows();
+        for c in 0..n {
+            for r in 0..c {
+                let v = (self.cov[(r, c)] + self.cov[(c, r)]) * 0.5;
+                self.cov[(r, c)] = v;
+                self.cov[(c, r)] = v;
+            }
+        }
+        Some(())
+    }
+
     /// The GLR fit of the hypothesis "the surfaces in `set` (one or two)
     /// changed at τ": e(k) = Σᵢ ρᵢ(k, τ) [aᵢ; cᵢ] + v(k), with ρ the filter's own
     /// failure signature ([`signature`]), maximised over the onset candidates τ
@@ -525,7 +735,13 @@ impl Fdi {
             if !slot.active || slot.len < min_len {
                 continue;
             }
-            let cols: Vec<usize> = set.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
+            // Columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
+            let mut cols = [0usize; 4];
+            for (k, &i) in set.iter().enumerate() {
+                cols[2 * k] = 2 * i;
+                cols[2 * k + 1] = 2 * i + 1;
+            }
+            let cols = &cols[..dim];
             let mut n: Matrix4<f64> = Matrix4::zeros();
             let mut g: Vector4<f64> = Vector4::zeros();
             for (r, &cr) in cols.iter().enumerate() {
@@ -552,7 +768,9 @@ impl Fdi {
     /// with a stuck position of 12 deg for a lost surface.
     fn fit_constrained(&self, set: &[usize], phi0: &DVector<f64>, n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
         let dim = 2 * set.len();
-        let mut fixed: Vec<(usize, f64)> = Vec::with_capacity(dim);
+        // The coefficients fixed at a bound: at most one per surface of the set.
+        let mut fixed = [(0usize, 0.0f64); 2];
+        let mut n_fixed = 0;
         let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
             let mut nc = *n;
             let mut gc = *g;
@@ -582,24 +800,25 @@ impl Fdi {
             }
             Some((nci * gc, var))
         };
-        let (mut theta, mut var) = solve(&fixed)?;
+        let (mut theta, mut var) = solve(&fixed[..0])?;
         let (coef_free, var_free) = (theta, var);
         for _ in 0..set.len() {
-            let out: Vec<(usize, f64)> = set
-                .iter()
-                .enumerate()
-                .filter(|&(k, _)| fixed.iter().all(|f| f.0 != 2 * k))
-                .filter_map(|(k, &i)| {
-                    let eff = phi0[i] + theta[2 * k];
-                    let lim = eff.clamp(0.0, 1.0 + self.rho);
-                    (lim != eff).then_some((2 * k, lim - phi0[i]))
-                })
-                .collect();
-            if out.is_empty() {
+            let before = n_fixed;
+            for (k, &i) in set.iter().enumerate().take(2) {
+                if fixed[..before].iter().any(|f| f.0 == 2 * k) {
+                    continue;
+                }
+                let eff = phi0[i] + theta[2 * k];
+                let lim = eff.clamp(0.0, 1.0 + self.rho);
+                if lim != eff {
+                    fixed[n_fixed] = (2 * k, lim - phi0[i]);
+                    n_fixed += 1;
+                }
+            }
+            if n_fixed == before {
                 break;
             }
-            fixed.extend(out);
-            (theta, var) = solve(&fixed)?;
+            (theta, var) = solve(&fixed[..n_fixed])?;
         }
         let glr = 2.0 * theta.dot(g) - (theta.transpose() * n * theta)[0];
         Some(Fit { glr, slot: 0, coef: theta, var, coef_free, var_free })
@@ -611,49 +830,53 @@ impl Fdi {
         if self.sig.count() < self.cfg.window.max(1) {
             return None;
         }
-        let free: Vec<usize> = (0..m).filter(|&i| !self.declared[i]).collect();
-        let mut single: Option<(Vec<usize>, Fit)> = None;
-        for &i in &free {
+        let free = |i: usize| !self.declared[i];
+        let mut single: Option<(Set, Fit)> = None;
+        for i in (0..m).filter(|&i| free(i)) {
             let Some(f) = self.fit(&[i]) else { continue };
             self.glr[i] = f.glr;
             if single.as_ref().is_none_or(|b| f.glr > b.1.glr) {
-                single = Some((vec![i], f));
+                single = Some((Set::of(&[i]), f));
             }
         }
         let (mut set, mut fit) = single?;
         // Two simultaneous changes (a loss and a damaged rudder, say) only when
         // they explain clearly more than the best single one.
-        for (x, &i) in free.iter().enumerate() {
-            for &j in &free[x + 1..] {
+        for i in (0..m).filter(|&i| free(i)) {
+            for j in (i + 1..m).filter(|&j| free(j)) {
                 if let Some(f) = self.fit(&[i, j])
                     && f.glr > fit.glr + self.cfg.pair_margin
-                    && (set.len() == 1 || f.glr > fit.glr)
+                    && (set.len == 1 || f.glr > fit.glr)
                 {
-                    set = vec![i, j];
+                    set = Set::of(&[i, j]);
                     fit = f;
                 }
             }
         }
         self.testing = fit.glr > self.cfg.glr_threshold;
-        let pass: Vec<(usize, f64, f64, f64, f64)> = set
-            .iter()
-            .enumerate()
-            // The gate on the unconstrained fit: an effectiveness fixed on its bound 0
-            // has variance 0, and so a weak hypothesis (GLR 59, fitted below 0) passed
-            // the gate on the linear model, declaring a healthy rudder 30 s after
-            // another surface stuck. The free fit's upper bound is the tail of the
-            // posterior that the bound truncates.
-            .filter(|&(k, _)| {
-                let phi0 = self.sig.slots[fit.slot].phi0[set[k]];
-                phi0 + fit.coef_free[2 * k] + self.cfg.gate_z * fit.var_free[2 * k].max(0.0).sqrt() < self.cfg.fault_eff
-            })
-            .map(|(k, &i)| {
-                let phi0 = self.sig.slots[fit.slot].phi0[i];
-                (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1])
-            })
+        // The surfaces of the set that pass the gate: (i, eff, c, var a, var c).
+        // The gate is on the unconstrained fit: an effectiveness fixed on its bound 0
+        // has variance 0, and so a weak hypothesis (GLR 59, fitted below 0) passed
+        // the gate on the linear model, declaring a healthy rudder 30 s after
+        // another surface stuck. The free fit's upper bound is the tail of the
+        // posterior that the bound truncates.
+        let mut pass = [(0usize, 0.0f64, 0.0f64, 0.0f64, 0.0f64); 2];
+        let mut n_pass = 0;
+        for (k, &i) in set.as_slice().iter().enumerate() {
+            let phi0 = self.sig.slots[fit.slot].phi0[i];
+            let cand = (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]);
+            let (_, _, c, _, _) = cand;
+            let (eff_free, va_free) = (phi0 + fit.coef_free[2 * k], fit.var_free[2 * k]);
             // Plausibility: a fitted position outside the surface's limits is model error.
-            .filter(|&(i, _, c, _, _)| c >= self.u_min[i] - OFFSET_MARGIN && c <= self.u_max[i] + OFFSET_MARGIN)
-            .collect();
+            if eff_free + self.cfg.gate_z * va_free.max(0.0).sqrt() < self.cfg.fault_eff
+                && c >= self.u_min[i] - OFFSET_MARGIN
+                && c <= self.u_max[i] + OFFSET_MARGIN
+            {
+                pass[n_pass] = cand;
+                n_pass += 1;
+            }
+        }
+        let pass = &pass[..n_pass];
         // Plausibility: more than MAX_DECLARED surfaces failed at once is far likelier
         // to be model error (an unmodelled coupling) than a real multiple failure, and
         // declaring them would cascade: the allocation would drop healthy surfaces.
@@ -666,7 +889,10 @@ impl Fdi {
             self.best = None;
             return None;
         }
-        let key: Vec<usize> = pass.iter().map(|p| p.0).collect();
+        let mut key = Set { idx: [0; 2], len: pass.len() };
+        for (k, p) in pass.iter().enumerate() {
+            key.idx[k] = p.0;
+        }
         let count = match &self.best {
             Some((k, n)) if *k == key => n + 1,
             _ => 1,
@@ -680,13 +906,13 @@ impl Fdi {
         // correction on detection, eq. 3.13), so that the declared surfaces'
         // parameters take the fault.
         let g = &self.sig.slots[fit.slot].g;
-        for (k, &i) in set.iter().enumerate() {
+        for (k, &i) in set.as_slice().iter().enumerate() {
             for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
                 self.p.axpy(th, &g.column(col), 1.0);
             }
         }
         let mut first = None;
-        for (i, eff, c, va, vc) in pass {
+        for &(i, eff, c, va, vc) in pass {
             // Declare: reset surface i's parameters to the fit.
             self.declared[i] = true;
             for j in 0..n {
@@ -711,36 +937,58 @@ impl Fdi {
 
     /// The excitation to add to the command at sample `k`: a multisine
     /// projected on the null space of B diag(eff) (zero moment under `eff`).
-    /// Zero when off or when B diag(eff) has lost rank.
+    /// Zero when off or when B diag(eff) has lost rank. A new vector: see
+    /// [`excitation_into`](Self::excitation_into).
     pub fn excitation(&mut self, eff: &DVector<f64>) -> DVector<f64> {
+        let mut out = DVector::zeros(self.m);
+        self.excitation_into(eff, &mut out);
+        out
+    }
+
+    /// [`excitation`](Self::excitation) into `out` (resized to m if needed).
+    pub fn excitation_into(&mut self, eff: &DVector<f64>, out: &mut DVector<f64>) {
         let k = self.excite_k;
         self.excite_k += 1;
         let m = self.m;
+        if out.len() != m {
+            *out = DVector::zeros(m);
+        }
+        out.fill(0.0);
         if self.cfg.excitation <= 0.0 || eff.len() != m {
-            return DVector::zeros(m);
+            return;
         }
         let t = k as f64 * 0.01;
-        let s = DVector::from_fn(m, |i, _| {
+        let w = &mut self.ws;
+        for (i, s) in w.s.iter_mut().enumerate() {
             let f = EXCITE_HZ[i % EXCITE_HZ.len()] * (1.0 + 0.1 * (i / EXCITE_HZ.len()) as f64);
-            self.cfg.excitation * (std::f64::consts::TAU * f * t + i as f64).sin()
-        });
-        let mut bw = self.b.clone();
+            *s = self.cfg.excitation * (std::f64::consts::TAU * f * t + i as f64).sin();
+        }
+        w.bw.copy_from(&self.b);
         for i in 0..m {
-            bw.column_mut(i).scale_mut(eff[i]);
+            w.bw.column_mut(i).scale_mut(eff[i]);
         }
-        let mmt = &bw * bw.transpose();
-        if mmt.determinant().abs() < 1e-6 {
-            return DVector::zeros(m);
+        w.bw.transpose_to(&mut w.bwt);
+        w.bw.mul_to(&w.bwt, &mut w.mmt);
+        // The closed-form determinant of a 3 × 3 (nalgebra's LU for larger ones allocates).
+        if w.mmt.determinant().abs() < 1e-6 {
+            return;
         }
-        let Some(inv) = mmt.try_inverse() else { return DVector::zeros(m) };
-        let proj = bw.transpose() * (inv * (&bw * &s));
-        s - proj
+        w.mmt_inv.copy_from(&w.mmt);
+        if !w.mmt_inv.try_inverse_mut() {
+            return;
+        }
+        w.bw.mul_to(&w.s, &mut w.bws);
+        w.mmt_inv.mul_to(&w.bws, &mut w.inv_bws);
+        w.bwt.mul_to(&w.inv_bws, &mut w.proj);
+        out.copy_from(&w.s);
+        *out -= &w.proj;
     }
 
     /// Add the excitation to an allocated command, then clamp to the rate
     /// window around `u_prev` (when given) and the position limits.
     pub fn excite(&mut self, u: &mut DVector<f64>, eff: &DVector<f64>, u_prev: Option<&DVector<f64>>) {
-        let e = self.excitation(eff);
+        let mut e = std::mem::replace(&mut self.ws.excitation, DVector::zeros(0)); // empty: no allocation
+        self.excitation_into(eff, &mut e);
         for i in 0..self.m.min(u.len()) {
             let mut v = u[i] + e[i];
             if let Some(p) = u_prev {
@@ -748,6 +996,7 @@ impl Fdi {
             }
             u[i] = v.clamp(self.u_min[i], self.u_max[i]);
         }
+        self.ws.excitation = e;
     }
 }
 

@@ -51,6 +51,23 @@ pub(super) struct Signatures {
     /// Samples pushed since the last reset.
     count: usize,
     next: usize,
+    /// Buffers of `push`, sized at construction (issue 12: no heap allocation per sample).
+    ws: Work,
+}
+
+/// ρ (3 × 2m), S⁻¹ρ, their transposes, ρᵀS⁻¹ρ (2m × 2m), (S⁻¹ρ)ᵀe (2m), Kρ (n × 2m),
+/// S⁻¹ and e as dynamic matrices. The products go through `mul_to`, the routine behind
+/// `*`: the sums are those of the expressions they replace, bit for bit.
+struct Work {
+    rho: DMatrix<f64>,
+    w: DMatrix<f64>,
+    rho_t: DMatrix<f64>,
+    w_t: DMatrix<f64>,
+    gram: DMatrix<f64>,
+    rhs: DVector<f64>,
+    k_rho: DMatrix<f64>,
+    s_inv: DMatrix<f64>,
+    e: DVector<f64>,
 }
 
 impl Signatures {
@@ -67,7 +84,19 @@ impl Signatures {
             gram: DMatrix::zeros(2 * m, 2 * m),
             rhs: DVector::zeros(2 * m),
         };
-        Self { slots: (0..window.div_ceil(step) + 1).map(|_| slot()).collect(), m, step, window, count: 0, next: 0 }
+        let ws = Work {
+            rho: DMatrix::zeros(3, 2 * m),
+            w: DMatrix::zeros(3, 2 * m),
+            rho_t: DMatrix::zeros(2 * m, 3),
+            w_t: DMatrix::zeros(2 * m, 3),
+            gram: DMatrix::zeros(2 * m, 2 * m),
+            rhs: DVector::zeros(2 * m),
+            k_rho: DMatrix::zeros(n, 2 * m),
+            s_inv: DMatrix::zeros(3, 3),
+            e: DVector::zeros(3),
+        };
+        let slots = (0..window.div_ceil(step) + 1).map(|_| slot()).collect();
+        Self { slots, m, step, window, count: 0, next: 0, ws }
     }
 
     /// Forget every candidate (after a declaration or a restart).
@@ -104,8 +133,9 @@ impl Signatures {
             s.rhs.fill(0.0);
         }
         self.count += 1;
-        let s_inv_d = DMatrix::from_fn(3, 3, |r, c| s_inv[(r, c)]);
-        let ed = DVector::from_column_slice(e.as_slice());
+        let ws = &mut self.ws;
+        ws.s_inv.copy_from(s_inv);
+        ws.e.copy_from(e);
         for s in &mut self.slots {
             if s.active && s.len >= self.window {
                 s.active = false;
@@ -113,16 +143,21 @@ impl Signatures {
             if !s.active {
                 continue;
             }
-            let mut rho = h * &s.g;
+            h.mul_to(&s.g, &mut ws.rho);
             for i in 0..m {
                 for r in 0..3 {
-                    rho[(r, 2 * i + 1)] += b[(r, i)];
+                    ws.rho[(r, 2 * i + 1)] += b[(r, i)];
                 }
             }
-            let w = &s_inv_d * &rho;
-            s.gram += rho.transpose() * &w;
-            s.rhs += w.transpose() * &ed;
-            s.g -= k * &rho;
+            ws.s_inv.mul_to(&ws.rho, &mut ws.w);
+            ws.rho.transpose_to(&mut ws.rho_t);
+            ws.rho_t.mul_to(&ws.w, &mut ws.gram);
+            s.gram += &ws.gram;
+            ws.w.transpose_to(&mut ws.w_t);
+            ws.w_t.mul_to(&ws.e, &mut ws.rhs);
+            s.rhs += &ws.rhs;
+            k.mul_to(&ws.rho, &mut ws.k_rho);
+            s.g -= &ws.k_rho;
             s.len += 1;
         }
     }
