@@ -60,14 +60,25 @@ fn objective(af: &Airframe, req: &Request) -> impl Fn(&DVector<f64>) -> f64 {
     }
 }
 
-/// Check one polished answer against the SDP; true if the polish answered it.
-fn check_against_sdp(af: &Airframe, sdp: &mut RftcaSdp, s: &RftcaFast, req: &Request, a: &Allocation) -> bool {
+/// Check one polished answer against the SDP; true if the polish answered it and the SDP, the
+/// reference, reached its own tolerance (else `sdp_unsure` counts it: no reference to check).
+fn check_against_sdp(
+    af: &Airframe,
+    sdp: &mut RftcaSdp,
+    s: &RftcaFast,
+    req: &Request,
+    a: &Allocation,
+    sdp_unsure: &mut usize,
+) -> bool {
     let Some(c) = s.last_certificate() else {
         return false;
     };
     let j = objective(af, req);
     let sd = sdp.allocate(af, req).unwrap();
-    assert_eq!(sd.status, Status::Optimal, "{req:?}");
+    if sd.status != Status::Optimal {
+        *sdp_unsure += 1;
+        return false;
+    }
     let (j_sdp, j_pol) = (j(&sd.u), j(&a.u));
     let tol = 1e-11 + 1e-9 * c.upper.abs();
     assert!(c.upper - c.lower <= tol * (1.0 + 1e-9), "width {} ({req:?})", c.upper - c.lower);
@@ -88,13 +99,13 @@ fn certificate_brackets_the_sdp_optimum() {
     // Unrelated random problems: each one is a cold solve polished by the crossover.
     let mut rng = common::rng(77);
     let mut s = RftcaFast::new(&af).with_warm_start(true);
-    let mut polished = 0;
+    let (mut polished, mut sdp_unsure) = (0, 0);
     for _ in 0..300 {
         let req = common::random_request(&af, &mut rng);
         s.reset_warm_start();
         let a = s.allocate(&af, &req).unwrap();
         if a.status == Status::Optimal {
-            polished += usize::from(check_against_sdp(&af, &mut sdp, &s, &req, &a));
+            polished += usize::from(check_against_sdp(&af, &mut sdp, &s, &req, &a, &mut sdp_unsure));
         }
     }
     // The paper loop: warm answers (and crossovers), every 10th step.
@@ -104,12 +115,20 @@ fn certificate_brackets_the_sdp_optimum() {
     for (k, req) in reqs.iter().enumerate() {
         let before = s.polish_stats().accepted;
         let a = s.allocate(&af, req).unwrap();
-        if k % 10 == 0 && check_against_sdp(&af, &mut sdp, &s, req, &a) && s.polish_stats().accepted > before {
+        if k % 10 == 0
+            && check_against_sdp(&af, &mut sdp, &s, req, &a, &mut sdp_unsure)
+            && s.polish_stats().accepted > before
+        {
             warm += 1;
         }
     }
-    eprintln!("certificate vs SDP: {polished} of 300 random problems polished, {warm} warm paper-loop answers checked");
+    eprintln!(
+        "certificate vs SDP: {polished} of 300 random problems polished, {warm} warm paper-loop answers checked, \
+         {sdp_unsure} where clarabel stopped short of its tolerance"
+    );
     assert!(polished >= 100 && warm >= 30, "{polished} {warm}");
+    // The reference itself must be there almost always.
+    assert!(sdp_unsure <= 5, "clarabel inaccurate on {sdp_unsure} problems");
 }
 
 #[test]
