@@ -88,14 +88,6 @@ const MU_FACTOR: f64 = 0.05;
 /// A μ before the last counts as centred when the Newton decrement² is below this multiple of
 /// the gap bound ν μ (the last μ is centred to 1e-11 relative, which keeps the certificate).
 const CENTRING: f64 = 1.0;
-/// Warm start: the previous optimum (its place in its box) is pulled this fraction of each
-/// box width inside,
-/// and the path starts at μ₀ = min(μ_cold, WARM_MU · its final μ): a barrier method is not
-/// near-central from the old optimum for a μ much smaller (measured in the paper loop).
-const WARM_MARGIN: f64 = 1e-4;
-const WARM_MU: f64 = 1e7;
-/// Newton steps per μ after which a warm start gives way to the cold one.
-const WARM_INNER_MAX: usize = 8;
 
 /// Work arrays, sized for m surfaces and q uncertainty directions at construction.
 struct Workspace {
@@ -232,33 +224,6 @@ struct Point {
     t: f64,
 }
 
-/// The previous optimal point, kept for the warm start of the next solve.
-struct WarmState {
-    valid: bool,
-    /// The free set, the point x = (u_free, τ), the final μ and τ − ρ²λ_max, the scale σ.
-    free: Vec<usize>,
-    x: Vec<f64>,
-    /// Where each uₖ sat in its box, (uₖ − loₖ)/(hiₖ − loₖ).
-    frac: Vec<f64>,
-    mu: f64,
-    t_gap: f64,
-    sigma: f64,
-}
-
-impl WarmState {
-    fn new(m: usize) -> Self {
-        Self {
-            valid: false,
-            free: Vec::with_capacity(m),
-            x: vec![0.0; m + 1],
-            frac: vec![0.0; m],
-            mu: 0.0,
-            t_gap: 1.0,
-            sigma: 1.0,
-        }
-    }
-}
-
 /// Fast exact RFTCA (see the module documentation).
 pub struct RftcaFast {
     b: DMatrix<f64>,
@@ -280,7 +245,6 @@ pub struct RftcaFast {
     fallback: super::pinv::Pinv,
     /// Start each solve from the previous answer (default true; see [`RftcaFast::with_warm_start`]).
     warm_start: bool,
-    warm: WarmState,
     /// The exact warm path and polish ([`polish`]).
     polish: polish::Polish,
 }
@@ -304,7 +268,6 @@ impl RftcaFast {
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
             warm_start: true,
-            warm: WarmState::new(m),
             polish: polish::Polish::new(m, q),
         }
     }
@@ -345,14 +308,12 @@ impl RftcaFast {
     /// before (`tests/rftca_polish.rs`, `tests/rftca_warm_start.rs`, `benches/peer.rs`).
     pub fn with_warm_start(mut self, on: bool) -> Self {
         self.warm_start = on;
-        self.warm.valid = false;
         self.polish.invalidate();
         self
     }
 
     /// Forget the previous optimum: the next solve starts cold.
     pub fn reset_warm_start(&mut self) {
-        self.warm.valid = false;
         self.polish.invalidate();
     }
 
@@ -737,9 +698,9 @@ impl RftcaFast {
 
     /// Solve the reduced problem; leaves u_free in `ws.x` and returns (λ, status, Newton steps).
     ///
-    /// With the warm start on and a previous optimum over the same free set (and scale σ),
-    /// the path following starts there ([`Self::centre_path`] with `warm`); if that does
-    /// not end [`Status::Optimal`], the cold start answers (its steps are counted too).
+    /// With the warm start on, the exact polish from the previous answer first
+    /// (`rftca_polish.rs`); if it is not certified, the cold barrier path answers (the
+    /// failed polish's steps are counted too) and its answer is polished for the next call.
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
         let mut spent = 0;
@@ -750,8 +711,7 @@ impl RftcaFast {
                 Err(steps) => spent = steps,
             }
         }
-        let out = self.centre_path(req.rho, false);
-        self.remember(out.1);
+        let out = self.centre_path(req.rho);
         if self.warm_start && out.1 != Status::Fallback {
             // Polish the barrier's answer (also one stopped at the iteration bound: a certified
             // polish is exact) and keep its structure for the next warm solve.
@@ -762,42 +722,11 @@ impl RftcaFast {
         (out.0, out.1, out.2 + spent)
     }
 
-    /// Keep the current point for the next warm start (only an optimal one).
-    fn remember(&mut self, status: Status) {
-        let (ws, w) = (&self.ws, &mut self.warm);
-        w.valid = status == Status::Optimal;
-        if w.valid {
-            let n = ws.free.len() + 1;
-            w.free.clear();
-            w.free.extend_from_slice(&ws.free);
-            w.x[..n].copy_from_slice(&ws.x[..n]);
-            for k in 0..n - 1 {
-                w.frac[k] = (ws.x[k] - ws.lo[k]) / (ws.hi[k] - ws.lo[k]);
-            }
-            w.mu = ws.mu;
-            w.t_gap = ws.t_gap;
-            w.sigma = ws.sigma;
-        }
-    }
-
-    /// Path following from the cold start (the nominal minimum-norm point) or, with `warm`,
-    /// from the previous optimum pulled [`WARM_MARGIN`] into the box, at
-    /// μ₀ = min(μ_cold, [`WARM_MU`]·μ_prev). The stopping rule is the same either way.
-    fn centre_path(&mut self, rho: f64, warm: bool) -> (f64, Status, u32) {
+    /// Path following from the cold start (the nominal minimum-norm point).
+    fn centre_path(&mut self, rho: f64) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
-        if warm {
-            let (ws, w) = (&mut self.ws, &self.warm);
-            for k in 0..nf {
-                let (lo, hi) = (ws.lo[k], ws.hi[k]);
-                // The same place in the new box: a surface at a bound (the active set) stays at
-                // it, and in a rate window u_prev ± rate·Ts that moved with the last answer this is
-                // the linear extrapolation u(k−1) + (u(k−1) − u(k−2)).
-                let frac = w.frac[k].clamp(WARM_MARGIN, 1.0 - WARM_MARGIN);
-                ws.x[k] = lo + frac * (hi - lo);
-            }
-            ws.t_gap = w.t_gap;
-        } else {
+        {
             // Start: the nominal minimum-norm solution u₀ + Cᵀ(CCᵀ)⁻¹(d_des − BWu₀) (C = BW on
             // the free surfaces), pulled into the box interior.
             let ws = &mut self.ws;
@@ -825,9 +754,6 @@ impl RftcaFast {
         };
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
-        if warm {
-            mu = mu.min(WARM_MU * self.warm.mu);
-        }
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -845,9 +771,7 @@ impl RftcaFast {
             // Centre for this μ: Newton on ψ(u) = min_τ Φ(u, τ) (the joint Newton step's
             // u part, since ∂Φ/∂τ = 0 at τ*), line search with τ re-centred.
             let mut centred = false;
-            // A warm start that needs many steps for one μ met a jump: the cold start answers.
-            let inner_max = if warm { WARM_INNER_MAX } else { 50 };
-            for _ in 0..inner_max {
+            for _ in 0..50 {
                 if iters >= self.max_iter {
                     return (pt.f, Status::Inaccurate, iters);
                 }
@@ -900,10 +824,6 @@ impl RftcaFast {
                 }
                 let Some(p) = accepted else {
                     // No decrease at working precision: as centred as it gets.
-                    if warm {
-                        // A warm start that stalls is not trusted: the cold start answers.
-                        return (pt.f, Status::Inaccurate, iters);
-                    }
                     centred = true;
                     break;
                 };
