@@ -11,43 +11,17 @@ use gateway::framing::{Framer, encode_v2};
 use gateway::rt::monotonic_ns;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{HIL_ACTUATOR_CONTROLS_DATA, HIL_STATE_QUATERNION_DATA, MANUAL_CONTROL_DATA};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Counts the allocations of the thread that runs the runner (flagged below).
-struct Counting;
-
-thread_local! {
-    static IS_RUNNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-static RUNNER_ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-fn note() {
-    if IS_RUNNER.try_with(|r| r.get()).unwrap_or(false) {
-        RUNNER_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+/// Counts the allocations of the thread that runs the runner (tagged below).
+#[path = "../../tests/support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::Counting;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -293,7 +267,7 @@ fn the_busy_polling_traced_runner_does_not_allocate_per_state() {
             let rt = RtOptions { busy_poll: Duration::from_millis(2), ..Default::default() };
             let mut runner =
                 Runner::new(Endpoint::TcpOut(format!("127.0.0.1:{port}")), 1, 1).with_rt(rt).with_latency_trace(trace);
-            IS_RUNNER.with(|r| r.set(true));
+            counting_alloc::tag_this_thread();
             runner.run(&mut gw, &stop);
         })
     };
@@ -307,10 +281,10 @@ fn the_busy_polling_traced_runner_does_not_allocate_per_state() {
         let (c, _, _) = peer.step(t);
         assert_eq!(c.time_usec, t, "lockstep");
         if k + 1 == WARMUP {
-            at_warmup = RUNNER_ALLOCATIONS.load(Ordering::Relaxed);
+            at_warmup = counting_alloc::tagged();
         }
     }
-    let after = RUNNER_ALLOCATIONS.load(Ordering::Relaxed);
+    let after = counting_alloc::tagged();
     stop.store(true, Ordering::Relaxed);
     drop(peer);
     runner.join().unwrap();
