@@ -3,6 +3,8 @@
 //! Every check is against the plant's truth (the fault schedule, the surface
 //! positions the plant applied) or the RMS computed here from the samples.
 
+mod common;
+use common::theta_on_sphere;
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
 use rftca::controller::VirtualController;
@@ -14,21 +16,6 @@ fn setup() -> (Airframe, VirtualController) {
     let af = Airframe::admire();
     let ctrl = VirtualController::from_airframe(&af).unwrap();
     (af, ctrl)
-}
-
-/// A θ on the sphere ‖θ‖ = ρ, from a seed (independent of the plant's noise).
-fn theta_on_sphere(rho: f64, seed: u64, m: usize) -> Vec<f64> {
-    // xorshift + Box-Muller: directions uniform on the sphere.
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut uni = || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    };
-    let v: Vec<f64> = (0..m).map(|_| (-2.0 * uni().ln()).sqrt() * (std::f64::consts::TAU * uni()).cos()).collect();
-    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    v.iter().map(|x| rho * x / n).collect()
 }
 
 fn rms(tr: &Trajectory, af: &Airframe) -> [f64; 3] {

@@ -4,6 +4,8 @@
 //! and onsets. It prints one row per run (first flag of the stuck surface, final
 //! declared set, position estimate against the plant's truth 5 deg) and the tally.
 
+mod common;
+use common::theta_on_sphere;
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::Method;
@@ -13,19 +15,6 @@ use rftca::flight_control::FlightControl;
 use rftca::simulation::closed_loop::SimConfig;
 use rftca::simulation::faults::{FaultCase, SurfaceFault};
 use rftca::simulation::plant::Plant;
-
-fn theta_on_sphere(rho: f64, seed: u64, m: usize) -> Vec<f64> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut uni = || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    };
-    let v: Vec<f64> = (0..m).map(|_| (-2.0 * uni().ln()).sqrt() * (std::f64::consts::TAU * uni()).cos()).collect();
-    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    v.iter().map(|x| rho * x / n).collect()
-}
 
 /// One run: (first flag delay of the stuck surface, final fault flags, position estimate).
 fn fly(

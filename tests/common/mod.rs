@@ -90,3 +90,18 @@ pub fn dual_upper_bound(g: &nalgebra::Matrix3<f64>, n: &nalgebra::Vector3<f64>) 
     }
     f(a).min(f(b))
 }
+
+/// A θ on the sphere ‖θ‖ = ρ, from a seed (independent of the plant's noise).
+pub fn theta_on_sphere(rho: f64, seed: u64, m: usize) -> Vec<f64> {
+    // xorshift + Box-Muller: directions uniform on the sphere.
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut uni = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    let v: Vec<f64> = (0..m).map(|_| (-2.0 * uni().ln()).sqrt() * (std::f64::consts::TAU * uni()).cos()).collect();
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    v.iter().map(|x| rho * x / n).collect()
+}
