@@ -10,38 +10,15 @@
 //!   acceptance rate and Newton steps reported.
 
 mod common;
+use common::paper_requests;
 
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, RftcaSdp, epsilon_weights, scaled_demand};
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::Effectiveness;
-use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request, Status};
-use rftca::controller::VirtualController;
-use rftca::simulation::actuators::ActuatorModel;
-use rftca::simulation::closed_loop::{SimConfig, run};
+use rftca::allocation::{Allocation, Allocator, Bounds, Request, Status};
 use rftca::simulation::faults::FaultCase;
-
-/// The requests the paper loop made, replayed from its trajectory (u_prev = the previous
-/// command, u(−1) = neutral, as `FlightControl` does with rate limits on).
-fn paper_requests(af: &Airframe, case: FaultCase) -> Vec<Request> {
-    let ctrl = VirtualController::from_airframe(af).unwrap();
-    let mut cfg = SimConfig::paper_with(af, case, Method::Rftca, ActuatorModel::PHYSICAL);
-    cfg.duration = 20.0;
-    let traj = run(af, &ctrl, &cfg).unwrap();
-    let mut prev = af.u_neutral();
-    let mut out = Vec::new();
-    for s in &traj.samples {
-        out.push(Request {
-            d_des: DVector::from_vec(s.d_des.clone()),
-            eff: DVector::from_vec(s.eff.clone()),
-            rho: cfg.rho,
-            u_prev: Some(prev.clone()),
-        });
-        prev = DVector::from_vec(s.u.clone());
-    }
-    out
-}
 
 /// J(u) = r²(u; d) + Σ εᵢ(uᵢ − u₀ᵢ)² over the free surfaces (the held ones add a constant the
 /// solvers leave out), for the demand d the solvers allocate for, by the trust-region route
@@ -109,7 +86,7 @@ fn certificate_brackets_the_sdp_optimum() {
         }
     }
     // The paper loop: warm answers (and crossovers), every 10th step.
-    let reqs = paper_requests(&af, FaultCase::Case1);
+    let reqs = paper_requests(&af, FaultCase::Case1).0;
     let mut s = RftcaFast::new(&af).with_warm_start(true);
     let mut warm = 0;
     for (k, req) in reqs.iter().enumerate() {
@@ -135,7 +112,7 @@ fn certificate_brackets_the_sdp_optimum() {
 fn warm_equals_cold_on_the_paper_loop() {
     let af = Airframe::admire();
     for case in [FaultCase::None, FaultCase::Case1, FaultCase::Case2] {
-        let reqs = paper_requests(&af, case);
+        let reqs = paper_requests(&af, case).0;
         let mut warm = RftcaFast::new(&af).with_warm_start(true);
         let mut cold = RftcaFast::new(&af).with_warm_start(false);
         let e = Effectiveness::of(&af);
@@ -190,7 +167,7 @@ fn measure_crossover_from_coarse_barrier_iterates() {
     let af = Airframe::admire();
     let mut rng = common::rng(5);
     let reqs: Vec<Request> = (0..1000).map(|_| common::random_request(&af, &mut rng)).collect();
-    let loop_reqs = paper_requests(&af, FaultCase::Case1);
+    let loop_reqs = paper_requests(&af, FaultCase::Case1).0;
     for k in [4u32, 6, 8, 10, 12, 14, 16, 150] {
         let count = |set: &[Request]| {
             let (mut certified, mut total) = (0, 0);
@@ -219,7 +196,7 @@ fn measure_crossover_from_coarse_barrier_iterates() {
 #[ignore = "measurement: cargo test --release --test rftca_polish -- --ignored --nocapture"]
 fn measure_warm_path_time_in_the_paper_loop() {
     let af = Airframe::admire();
-    let reqs = paper_requests(&af, FaultCase::Case1);
+    let reqs = paper_requests(&af, FaultCase::Case1).0;
     let pct = |v: &mut Vec<f64>, p: f64| {
         v.sort_by(f64::total_cmp);
         if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * p).round() as usize] }

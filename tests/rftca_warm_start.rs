@@ -6,6 +6,7 @@
 //! by the trust-region route of `worst_case` (not the solver's own certificate).
 
 mod common;
+use common::paper_requests;
 
 use nalgebra::DVector;
 use rand::RngExt;
@@ -13,10 +14,7 @@ use rftca::airframe::Airframe;
 use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, epsilon_weights, scaled_demand};
 use rftca::allocation::rftca_fast::RftcaFast;
 use rftca::allocation::worst_case::Effectiveness;
-use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request, Status};
-use rftca::controller::VirtualController;
-use rftca::simulation::actuators::ActuatorModel;
-use rftca::simulation::closed_loop::{SimConfig, run};
+use rftca::allocation::{Allocation, Allocator, Bounds, Request, Status};
 use rftca::simulation::faults::FaultCase;
 
 /// Solve `reqs` in order with one solver; the answers and the Newton steps.
@@ -60,27 +58,6 @@ fn check_pair(af: &Airframe, req: &Request, w: &Allocation, c: &Allocation) -> f
 fn stats(a: &[Allocation]) -> (f64, u32) {
     let total: u32 = a.iter().map(|x| x.iterations).sum();
     (total as f64 / a.len() as f64, a.iter().map(|x| x.iterations).max().unwrap_or(0))
-}
-
-/// The requests the paper loop made: replayed from its trajectory (u_prev = the previous
-/// command, u(−1) = neutral, as `FlightControl` does with rate limits on).
-fn paper_requests(af: &Airframe, case: FaultCase) -> (Vec<Request>, Vec<u32>) {
-    let ctrl = VirtualController::from_airframe(af).unwrap();
-    let mut cfg = SimConfig::paper_with(af, case, Method::Rftca, ActuatorModel::PHYSICAL);
-    cfg.duration = 20.0;
-    let traj = run(af, &ctrl, &cfg).unwrap();
-    let mut prev = af.u_neutral();
-    let mut out = Vec::new();
-    for s in &traj.samples {
-        out.push(Request {
-            d_des: DVector::from_vec(s.d_des.clone()),
-            eff: DVector::from_vec(s.eff.clone()),
-            rho: cfg.rho,
-            u_prev: Some(prev.clone()),
-        });
-        prev = DVector::from_vec(s.u.clone());
-    }
-    (out, traj.samples.iter().map(|s| s.iterations).collect())
 }
 
 #[test]

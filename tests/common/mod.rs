@@ -105,3 +105,31 @@ pub fn theta_on_sphere(rho: f64, seed: u64, m: usize) -> Vec<f64> {
     let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
     v.iter().map(|x| rho * x / n).collect()
 }
+
+/// The requests the paper loop made (physical actuators, 20 s), replayed from its trajectory
+/// (u_prev = the previous command, u(−1) = neutral, as `FlightControl` does with rate limits
+/// on), and the Newton steps the loop's own solver took for each.
+pub fn paper_requests(af: &Airframe, case: rftca::simulation::faults::FaultCase) -> (Vec<Request>, Vec<u32>) {
+    use rftca::simulation::closed_loop::{SimConfig, run};
+    let ctrl = rftca::controller::VirtualController::from_airframe(af).unwrap();
+    let mut cfg = SimConfig::paper_with(
+        af,
+        case,
+        rftca::allocation::Method::Rftca,
+        rftca::simulation::actuators::ActuatorModel::PHYSICAL,
+    );
+    cfg.duration = 20.0;
+    let traj = run(af, &ctrl, &cfg).unwrap();
+    let mut prev = af.u_neutral();
+    let mut out = Vec::new();
+    for s in &traj.samples {
+        out.push(Request {
+            d_des: DVector::from_vec(s.d_des.clone()),
+            eff: DVector::from_vec(s.eff.clone()),
+            rho: cfg.rho,
+            u_prev: Some(prev.clone()),
+        });
+        prev = DVector::from_vec(s.u.clone());
+    }
+    (out, traj.samples.iter().map(|s| s.iterations).collect())
+}
