@@ -37,6 +37,16 @@ use support::state;
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The pilot's input at step k: α 6° and p ±40°/s square waves (2 s and 3 s periods).
+fn references(k: usize) -> MANUAL_CONTROL_DATA {
+    MANUAL_CONTROL_DATA {
+        x: if (k / 100).is_multiple_of(2) { 600 } else { 0 },
+        y: if (k / 150).is_multiple_of(2) { 1000 } else { -1000 },
+        target: 1,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn state_to_command_allocates_nothing() {
     let af = Airframe::admire();
@@ -64,13 +74,7 @@ fn state_to_command_allocates_nothing() {
             if k == STUCK_AT {
                 gw.faults.servo[4] = Servo::Stuck(gw.last_command()[4]);
             }
-            // α 6° and p ±40°/s square waves (2 s and 3 s periods).
-            let mc = MANUAL_CONTROL_DATA {
-                x: if (k / 100) % 2 == 0 { 600 } else { 0 },
-                y: if (k / 150) % 2 == 0 { 1000 } else { -1000 },
-                target: 1,
-                ..Default::default()
-            };
+            let mc = references(k);
             let t = 1 + k as u64 * 10_000;
             let msg = state(t, &plant.x);
             rx.clear();
@@ -230,12 +234,7 @@ fn state_to_command_with_fdi_on_allocates_nothing_through_a_declaration() {
         gw.connected(t0);
         let (mut allocations, mut notices, mut declared_at) = (0, 0, None);
         for k in 0..STEPS {
-            let mc = MANUAL_CONTROL_DATA {
-                x: if (k / 100) % 2 == 0 { 600 } else { 0 },
-                y: if (k / 150) % 2 == 0 { 1000 } else { -1000 },
-                target: 1,
-                ..Default::default()
-            };
+            let mc = references(k);
             let t = 1 + k as u64 * 10_000;
             let msg = state(t, &plant.x);
             rx.clear();
