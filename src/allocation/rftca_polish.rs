@@ -376,15 +376,7 @@ impl Polish {
         let t = tau_b - pmax;
         if t <= HARD_GAP * tau_b && pmax > 0.0 {
             let tau = pmax;
-            let mut r0 = Vector3::zeros();
-            let mut phi2 = 0.0;
-            for j in 0..2 {
-                if tau - p[j] > 1e-12 * tau {
-                    let rj = tau * nk[j] / (tau - p[j]);
-                    r0 += v.column(j) * rj;
-                    phi2 += p[j].max(0.0) * rj * rj / (tau * tau);
-                }
-            }
+            let (r0, phi2) = hard_case_centre(tau, &p, &nk, &v);
             let s = tau * ((1.0 - phi2).max(0.0) / pmax).sqrt();
             if s > 1e-8 * (r0.norm() + tau.sqrt()) {
                 let vt: Vector3<f64> = v.column(2).into_owned();
@@ -432,15 +424,7 @@ impl Polish {
         // r₀ and s as in [`Self::structure_from`]; s from the previous one (scaled with √τ) when
         // the new u is outside the hard case's region (1 − ‖φ₀‖² ≤ 0 there).
         let tau = a_max;
-        let mut r0 = Vector3::zeros();
-        let mut phi2 = 0.0;
-        for j in 0..2 {
-            if tau - a[j] > 1e-12 * tau {
-                let rj = tau * nk[j] / (tau - a[j]);
-                r0 += v.column(j) * rj;
-                phi2 += a[j].max(0.0) * rj * rj / (tau * tau);
-            }
-        }
+        let (r0, phi2) = hard_case_centre(tau, &a, &nk, &v);
         let s_old = 0.5 * (self.r[0] - self.r[1]).norm();
         let s_pred = s_old * (tau / self.tau[0]).abs().sqrt();
         let s2 = tau * tau * (1.0 - phi2) / a_max;
@@ -824,6 +808,22 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
         b[c] = s / a[c * n + c];
     }
     b.iter().all(|x| x.is_finite())
+}
+
+/// The hard case's centre at τ = λ_max, shared by the cold crossover and the warm re-start:
+/// r₀ = Σ τ nⱼ/(τ − pⱼ) vⱼ and φ² = Σ pⱼ rⱼ²/τ² over the two lower eigenpairs (pⱼ, vⱼ) of G
+/// (eigenvalues ascending, nⱼ = vⱼᵀN); the callers put ±s v_max on r₀ with s² from 1 − φ².
+fn hard_case_centre(tau: f64, p: &Vector3<f64>, nk: &Vector3<f64>, v: &Matrix3<f64>) -> (Vector3<f64>, f64) {
+    let mut r0 = Vector3::zeros();
+    let mut phi2 = 0.0;
+    for j in 0..2 {
+        if tau - p[j] > 1e-12 * tau {
+            let rj = tau * nk[j] / (tau - p[j]);
+            r0 += v.column(j) * rj;
+            phi2 += p[j].max(0.0) * rj * rj / (tau * tau);
+        }
+    }
+    (r0, phi2)
 }
 
 #[cfg(test)]
