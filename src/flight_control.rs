@@ -4,7 +4,7 @@
 use crate::airframe::Airframe;
 use crate::allocation::{Allocation, Allocator, Bounds, Method, Request, RequestError, check_vector};
 use crate::controller::{Prefilter, VirtualController};
-use crate::fdi::{Fdi, FdiConfig};
+use crate::fdi::{Detection, Fdi, FdiConfig};
 use nalgebra::DVector;
 
 /// One control update's outputs.
@@ -214,7 +214,30 @@ impl FlightControl {
     /// rate window and the limits). Without the estimator: as
     /// [`step_with_offset`](Self::step_with_offset) with the overrides (1 where
     /// None), and as free of heap allocations.
+    ///
+    /// It is [`step_fdi_command`](Self::step_fdi_command) then
+    /// [`finish_fdi`](Self::finish_fdi): the one sequence that every front end runs (the
+    /// closed loop and the FMU here; the gateway sends the command in between).
     pub fn step_fdi(
+        &mut self,
+        x: &DVector<f64>,
+        r: &DVector<f64>,
+        overrides: &[Option<f64>],
+        told_offset: Option<&DVector<f64>>,
+    ) -> Result<&ControlOutput, RequestError> {
+        self.step_fdi_command(x, r, overrides, told_offset)?;
+        self.finish_fdi();
+        Ok(&self.out)
+    }
+
+    /// The command part of [`step_fdi`](Self::step_fdi) (issue 12): the estimator's
+    /// filter update with x ([`Fdi::measure`]), then the allocation with its estimates.
+    /// The GLR bank's update for x is left pending for [`finish_fdi`](Self::finish_fdi),
+    /// to run once the command is out (Åström & Wittenmark, *Computer-Controlled
+    /// Systems*, §2.5: the computational delay is what lies between measurement and
+    /// output); its declarations take effect at the next sample. If `finish_fdi` is not
+    /// called, the next step runs it first.
+    pub fn step_fdi_command(
         &mut self,
         x: &DVector<f64>,
         r: &DVector<f64>,
@@ -228,6 +251,13 @@ impl FlightControl {
         self.eff_buf = eff;
         result?;
         Ok(&self.out)
+    }
+
+    /// The estimator's pending GLR bank update ([`Fdi::finish`]), if any: after the
+    /// command of [`step_fdi_command`](Self::step_fdi_command) has been sent. Returns a
+    /// declaration made, if any.
+    pub fn finish_fdi(&mut self) -> Option<Detection> {
+        self.fdi.as_mut().and_then(Fdi::finish)
     }
 
     fn step_fdi_with(
@@ -248,7 +278,7 @@ impl FlightControl {
         if let Some(o) = told_offset {
             check_vector("told_offset", o, 3)?;
         }
-        fdi.observe(x);
+        fdi.measure(x);
         for (i, (e, est)) in eff.iter_mut().zip(fdi.eff_hat_iter()).enumerate() {
             *e = told(i).unwrap_or(est);
         }

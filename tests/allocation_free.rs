@@ -238,11 +238,9 @@ fn flight_control_step_fdi_allocates_nothing_through_a_declaration() {
             if k as usize >= WARMUP {
                 allocations += n;
             }
-            // The same estimator through the allocating API, on the same inputs.
-            shadow.observe(&x);
-            let est = fc.fdi().unwrap();
-            assert_eq!(est.eff_hat(), shadow.eff_hat(), "{method} k = {k}");
-            assert_eq!(est.fault_flags(), shadow.fault_flags(), "{method} k = {k}");
+            // The same estimator through the allocating API, on the same inputs: its filter
+            // update with x (the GLR bank's update follows the command, as in step_fdi).
+            shadow.measure(&x);
             // The allocator's answer for the estimates (d_des less the declared offsets'
             // moment), plus the excitation, within the rate window and the limits.
             let eff = shadow.eff_hat();
@@ -260,6 +258,10 @@ fn flight_control_step_fdi_allocates_nothing_through_a_declaration() {
                 assert_eq!(u[i], want, "{method} k = {k} surface {i}");
             }
             shadow.commanded(&u);
+            shadow.finish();
+            let est = fc.fdi().unwrap();
+            assert_eq!(est.eff_hat(), shadow.eff_hat(), "{method} k = {k}");
+            assert_eq!(est.fault_flags(), shadow.fault_flags(), "{method} k = {k}");
             if est.fault_flags() != 0 && declared_at.is_none() {
                 declared_at = Some((k, t, est.fault_flags()));
             }

@@ -422,7 +422,19 @@ impl Gateway {
         push(out, Route::Gcs, mapping::actuator_output_status(m.time_usec, &self.last_u));
     }
 
+    /// The estimator's bank update for the last state (issue 12: off the state → command
+    /// path; `FlightControl::step_fdi_command`), once its command has been sent, and the
+    /// announcements of any declaration it made. The runner calls it after sending; a state
+    /// that finds it still pending runs it first. Nothing when none is pending.
+    pub fn finish_state(&mut self, out: &mut Vec<Out>) {
+        if self.fc.fdi().is_some_and(|f| f.pending()) {
+            self.fc.finish_fdi();
+            self.report_fdi(out);
+        }
+    }
+
     fn on_state(&mut self, m: &HIL_STATE_QUATERNION_DATA, now: Instant, out: &mut Vec<Out>) {
+        self.finish_state(out);
         let x = match mapping::state_from_hil(m, self.cfg.trim_alpha, &self.cfg.limits) {
             Ok(x) => x,
             Err(e) => {
@@ -454,7 +466,7 @@ impl Gateway {
             let overrides: [Option<f64>; N_SURFACES] = std::array::from_fn(|i| {
                 (self.params.told[i] || self.faults.servo[i] != crate::faults::Servo::Ok).then_some(self.eff[i])
             });
-            self.fc.step_fdi(&self.x, &self.r, &overrides, offset)
+            self.fc.step_fdi_command(&self.x, &self.r, &overrides, offset)
         } else {
             self.fc.step_with_offset(&self.x, &self.r, &self.eff, offset)
         };
@@ -610,6 +622,58 @@ mod tests {
             assert!(c[0].controls[..7].iter().any(|v| *v != 0.0));
         }
         assert_eq!(g.stats.states, 20);
+    }
+
+    /// Issue 12: the estimator's GLR bank runs in `finish_state`, after the command, and a
+    /// state that finds it pending runs it first. Two gateways on the same states, one
+    /// finished after every state (as the runner does) and one never: the first's GLR
+    /// statistics and declarations move only in `finish_state`; the second's, one state
+    /// later, are the same, both send the same commands, and both announce the same
+    /// declarations (these made-up states are no airframe's: the estimator declares).
+    #[test]
+    fn the_estimators_bank_update_follows_the_command() {
+        let (mut g1, mut g2) = (gw(Method::Pinv), gw(Method::Pinv));
+        let t0 = Instant::now();
+        g1.connected(t0);
+        g2.connected(t0);
+        let bank = |g: &Gateway| {
+            let f = g.fc.fdi().unwrap();
+            (f.glr.clone(), f.fault_flags())
+        };
+        let announced = |out: &[Out]| {
+            out.iter()
+                .filter(|m| matches!(&m.msg, MavMessage::STATUSTEXT(t) if t.text.starts_with(b"RFTCA FDI")))
+                .count()
+        };
+        let mut last_g1 = bank(&g1);
+        let (mut moved, mut n1, mut n2) = (0, 0, 0);
+        for k in 0..150u64 {
+            let msg =
+                frame(state(1000 + k * 10_000, 1.0 + 0.5 * (k as f64 * 0.3).sin(), 0.02 * (k as f32 * 0.2).cos()));
+            let (mut o1, mut o2) = (vec![], vec![]);
+            g1.handle(&msg, t0, &mut o1);
+            g2.handle(&msg, t0, &mut o2);
+            assert_eq!(controls_of(&o1)[0].controls, controls_of(&o2)[0].controls, "state {k}");
+            // g2 has now run the bank for every state before this one: as g1 after the last.
+            assert_eq!(bank(&g2), last_g1, "state {k}");
+            assert_eq!(bank(&g1), last_g1, "state {k}: the bank ran before the command");
+            assert_eq!(g1.fc.fdi().unwrap().pending(), k > 0, "state {k}: the first state only starts the chain");
+            n1 += announced(&o1);
+            n2 += announced(&o2);
+            let mut o1 = vec![];
+            g1.finish_state(&mut o1);
+            n1 += announced(&o1);
+            assert!(!g1.fc.fdi().unwrap().pending());
+            moved += usize::from(bank(&g1) != last_g1);
+            last_g1 = bank(&g1);
+        }
+        let mut o2 = vec![];
+        g2.finish_state(&mut o2);
+        n2 += announced(&o2);
+        assert_eq!(bank(&g2), last_g1);
+        let flags = last_g1.1;
+        assert!(moved >= 30 && flags != 0, "the bank moved at {moved} of 150 states; flags {flags:#b}");
+        assert_eq!((n1, n2), (flags.count_ones() as usize, flags.count_ones() as usize));
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! gateway answers as MAVLink 2; optionally a ground-station link beside it.
 //!
 //! One thread does it all, in this order on every pass: read the simulator
-//! (waiting at most [`POLL`]), handle its frames and send their answers, then
+//! (waiting at most [`POLL`]), handle its frames and send their answers, the
+//! estimator's bank update for the state just answered (issue 12), then
 //! the ground station's pending datagrams for at most [`GCS_BUDGET`], then the
 //! timed duties. The ground-station socket is non-blocking both ways: nothing
 //! waits for it, a datagram that cannot go out is dropped and counted, and a
@@ -164,6 +165,14 @@ fn handle_guarded(gw: &mut Gateway, frame: &Frame, now: Instant, out: &mut Vec<O
         if let MavMessage::HIL_STATE_QUATERNION(m) = &frame.msg {
             gw.last_command_reply(m.time_usec, out);
         }
+    }
+}
+
+/// [`Gateway::finish_state`] under the same guard: the estimator's bank update after the
+/// command has gone out.
+fn finish_guarded(gw: &mut Gateway, out: &mut Vec<Out>) {
+    if std::panic::catch_unwind(AssertUnwindSafe(|| gw.finish_state(out))).is_err() {
+        error!("internal error in the estimator's bank update; it is skipped");
     }
 }
 
@@ -457,6 +466,14 @@ impl Runner {
             {
                 let (encoded_ns, sent_ns) = (self.encoded_ns, monotonic_ns());
                 t.entries.push(StateTiming { time_usec, rx_ns, encoded_ns, sent_ns });
+            }
+            // The command is out: now the estimator's bank update for that state (issue 12),
+            // and any declaration's announcements.
+            if lockstep.is_some() {
+                finish_guarded(gw, &mut out);
+                if let Err(e) = self.dispatch(Some(&mut *link), Source::Sim, &mut out) {
+                    return e.to_string();
+                }
             }
             if let Err(e) = self.poll_gcs(gw, Some(&mut *link), &mut out) {
                 return e.to_string();

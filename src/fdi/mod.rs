@@ -212,6 +212,13 @@ pub struct Fdi {
     /// The last GLR statistic per surface.
     pub glr: Vec<f64>,
     excite_k: u64,
+    /// The bank update of the last measurement is still to run ([`Fdi::finish`]).
+    pending: bool,
+    /// φ̂ before the last measurement's filter update, S⁻¹ and the innovation e at it:
+    /// with the workspace's H and K, the bank's data for [`Fdi::finish`].
+    phi_before: DVector<f64>,
+    s_inv: Matrix3<f64>,
+    e: Vector3<f64>,
     /// Buffers of the per-sample work, sized at construction (issue 12: no heap
     /// allocation per sample).
     ws: Workspace,
@@ -389,6 +396,10 @@ impl Fdi {
             detections: Vec::with_capacity(DETECTIONS_RESERVED),
             glr: vec![0.0; m],
             excite_k: 0,
+            pending: false,
+            phi_before: DVector::zeros(m),
+            s_inv: Matrix3::zeros(),
+            e: Vector3::zeros(),
             ws: Workspace::new(m, af.a.nrows(), 2 * m + N_NUISANCE, af.b.nrows()),
             cfg,
         };
@@ -416,6 +427,7 @@ impl Fdi {
         self.best = None;
         self.testing = false;
         self.samples = 0;
+        self.pending = false;
         self.reset_link();
     }
 
@@ -488,19 +500,34 @@ impl Fdi {
         &self.b * c
     }
 
-    /// One measurement x(k); uses x(k−1) and the last command. Returns a
-    /// declaration made at this sample, if any.
+    /// One measurement x(k), whole: [`measure`](Self::measure) then
+    /// [`finish`](Self::finish). Returns a declaration made at this sample, if any.
     pub fn observe(&mut self, x: &DVector<f64>) -> Option<Detection> {
+        self.measure(x);
+        self.finish()
+    }
+
+    /// The part of sample k the command needs (issue 12; Åström & Wittenmark,
+    /// *Computer-Controlled Systems*, 3rd ed., §2.5, computational delay: between the
+    /// measurement and the output only what the output needs): the filter's update with
+    /// y(k), so that [`eff_hat_iter`](Self::eff_hat_iter) and [`offset`](Self::offset)
+    /// hold the estimates after x(k) under the declarations made so far. The GLR bank's
+    /// update for x(k) waits for [`finish`](Self::finish), its declarations take effect
+    /// at the next sample; a bank update still pending from the last sample runs first,
+    /// so nothing is lost when `finish` is not called. Uses x(k−1) and the last command.
+    /// True when a bank update is now pending.
+    pub fn measure(&mut self, x: &DVector<f64>) -> bool {
+        self.finish();
         if x.len() != self.a.nrows() || !x.iter().all(|v| v.is_finite()) {
             // A refused measurement breaks the chain of differences.
             self.has_prev = false;
-            return None;
+            return false;
         }
         // δ̂(k): the servo after u(k−1).
         self.delta_hat.copy_from(self.servo.step(&self.u_last));
         if !std::mem::replace(&mut self.has_prev, true) {
             self.x_prev.copy_from(x);
-            return None;
+            return false;
         }
         let (xp, w) = (&self.x_prev, &mut self.ws);
         self.gyro_cols = self.gyro.columns(xp.as_slice());
@@ -517,7 +544,27 @@ impl Fdi {
         let y = Vector3::new(w.y[0], w.y[1], w.y[2]);
         self.x_prev.copy_from(x);
         self.samples += 1;
-        self.update(&y)
+        self.pending = self.update(&y).is_some();
+        self.pending
+    }
+
+    /// The GLR bank's update for the last [`measure`](Self::measure)d sample: the
+    /// signatures of its filter update, the GLR statistics, the declarations (with the
+    /// correction Δp = G θ̂ and the covariance reset), which the next measurement's
+    /// filter update starts from. Nothing when none is pending. Returns a declaration
+    /// made, if any.
+    pub fn finish(&mut self) -> Option<Detection> {
+        if !std::mem::replace(&mut self.pending, false) {
+            return None;
+        }
+        self.sig.push(&self.ws.h, &self.ws.k, &self.s_inv, &self.e, &self.b, &self.phi_before);
+        self.detect()
+    }
+
+    /// A bank update is pending: [`measure`](Self::measure) ran, [`finish`](Self::finish)
+    /// not yet.
+    pub fn pending(&self) -> bool {
+        self.pending
     }
 
     /// The regressor H (3 × n) of [φ; c; b; ψ], into `h`.
@@ -591,7 +638,9 @@ impl Fdi {
         (self.m <= 64).then(|| self.declared.iter().enumerate().filter(|(_, d)| **d).fold(0, |f, (i, _)| f | (1 << i)))
     }
 
-    fn update(&mut self, y: &Vector3<f64>) -> Option<Detection> {
+    /// The filter's prediction and measurement update with y (and the clamps after it);
+    /// None when S is singular (then no bank update either).
+    fn update(&mut self, y: &Vector3<f64>) -> Option<()> {
         let m = self.m;
         let n = self.p.len();
         // While a change is under test (the best hypothesis passed the threshold at
@@ -657,13 +706,14 @@ impl Fdi {
                 }
             }
         }
-        self.detect()
+        Some(())
     }
 
     /// The Kalman filter's measurement update with y, in the workspace `w` (taken out of
     /// `self` for the call): the innovation e, S = H P Hᵀ + R + σₘ² m₀ m₀ᵀ, then P
-    /// (Joseph's form with the bias gain zeroed while `frozen`), the GLR bank's
-    /// signatures, and p. None, and nothing updated, when S is singular.
+    /// (Joseph's form with the bias gain zeroed while `frozen`) and p; S⁻¹, e and φ̂
+    /// before the update are kept for the bank ([`Fdi::finish`], with H and K left in
+    /// `w`). None, and nothing updated, when S is singular.
     fn filter_update(&mut self, w: &mut Workspace, y: &Vector3<f64>, frozen: bool) -> Option<()> {
         let m = self.m;
         self.regressor(&mut w.h);
@@ -701,8 +751,11 @@ impl Fdi {
         } else {
             self.cov -= &w.nn_a;
         }
-        // The GLR bank's data for this sample: the signatures under the gain used.
-        self.sig.push(&w.h, &w.k, &s_inv, &e, &self.b, &self.p);
+        // The GLR bank's data for this sample (the signatures under the gain used), for
+        // `finish`: H and K stay in `w` until the next update.
+        self.phi_before.copy_from(&self.p.rows(0, m));
+        self.s_inv = s_inv;
+        self.e = e;
         w.k.mul_to(&w.e, &mut w.ke);
         self.p += &w.ke;
         // Symmetric again: (P + Pᵀ)/2, in place.
