@@ -5,7 +5,7 @@
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
 //!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
-//!         --peer-wait block|spin --dump DIR]
+//!         --peer-wait block|spin --period-us N --dump DIR]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -120,6 +120,12 @@ struct Peer {
     cpu: Option<usize>,
     /// The peer's wait whatever the gateway's (`--peer-wait`; default: the same).
     wait: Option<Wait>,
+    /// `--period-us N`: state k is written N µs after state k − 1 was (at the earliest; the
+    /// peer spins until then), as a simulator running at a fixed rate; 0: as soon as the
+    /// last command is decoded (lockstep as fast as possible). With a period the gateway's
+    /// work after its answer (the estimator's GLR bank, issue 12) is out of the next
+    /// state's way, as at the 10 ms sample; without it, the next state waits for it.
+    period_us: u64,
 }
 
 /// The gateway's trace: time_usec → (rx, encoded, sent) ns.
@@ -191,6 +197,7 @@ fn run(
         // (time_usec, written, decoded) ns per measured step.
         let mut peer = Vec::with_capacity(steps);
         let h = MavHeader { system_id: 200, component_id: 1, sequence: 0 };
+        let mut last_write = 0u64;
         for k in 0..steps + WARMUP {
             // References: α 4°, p ±3°/s square waves (2 s period), so the allocator works.
             let on = (k / 200) % 2 == 0;
@@ -204,7 +211,14 @@ fn run(
             bytes.clear();
             encode_v2(&mut bytes, h, &MavMessage::MANUAL_CONTROL(mc));
             encode_v2(&mut bytes, h, &state(t, &plant.x));
+            if peer_sched_opts.period_us > 0 {
+                let due = last_write + peer_sched_opts.period_us * 1000;
+                while monotonic_ns() < due {
+                    std::hint::spin_loop();
+                }
+            }
             let t0 = monotonic_ns();
+            last_write = t0;
             s.write_all(&bytes).map_err(|e| e.to_string())?;
             let controls = 'wait: loop {
                 while let Some(item) = framer.next_frame() {
@@ -299,6 +313,7 @@ fn main() {
             ("--gateway-args", Some(v)) => extra = v.split_whitespace().map(String::from).collect(),
             ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
             ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
+            ("--period-us", Some(v)) => peer.period_us = v.parse().unwrap_or(0),
             ("--dump", Some(v)) => dump = Some(v.into()),
             ("--peer-wait", Some(v)) => peer.wait = Some(if v == "spin" { Wait::Spin } else { Wait::Block }),
             _ => {
@@ -313,10 +328,11 @@ fn main() {
     );
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, wait {}",
+        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, period {} µs, wait {}",
         loadavg(),
         peer.priority,
         peer.cpu,
+        peer.period_us,
         match peer.wait {
             None => "as the gateway's",
             Some(Wait::Spin) => "spin",

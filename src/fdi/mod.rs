@@ -68,6 +68,7 @@
 
 mod model_error;
 mod signature;
+mod small_spd;
 
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
@@ -783,7 +784,7 @@ impl Fdi {
             return None;
         }
         let min_len = (self.cfg.window / 5).max(1);
-        let mut best: Option<Fit> = None;
+        let mut best: Option<(Fit, Matrix4<f64>, Vector4<f64>)> = None;
         for (idx, slot) in self.sig.slots.iter().enumerate() {
             if !slot.active || slot.len < min_len {
                 continue;
@@ -797,19 +798,23 @@ impl Fdi {
             let cols = &cols[..dim];
             let mut n: Matrix4<f64> = Matrix4::zeros();
             let mut g: Vector4<f64> = Vector4::zeros();
+            let (gram, m2) = (slot.gram.as_slice(), slot.gram.nrows()); // column-major
             for (r, &cr) in cols.iter().enumerate() {
                 g[r] = slot.rhs[cr];
                 for (c, &cc) in cols.iter().enumerate() {
-                    n[(r, c)] = slot.gram[(cr, cc)];
+                    n[(r, c)] = gram[cc * m2 + cr];
                 }
             }
-            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g)
-                && best.as_ref().is_none_or(|b| f.glr > b.glr)
+            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g, false)
+                && best.as_ref().is_none_or(|b| f.glr > b.0.glr)
             {
-                best = Some(Fit { slot: idx, ..f });
+                best = Some((Fit { slot: idx, ..f }, n, g));
             }
         }
-        best
+        // The best fit again, with its variances.
+        let (f, n, g) = best?;
+        let slot = &self.sig.slots[f.slot];
+        self.fit_constrained(set, &slot.phi0, &n, &g, true).map(|v| Fit { slot: f.slot, ..v })
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
@@ -819,40 +824,21 @@ impl Fdi {
     /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
     /// nearly collinear in a short window) fitted, against JSBSim, as eff −1.6
     /// with a stuck position of 12 deg for a lost surface.
-    fn fit_constrained(&self, set: &[usize], phi0: &DVector<f64>, n: &Matrix4<f64>, g: &Vector4<f64>) -> Option<Fit> {
+    /// The variances are computed only `with_var` (the gate needs them for the best fit
+    /// alone; θ is the same either way).
+    fn fit_constrained(
+        &self,
+        set: &[usize],
+        phi0: &DVector<f64>,
+        n: &Matrix4<f64>,
+        g: &Vector4<f64>,
+        with_var: bool,
+    ) -> Option<Fit> {
         let dim = 2 * set.len();
         // The coefficients fixed at a bound: at most one per surface of the set.
         let mut fixed = [(0usize, 0.0f64); 2];
         let mut n_fixed = 0;
-        let solve = |fixed: &[(usize, f64)]| -> Option<(Vector4<f64>, Vector4<f64>)> {
-            let mut nc = *n;
-            let mut gc = *g;
-            let tr = (0..dim).map(|k| n[(k, k)]).sum::<f64>();
-            for k in 0..4 {
-                nc[(k, k)] += if k < dim { 1e-9 * tr + 1e-12 } else { 1.0 };
-            }
-            for &(k, a) in fixed {
-                for j in 0..4 {
-                    gc[j] -= n[(j, k)] * a;
-                }
-            }
-            for &(k, _) in fixed {
-                for j in 0..4 {
-                    nc[(k, j)] = 0.0;
-                    nc[(j, k)] = 0.0;
-                }
-                nc[(k, k)] = 1.0;
-            }
-            for &(k, a) in fixed {
-                gc[k] = a;
-            }
-            let nci = nc.try_inverse()?;
-            let mut var = nci.diagonal();
-            for &(k, _) in fixed {
-                var[k] = 0.0;
-            }
-            Some((nci * gc, var))
-        };
+        let solve = |fixed: &[(usize, f64)]| small_spd::solve_fixed(n, g, dim, fixed, with_var);
         let (mut theta, mut var) = solve(&fixed[..0])?;
         let (coef_free, var_free) = (theta, var);
         for _ in 0..set.len() {

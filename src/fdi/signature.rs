@@ -22,6 +22,10 @@
 //! (their eq. 3.13). The filter's clamps (φ in its range) are ignored here: the
 //! recursion is that of the linear filter.
 //!
+//! The products are written out (issue 12, a cheaper bank): ρ's entries as dot products
+//! of contiguous slices, ρᵀS⁻¹ρ symmetric (its upper triangle, mirrored), K ρ fused
+//! into G's update.
+//!
 //! Onset candidates τ are started every `step` samples and each is followed for
 //! `window` samples, so that the change time is estimated to within `step`.
 
@@ -55,19 +59,11 @@ pub(super) struct Signatures {
     ws: Work,
 }
 
-/// ρ (3 × 2m), S⁻¹ρ, their transposes, ρᵀS⁻¹ρ (2m × 2m), (S⁻¹ρ)ᵀe (2m), Kρ (n × 2m),
-/// S⁻¹ and e as dynamic matrices. The products go through `mul_to`, the routine behind
-/// `*`: the sums are those of the expressions they replace, bit for bit.
+/// ρ (3 × 2m) and S⁻¹ρ, column-major, and H's rows (3 × n, row-major).
 struct Work {
-    rho: DMatrix<f64>,
-    w: DMatrix<f64>,
-    rho_t: DMatrix<f64>,
-    w_t: DMatrix<f64>,
-    gram: DMatrix<f64>,
-    rhs: DVector<f64>,
-    k_rho: DMatrix<f64>,
-    s_inv: DMatrix<f64>,
-    e: DVector<f64>,
+    rho: Vec<f64>,
+    w: Vec<f64>,
+    ht: Vec<f64>,
 }
 
 impl Signatures {
@@ -84,17 +80,7 @@ impl Signatures {
             gram: DMatrix::zeros(2 * m, 2 * m),
             rhs: DVector::zeros(2 * m),
         };
-        let ws = Work {
-            rho: DMatrix::zeros(3, 2 * m),
-            w: DMatrix::zeros(3, 2 * m),
-            rho_t: DMatrix::zeros(2 * m, 3),
-            w_t: DMatrix::zeros(2 * m, 3),
-            gram: DMatrix::zeros(2 * m, 2 * m),
-            rhs: DVector::zeros(2 * m),
-            k_rho: DMatrix::zeros(n, 2 * m),
-            s_inv: DMatrix::zeros(3, 3),
-            e: DVector::zeros(3),
-        };
+        let ws = Work { rho: vec![0.0; 6 * m], w: vec![0.0; 6 * m], ht: vec![0.0; 3 * n] };
         let slots = (0..window.div_ceil(step) + 1).map(|_| slot()).collect();
         Self { slots, m, step, window, count: 0, next: 0, ws }
     }
@@ -133,9 +119,20 @@ impl Signatures {
             s.rhs.fill(0.0);
         }
         self.count += 1;
+        // H's rows, contiguous (ρ's entries are then dot products of contiguous slices).
         let ws = &mut self.ws;
-        ws.s_inv.copy_from(s_inv);
-        ws.e.copy_from(e);
+        let n = h.ncols();
+        for r in 0..3 {
+            for j in 0..n {
+                ws.ht[r * n + j] = h[(r, j)];
+            }
+        }
+        let (h0, h1, h2) = (&ws.ht[..n], &ws.ht[n..2 * n], &ws.ht[2 * n..3 * n]);
+        let ks = k.as_slice(); // n × 3, column-major
+        let (k0, k1, k2) = (&ks[..n], &ks[n..2 * n], &ks[2 * n..3 * n]);
+        let bs = b.as_slice();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let m2 = 2 * m;
         for s in &mut self.slots {
             if s.active && s.len >= self.window {
                 s.active = false;
@@ -143,21 +140,43 @@ impl Signatures {
             if !s.active {
                 continue;
             }
-            h.mul_to(&s.g, &mut ws.rho);
-            for i in 0..m {
+            let gs = s.g.as_mut_slice(); // n × 2m
+            // ρ = H G + [0 bᵢ], column by column; W = S⁻¹ ρ.
+            for c in 0..m2 {
+                let gc = &gs[c * n..(c + 1) * n];
+                let mut v = [dot(h0, gc), dot(h1, gc), dot(h2, gc)];
+                if c % 2 == 1 {
+                    for (r, vr) in v.iter_mut().enumerate() {
+                        *vr += bs[3 * (c / 2) + r];
+                    }
+                }
+                ws.rho[3 * c..3 * c + 3].copy_from_slice(&v);
                 for r in 0..3 {
-                    ws.rho[(r, 2 * i + 1)] += b[(r, i)];
+                    ws.w[3 * c + r] = s_inv[(r, 0)] * v[0] + s_inv[(r, 1)] * v[1] + s_inv[(r, 2)] * v[2];
                 }
             }
-            ws.s_inv.mul_to(&ws.rho, &mut ws.w);
-            ws.rho.transpose_to(&mut ws.rho_t);
-            ws.rho_t.mul_to(&ws.w, &mut ws.gram);
-            s.gram += &ws.gram;
-            ws.w.transpose_to(&mut ws.w_t);
-            ws.w_t.mul_to(&ws.e, &mut ws.rhs);
-            s.rhs += &ws.rhs;
-            k.mul_to(&ws.rho, &mut ws.k_rho);
-            s.g -= &ws.k_rho;
+            // Σ ρᵀ S⁻¹ ρ (symmetric: the upper triangle, mirrored) and Σ ρᵀ S⁻¹ e.
+            let gram = s.gram.as_mut_slice(); // 2m × 2m
+            for c in 0..m2 {
+                let wc = &ws.w[3 * c..3 * c + 3];
+                for r in 0..=c {
+                    let rr = &ws.rho[3 * r..3 * r + 3];
+                    let v = rr[0] * wc[0] + rr[1] * wc[1] + rr[2] * wc[2];
+                    gram[c * m2 + r] += v;
+                    if r != c {
+                        gram[r * m2 + c] += v;
+                    }
+                }
+                s.rhs[c] += wc[0] * e[0] + wc[1] * e[1] + wc[2] * e[2];
+            }
+            // G ← G − K ρ.
+            for c in 0..m2 {
+                let (r0, r1, r2) = (ws.rho[3 * c], ws.rho[3 * c + 1], ws.rho[3 * c + 2]);
+                let gc = &mut gs[c * n..(c + 1) * n];
+                for (((g, a), b), d) in gc.iter_mut().zip(k0).zip(k1).zip(k2) {
+                    *g -= a * r0 + b * r1 + d * r2;
+                }
+            }
             s.len += 1;
         }
     }
