@@ -225,8 +225,10 @@ impl FlightControl {
         overrides: &[Option<f64>],
         told_offset: Option<&DVector<f64>>,
     ) -> Result<&ControlOutput, RequestError> {
-        self.step_fdi_command(x, r, overrides, told_offset)?;
+        // The bank update runs even when the allocation was refused, as it did before the split.
+        let result = self.step_fdi_command(x, r, overrides, told_offset).map(|_| ());
         self.finish_fdi();
+        result?;
         Ok(&self.out)
     }
 
