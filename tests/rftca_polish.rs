@@ -148,13 +148,16 @@ fn warm_equals_cold_on_the_paper_loop() {
         eprintln!(
             "paper loop {case:?}: {} solves, warm path accepted {accepted} ({:.1} %), {:.2} Newton steps per accepted \
              solve, {} fallbacks to the cold solve; crossovers certified {} of {}; max |ΔJ|/J {max_dj:.2e}, \
-             max |u_warm − u_cold| {max_du:.2e} deg",
+             max |u_warm − u_cold| {max_du:.2e} deg; double λ_max: {} warm answers, crossovers certified {} of {}",
             reqs.len(),
             100.0 * accepted as f64 / reqs.len() as f64,
             steps_accepted as f64 / accepted.max(1) as f64,
             st.attempts - st.accepted,
             st.crossovers_certified,
-            st.crossovers
+            st.crossovers,
+            st.double_accepted,
+            st.double_crossovers_certified,
+            st.double_crossovers
         );
         assert!(accepted as f64 >= 0.2 * reqs.len() as f64, "warm path accepted only {accepted}");
     }

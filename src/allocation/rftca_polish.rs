@@ -53,6 +53,10 @@ use super::{GAP_ABS, GAP_REL, RftcaFast, Status, Workspace};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
+#[path = "rftca_double.rs"]
+mod double;
+use double::Double;
+
 /// Newton steps of one warm solve (all active-set and structure changes included).
 const MAX_STEPS: u32 = 10;
 /// Steps after which a Newton run still making relative steps above 1e-2 is given up.
@@ -83,6 +87,10 @@ pub struct PolishStats {
     /// Polishes of a cold answer tried, and certified.
     pub crossovers: u64,
     pub crossovers_certified: u64,
+    /// Of those: warm answers and certified crossovers with a double λ_max(G) ([`double`]).
+    pub double_accepted: u64,
+    pub double_crossovers: u64,
+    pub double_crossovers_certified: u64,
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -140,6 +148,9 @@ pub(super) struct Polish {
     r: [Vector3<f64>; 2],
     tau: [f64; 2],
     w: f64,
+    /// The double structure instead of the k points (λ_max(G) double, [`double`]), its state.
+    double: bool,
+    dbl: Double,
     // Work arrays.
     mcol: Vec<Vector3<f64>>,
     inact: Vec<usize>,
@@ -163,7 +174,7 @@ pub(super) struct Polish {
 
 impl Polish {
     pub(super) fn new(m: usize, q: usize) -> Self {
-        let n = m + 9;
+        let n = m + double::EXTRA;
         Self {
             valid: false,
             free: Vec::with_capacity(m),
@@ -175,6 +186,8 @@ impl Polish {
             r: [Vector3::zeros(); 2],
             tau: [0.0; 2],
             w: 1.0,
+            double: false,
+            dbl: Double::default(),
             mcol: vec![Vector3::zeros(); q],
             inact: Vec::with_capacity(m),
             beta: vec![0.0; 2 * m],
@@ -326,6 +339,15 @@ impl Polish {
     /// U − L ≤ the cold path's tolerance, λ = the dual upper bound on r²(u). Leaves the QP's
     /// gradient in `grad` (for the active-set decisions).
     fn certify(&mut self, p: &Problem) -> Option<f64> {
+        let (r, tau) = (self.r, self.tau);
+        let w = [self.weight(0), self.weight(1)];
+        self.certify_points(p, &r[..self.k], &tau[..self.k], &w[..self.k])
+    }
+
+    /// The certificate for the worst residuals rᵢ (multipliers τᵢ) with weights wᵢ at the
+    /// current u: the Frank–Wolfe lower bound of q = Σ wᵢ g_{φᵢ} + ε-term, φᵢ = ρMᵀrᵢ/τᵢ scaled
+    /// into the unit ball, against the S-lemma dual upper bound (module documentation).
+    fn certify_points(&mut self, p: &Problem, r: &[Vector3<f64>], tau: &[f64], w: &[f64]) -> Option<f64> {
         let nf = p.nf();
         let (n, g) = self.eval(p);
         let r2 = dual_bound(&g, &n)?;
@@ -338,9 +360,8 @@ impl Polish {
         let upper = r2 + reg;
         let mut lower = reg;
         let rho2 = p.rho * p.rho;
-        for i in 0..self.k {
-            let (ri, ti) = (self.r[i], self.tau[i]);
-            let wi = self.weight(i).clamp(0.0, 1.0);
+        for ((&ri, &ti), &wi) in r.iter().zip(tau).zip(w) {
+            let wi = wi.clamp(0.0, 1.0);
             if !(ti > 0.0 && ti.is_finite()) {
                 return None;
             }
@@ -464,6 +485,26 @@ impl Polish {
         self.valid = true;
     }
 
+    /// Release the active bound whose multiplier (from the certificate's gradient in `grad`)
+    /// has the most wrong sign, just inside its box; false if there is none.
+    fn release_worst_bound(&mut self, p: &Problem) -> bool {
+        let mut worst = None;
+        let mut worst_val = 0.0;
+        for k in 0..p.nf() {
+            let v = -f64::from(self.act[k]) * self.grad[k];
+            if v < worst_val {
+                (worst, worst_val) = (Some(k), v);
+            }
+        }
+        let Some(k) = worst else {
+            return false;
+        };
+        self.act[k] = 0;
+        let frac = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
+        self.u[k] = p.lo[k] + frac.clamp(1e-6, 1.0 - 1e-6) * (p.hi[k] - p.lo[k]);
+        true
+    }
+
     /// Newton with active-set and structure changes from the current state until the
     /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
     fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
@@ -565,18 +606,7 @@ impl Polish {
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
             // single maximiser that is not the global one.
-            let mut worst = None;
-            let mut worst_val = 0.0;
-            for k in 0..nf {
-                let v = -f64::from(self.act[k]) * self.grad[k];
-                if v < worst_val {
-                    (worst, worst_val) = (Some(k), v);
-                }
-            }
-            if let Some(k) = worst {
-                self.act[k] = 0;
-                let frac = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
-                self.u[k] = p.lo[k] + frac.clamp(1e-6, 1.0 - 1e-6) * (p.hi[k] - p.lo[k]);
+            if self.release_worst_bound(p) {
                 continue;
             }
             if self.k == 1 {
@@ -642,8 +672,14 @@ impl RftcaFast {
                 _ => lo + pol.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
             };
         }
-        pol.reinit_inner(&p);
-        let (out, steps) = pol.newton(&p);
+        let (out, steps) = if pol.double {
+            let mut steps = 0;
+            let out = if pol.double_init(&p, true) { pol.newton_double(&p, &mut steps) } else { None };
+            (out, steps)
+        } else {
+            pol.reinit_inner(&p);
+            pol.newton(&p)
+        };
         pol.stats.steps += u64::from(steps);
         let Some(lambda) = out else {
             pol.valid = false;
@@ -651,6 +687,7 @@ impl RftcaFast {
             return Err(steps);
         };
         pol.stats.accepted += 1;
+        pol.stats.double_accepted += u64::from(pol.double);
         pol.keep(&p, &self.ws.free, self.ws.sigma);
         self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
         Ok((lambda, Status::Optimal, steps))
@@ -674,15 +711,20 @@ impl RftcaFast {
         pol.classify(&p, &self.ws.x[..nf]);
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
-        if a[2] - a[1] <= DOUBLE_GAP * a[2] {
-            // A double λ_max(G): the maximisers form a circle, outside this method (see `DOUBLE_GAP`).
-            return None;
-        }
-        pol.structure_from(&n, &g, tau_b);
+        pol.double = a[2] - a[1] <= DOUBLE_GAP * a[2];
         pol.stats.crossovers += 1;
-        let (out, _) = pol.newton(&p);
+        let out = if pol.double {
+            // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
+            pol.stats.double_crossovers += 1;
+            let mut steps = 0;
+            if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
+        } else {
+            pol.structure_from(&n, &g, tau_b);
+            pol.newton(&p).0
+        };
         if out.is_some() {
             pol.stats.crossovers_certified += 1;
+            pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
             return out;
