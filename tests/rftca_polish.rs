@@ -7,12 +7,13 @@
 //!   the SDP's beyond the certificate's width.
 //! - Warm answers equal cold ones (the barrier alone) to the cold path's tolerance on the
 //!   paper's closed loop (fault cases none, 1, 2: 6,003 solves in order), with the warm path's
-//!   acceptance rate and Newton steps reported.
+//!   acceptance rate and Newton steps reported, the double-λ_max steps (the moment system of
+//!   `rftca_double`) among them.
 
 mod common;
 use common::paper_requests;
 
-use nalgebra::DVector;
+use nalgebra::{DVector, Matrix3, Vector3};
 use rftca::airframe::Airframe;
 use rftca::allocation::rftca::{DEFAULT_EPSILON, DEFAULT_SPEED_WEIGHT, RftcaSdp, epsilon_weights, scaled_demand};
 use rftca::allocation::rftca_fast::RftcaFast;
@@ -21,8 +22,8 @@ use rftca::allocation::{Allocation, Allocator, Bounds, Request, Status};
 use rftca::simulation::faults::FaultCase;
 
 /// J(u) = r²(u; d) + Σ εᵢ(uᵢ − u₀ᵢ)² over the free surfaces (the held ones add a constant the
-/// solvers leave out), for the demand d the solvers allocate for, by the trust-region route
-/// of `worst_case` (independent of both solvers).
+/// solvers leave out), for the demand d the solvers allocate for, independent of both solvers:
+/// r² by the S-lemma dual (see [`dual_r2`]).
 fn objective(af: &Airframe, req: &Request) -> impl Fn(&DVector<f64>) -> f64 {
     let e = Effectiveness::of(af);
     let bounds = Bounds::new(af, req);
@@ -32,9 +33,49 @@ fn objective(af: &Airframe, req: &Request) -> impl Fn(&DVector<f64>) -> f64 {
     let u0 = af.u_neutral();
     let (eff, rho, free) = (req.eff.clone(), req.rho, bounds.free.clone());
     move |u: &DVector<f64>| {
-        e.squared_residual(&eff, rho, u, &d)
+        let m = e.m_matrix(&eff, u);
+        let g = &m * m.transpose() * (rho * rho);
+        let n = e.n_vector(&eff, u, &d);
+        dual_r2(&Matrix3::from_fn(|i, j| g[(i, j)]), &Vector3::new(n[0], n[1], n[2]))
             + (0..u.len()).filter(|&i| free[i]).map(|i| eps[i] * (u[i] - u0[i]).powi(2)).sum::<f64>()
     }
+}
+
+/// r² = max_{‖φ‖≤1} ‖N + ρMφ‖² = min_{τ>λ_max} τ(1 + Nᵀ(τI − G)⁻¹N) (S-lemma, no gap; Boyd &
+/// Vandenberghe App. B.1), in nalgebra's eigenbasis of G, by golden-section search on
+/// ln(τ − λ_max) (f is convex in τ, so unimodal there) to the resolution of f64: the dual is
+/// second-order accurate in τ. Not `worst_case`: its primal route is first-order sensitive to
+/// the secular root where λ_max(G) is nearly double and N nearly orthogonal to its plane, which
+/// is where the polish's double case lives (measured: 4e-11 relative short of this value on a
+/// random problem whose SDP optimum has λ₁ − λ₂ = 9e-11·λ₁).
+fn dual_r2(g: &Matrix3<f64>, n: &Vector3<f64>) -> f64 {
+    let eig = g.symmetric_eigen();
+    let lmax = eig.eigenvalues.max();
+    if lmax <= 0.0 {
+        return n.norm_squared();
+    }
+    let nk = eig.eigenvectors.transpose() * n;
+    let gap = eig.eigenvalues.map(|p| lmax - p);
+    let f = |t: f64| {
+        let dl = t.exp();
+        (lmax + dl) * (1.0 + (0..3).map(|j| nk[j] * nk[j] / (dl + gap[j])).sum::<f64>())
+    };
+    let (mut a, mut b) = ((1e-18 * lmax).ln(), (10.0 * lmax + 10.0 * n.norm_squared()).ln());
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..200 {
+        if f1 <= f2 {
+            (b, x2, f2) = (x2, x1, f1);
+            x1 = b - r * (b - a);
+            f1 = f(x1);
+        } else {
+            (a, x1, f1) = (x1, x2, f2);
+            x2 = a + r * (b - a);
+            f2 = f(x2);
+        }
+    }
+    f1.min(f2).min(f(a))
 }
 
 /// Check one polished answer against the SDP; true if the polish answered it and the SDP, the
@@ -76,19 +117,21 @@ fn certificate_brackets_the_sdp_optimum() {
     // Unrelated random problems: each one is a cold solve polished by the crossover.
     let mut rng = common::rng(77);
     let mut s = RftcaFast::new(&af).with_warm_start(true);
-    let (mut polished, mut sdp_unsure) = (0, 0);
+    let (mut polished, mut sdp_unsure, mut double) = (0, 0, 0);
+    let is_double = |s: &RftcaFast| s.last_certificate().is_some_and(|c| c.double);
     for _ in 0..300 {
         let req = common::random_request(&af, &mut rng);
         s.reset_warm_start();
         let a = s.allocate(&af, &req).unwrap();
-        if a.status == Status::Optimal {
-            polished += usize::from(check_against_sdp(&af, &mut sdp, &s, &req, &a, &mut sdp_unsure));
+        if a.status == Status::Optimal && check_against_sdp(&af, &mut sdp, &s, &req, &a, &mut sdp_unsure) {
+            polished += 1;
+            double += usize::from(is_double(&s));
         }
     }
     // The paper loop: warm answers (and crossovers), every 10th step.
     let reqs = paper_requests(&af, FaultCase::Case1).0;
     let mut s = RftcaFast::new(&af).with_warm_start(true);
-    let mut warm = 0;
+    let (mut warm, mut warm_double) = (0, 0);
     for (k, req) in reqs.iter().enumerate() {
         let before = s.polish_stats().accepted;
         let a = s.allocate(&af, req).unwrap();
@@ -97,13 +140,17 @@ fn certificate_brackets_the_sdp_optimum() {
             && s.polish_stats().accepted > before
         {
             warm += 1;
+            warm_double += usize::from(is_double(&s));
         }
     }
     eprintln!(
-        "certificate vs SDP: {polished} of 300 random problems polished, {warm} warm paper-loop answers checked, \
-         {sdp_unsure} where clarabel stopped short of its tolerance"
+        "certificate vs SDP: {polished} of 300 random problems polished ({double} with a double λ_max), {warm} warm \
+         paper-loop answers checked ({warm_double} with a double λ_max), {sdp_unsure} where clarabel stopped short \
+         of its tolerance"
     );
     assert!(polished >= 100 && warm >= 30, "{polished} {warm}");
+    // The double case is most of the paper loop's warm answers (fault case 1, about 6 to 13 s).
+    assert!(warm_double >= 30, "{warm_double} double-case warm answers checked");
     // The reference itself must be there almost always.
     assert!(sdp_unsure <= 5, "clarabel inaccurate on {sdp_unsure} problems");
 }
@@ -159,7 +206,13 @@ fn warm_equals_cold_on_the_paper_loop() {
             st.double_crossovers_certified,
             st.double_crossovers
         );
-        assert!(accepted as f64 >= 0.2 * reqs.len() as f64, "warm path accepted only {accepted}");
+        assert!(accepted as f64 >= 0.8 * reqs.len() as f64, "warm path accepted only {accepted}");
+        // The double λ_max steps (about 6 to 13 s of each loop) are among them, each one checked above.
+        assert!(
+            st.double_accepted as f64 >= 0.4 * reqs.len() as f64,
+            "{} double-case warm answers",
+            st.double_accepted
+        );
     }
 }
 

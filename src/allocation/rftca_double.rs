@@ -364,7 +364,13 @@ impl Polish {
                 na += 1;
             }
         }
-        (na > 0).then_some((atoms, w, na))
+        // Σ x₀² = X₀₀ = 1 up to roundoff; exactly 1 keeps Σ wᵢ g_{φᵢ} a convex combination (below F).
+        let sum: f64 = w[..na].iter().sum();
+        if sum.is_nan() || sum <= 0.0 {
+            return None;
+        }
+        w[..na].iter_mut().for_each(|x| *x /= sum);
+        Some((atoms, w, na))
     }
 
     /// Newton on the double structure from its current state, with the active-set changes of

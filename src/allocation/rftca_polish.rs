@@ -100,6 +100,8 @@ pub struct PolishStats {
 pub struct Certificate {
     pub lower: f64,
     pub upper: f64,
+    /// Certified with a double λ_max(G) (the circle's atoms, [`double`]) rather than k ≤ 2 points.
+    pub double: bool,
 }
 
 /// The problem data of one solve (the σ-scaled workspace of [`RftcaFast`], free surfaces only).
@@ -383,7 +385,7 @@ impl Polish {
             lower += (gk * (p.lo[k] - self.u[k])).min(gk * (p.hi[k] - self.u[k]));
         }
         let ok = upper.is_finite() && lower.is_finite() && upper - lower <= GAP_ABS + GAP_REL * upper.abs();
-        self.last = ok.then_some(Certificate { lower, upper });
+        self.last = ok.then_some(Certificate { lower, upper, double: self.double });
         ok.then_some(r2)
     }
 
@@ -645,7 +647,7 @@ impl RftcaFast {
     /// The certificate of the last solve when the polish (warm path or crossover) answered it.
     pub fn last_certificate(&self) -> Option<Certificate> {
         let s2 = self.polish.sigma * self.polish.sigma;
-        self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2 })
+        self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2, ..c })
     }
 
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
