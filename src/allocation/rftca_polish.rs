@@ -165,7 +165,8 @@ pub(super) struct Polish {
     grad: Vec<f64>,
     jac: Vec<f64>,
     rhs: Vec<f64>,
-    /// The Schur complement onto (r, τ, w) and its right-hand side ([`schur_solve`]).
+    /// The Schur complement onto the unknowns after u_I ((r, τ, w), or the double structure's
+    /// 16) and its right-hand side ([`schur_solve`]).
     schur: Vec<f64>,
     schur_rhs: Vec<f64>,
     m: usize,
@@ -198,8 +199,8 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             rhs: vec![0.0; n],
-            schur: vec![0.0; 81 + 9 * m],
-            schur_rhs: vec![0.0; 9],
+            schur: vec![0.0; SCHUR_MAX * (SCHUR_MAX + m)],
+            schur_rhs: vec![0.0; SCHUR_MAX],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -757,15 +758,18 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
     (t > 0.0 && f.is_finite()).then_some(f)
 }
 
+/// Trailing unknowns [`schur_solve`] takes: the double structure's ([`double::EXTRA`]).
+const SCHUR_MAX: usize = double::EXTRA;
+
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
-/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most 9×9, in `s`, with
+/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most [`SCHUR_MAX`]², in `s`, with
 /// partial pivoting; `s` holds S and then D⁻¹B) for the trailing unknowns, then the leading ones by D⁻¹. None (b
 /// unchanged) when the block is not of that form or S is singular: the caller then solves
 /// densely; Some(false) if the solution is not finite.
 fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: &mut [f64]) -> Option<bool> {
     let m = n - ni;
-    if m > 9 {
+    if m > SCHUR_MAX {
         return None;
     }
     for k in 0..ni {
@@ -797,7 +801,12 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
         }
         g[r] = gr;
     }
-    if !lu_solve(&mut s[..m * m], &mut g[..m], m) {
+    let solved = if m <= 9 {
+        lu_solve_fixed::<9>(&s[..m * m], &mut g[..m])
+    } else {
+        lu_solve_fixed::<SCHUR_MAX>(&s[..m * m], &mut g[..m])
+    };
+    if !solved {
         return None;
     }
     for k in 0..ni {
@@ -809,6 +818,56 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
     }
     b[ni..n].copy_from_slice(&g[..m]);
     Some(b.iter().all(|x| x.is_finite()))
+}
+
+/// [`lu_solve`] for n = b.len() ≤ N in a fixed N×N array, A padded with the identity (the
+/// padding's unknowns are 0 and never pivot into the rest): constant trip counts, which the
+/// compiler unrolls (the Schur systems of the polish, 5, 9 or 16 unknowns).
+fn lu_solve_fixed<const N: usize>(a_in: &[f64], b_in: &mut [f64]) -> bool {
+    let n = b_in.len();
+    debug_assert!(n <= N && a_in.len() == n * n);
+    let mut a = [[0.0; N]; N];
+    let mut b = [0.0; N];
+    for r in 0..N {
+        if r < n {
+            a[r][..n].copy_from_slice(&a_in[r * n..(r + 1) * n]);
+            b[r] = b_in[r];
+        } else {
+            a[r][r] = 1.0;
+        }
+    }
+    for c in 0..N {
+        let mut piv = c;
+        for r in c + 1..N {
+            if a[r][c].abs() > a[piv][c].abs() {
+                piv = r;
+            }
+        }
+        let d = a[piv][c];
+        if d == 0.0 || !d.is_finite() {
+            return false;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        let inv = 1.0 / d;
+        let pivot_row = a[c];
+        for r in c + 1..N {
+            let f = a[r][c] * inv;
+            for x in c + 1..N {
+                a[r][x] -= f * pivot_row[x];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    for c in (0..N).rev() {
+        let mut s = b[c];
+        for x in c + 1..N {
+            s -= a[c][x] * b[x];
+        }
+        b[c] = s / a[c][c];
+    }
+    b_in.copy_from_slice(&b[..n]);
+    b_in.iter().all(|x| x.is_finite())
 }
 
 /// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
