@@ -4,8 +4,8 @@
 //!
 //! # The optimality system
 //!
-//! Let G = ρ²M Mᵀ have the eigenvalues p₁ < τ = τ with eigenvector v of p₁ and the plane
-//! P = v^⊥ of τ, and N ⊥ P (N = n₁v). The inner maximisers (hard case at τ = λ_max) are the
+//! Let G = ρ²M Mᵀ have the eigenvalues p₁ < τ, τ (τ double) with eigenvector v of p₁ and the
+//! plane P = v^⊥ of τ, and N ⊥ P (N = n₁v). The inner maximisers (hard case at τ = λ_max) are the
 //! circle r = αv + z, z ∈ P, ‖z‖ = s, with α = τn₁/(τ − p₁) (from (τI − G)r = τN) and
 //! τs² = τ² − α²p₁ (from rᵀGr = τ², ‖φ‖ = 1). ½∂g_φ/∂uₖ at fixed φ = ρMᵀr/τ is
 //! hₖ(r) = cₖᵀr + (ρ²/τ)Σⱼ(A_{k,j}ᵀr)(Mⱼᵀr), quadratic in r, so by Danskin's theorem the
@@ -34,7 +34,8 @@
 //! eigenvalue (2) with N orthogonal to its plane (2)"; the 6 moment equations leave the 4
 //! degrees of freedom of a measure's (m, Z) on the circle, fixed by D_I. Square and
 //! polynomial; the Jacobian is exact ([`Polish::double_system`], checked against central
-//! differences in the unit test). The certificate is unchanged in kind: the atoms of
+//! differences in the unit test); it is solved through the Schur complement of its diagonal
+//! ∂D/∂u block (per-surface structure), a 16×16 system. The certificate is unchanged in kind: the atoms of
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
@@ -318,7 +319,7 @@ impl Polish {
     /// rᵢ = αv + E zᵢ and weights wᵢ. In the basis (v, E), X = [1 mᵀ; m Z] ⪰ 0 with tr(QX) = 0,
     /// Q = diag(−s², 1, 1), s² = tr Z; from X = Σ pᵢpᵢᵀ (eigenvectors), two plane rotations of
     /// pairs with pᵢᵀQpᵢ of opposite signs give xᵢ with xᵢᵀQxᵢ = 0 (Sturm & Zhang 2003, Prop. 3),
-    /// i.e. atoms zᵢ = xᵢ[1..]/xᵢ[0] on ‖z‖ = s with weights xᵢ[0]². None when X is not
+    /// i.e. atoms zᵢ = xᵢ₁..₂ / xᵢ₀ on ‖z‖ = s with weights xᵢ₀². None when X is not
     /// positive semidefinite (the moment point outside the moment set).
     pub(super) fn circle_atoms(&self) -> Option<([Vector3<f64>; 3], [f64; 3], usize)> {
         let d = &self.dbl;

@@ -19,7 +19,9 @@
 //! the paper loop), where it has two maximisers r± = r₀ ± s v_max and F has a kink.
 //! Danskin's theorem: u* is optimal iff, for the maximisers r₁ … r_k at u* (k ≤ 2 for a
 //! simple λ_max) and convex weights w, u* minimises the convex QP
-//! Σᵢ wᵢ g_{φᵢ}(u) + Σ εₖ(uₖ − u₀ₖ)² over the box.
+//! Σᵢ wᵢ g_{φᵢ}(u) + Σ εₖ(uₖ − u₀ₖ)² over the box. Where λ_max is double (N ⊥ its plane) the
+//! maximisers form a circle and the weights a measure on it: the moment system of
+//! `rftca_double.rs` ([`double`]), same certificate with the measure's ≤ 3 atoms.
 //!
 //! # Newton on a smooth square system
 //!
@@ -69,8 +71,9 @@ const STEP_CHECK: f64 = 1e-5;
 const HARD_GAP: f64 = 1e-4;
 /// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
 /// in the paper loop (fault case 1, about 6 to 13 s): λ_max is double at the optimum to 1e-10
-/// relative, N ⊥ its eigenspace, and the maximisers form a circle; the system here (k ≤ 2
-/// points) is then singular, so neither the crossover nor the warm path is tried there.
+/// relative, N ⊥ its eigenspace, and the maximisers form a circle; the k ≤ 2 point system here
+/// is singular there, so the crossover takes the moment system of [`double`] instead, and a warm
+/// solve keeps the structure of the point it starts from.
 const DOUBLE_GAP: f64 = 1e-6;
 /// A free surface within this fraction of its box width of a bound counts as active.
 const ACTIVE_FRAC: f64 = 1e-7;
@@ -87,7 +90,7 @@ pub struct PolishStats {
     /// Polishes of a cold answer tried, and certified.
     pub crossovers: u64,
     pub crossovers_certified: u64,
-    /// Of those: warm answers and certified crossovers with a double λ_max(G) ([`double`]).
+    /// Of those: warm answers and certified crossovers with a double λ_max(G) (`rftca_double.rs`).
     pub double_accepted: u64,
     pub double_crossovers: u64,
     pub double_crossovers_certified: u64,
@@ -100,7 +103,7 @@ pub struct PolishStats {
 pub struct Certificate {
     pub lower: f64,
     pub upper: f64,
-    /// Certified with a double λ_max(G) (the circle's atoms, [`double`]) rather than k ≤ 2 points.
+    /// Certified with a double λ_max(G) (the circle's atoms, `rftca_double.rs`) rather than k ≤ 2 points.
     pub double: bool,
 }
 
@@ -733,8 +736,7 @@ impl RftcaFast {
             return out;
         }
         pol.last = None;
-        // Not certified (measured: mostly a double λ_max(G) at the optimum, where the maximisers
-        // form a circle and this system is singular): the next solve starts cold.
+        // Not certified: the next solve starts cold.
         pol.valid = false;
         None
     }
