@@ -39,16 +39,12 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING, MAX_CHANGES, MAX_STEPS, Polish, Problem, lu_solve, schur_solve};
+use super::{DIVERGING, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
 /// The symmetric 3×3 entries in the order the system stores R and the equation G − … = 0.
 const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
-
-/// A relative step this small leaves an error of about its square in u and of its fourth power
-/// in J near the optimum: check the certificate (cheaper than another step of this system).
-const CHECK_AT: f64 = 1e-3;
 
 /// Unknowns beyond the inactive u.
 pub(super) const EXTRA: usize = 16;
@@ -406,7 +402,7 @@ impl Polish {
             if !rel.is_finite() {
                 return None;
             }
-            if rel > CHECK_AT {
+            if rel > STEP_CHECK {
                 if *steps >= DIVERGING && rel > 1e-2 {
                     return None;
                 }

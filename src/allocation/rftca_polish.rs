@@ -65,8 +65,10 @@ const MAX_STEPS: u32 = 10;
 const DIVERGING: u32 = 4;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
-/// A step this small (relative) leaves an error of its square: time to check the certificate.
-const STEP_CHECK: f64 = 1e-5;
+/// A step this small (relative) leaves an error of about its square in u and its fourth power in
+/// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
+/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers).
+const STEP_CHECK: f64 = 1e-3;
 /// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
 const HARD_GAP: f64 = 1e-4;
 /// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
