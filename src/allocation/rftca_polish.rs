@@ -851,16 +851,21 @@ fn lu_solve_fixed<const N: usize>(a_in: &[f64], b_in: &mut [f64]) -> bool {
         if d == 0.0 || !d.is_finite() {
             return false;
         }
-        a.swap(c, piv);
-        b.swap(c, piv);
+        if piv != c {
+            a.swap(c, piv);
+            b.swap(c, piv);
+        }
         let inv = 1.0 / d;
-        let pivot_row = a[c];
-        for r in c + 1..N {
-            let f = a[r][c] * inv;
-            for x in c + 1..N {
-                a[r][x] -= f * pivot_row[x];
+        let (top, rest) = a.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for (r, row) in rest.iter_mut().enumerate() {
+            let f = row[c] * inv;
+            if f != 0.0 {
+                for x in c + 1..N {
+                    row[x] -= f * pivot_row[x];
+                }
+                b[c + 1 + r] -= f * b[c];
             }
-            b[r] -= f * b[c];
         }
     }
     for c in (0..N).rev() {
