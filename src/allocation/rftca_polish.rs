@@ -19,7 +19,9 @@
 //! the paper loop), where it has two maximisers r± = r₀ ± s v_max and F has a kink.
 //! Danskin's theorem: u* is optimal iff, for the maximisers r₁ … r_k at u* (k ≤ 2 for a
 //! simple λ_max) and convex weights w, u* minimises the convex QP
-//! Σᵢ wᵢ g_{φᵢ}(u) + Σ εₖ(uₖ − u₀ₖ)² over the box.
+//! Σᵢ wᵢ g_{φᵢ}(u) + Σ εₖ(uₖ − u₀ₖ)² over the box. Where λ_max is double (N ⊥ its plane) the
+//! maximisers form a circle and the weights a measure on it: the moment system of
+//! `rftca_double.rs` ([`double`]), same certificate with the measure's ≤ 3 atoms.
 //!
 //! # Newton on a smooth square system
 //!
@@ -53,20 +55,27 @@ use super::{GAP_ABS, GAP_REL, RftcaFast, Status, Workspace};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
+#[path = "rftca_double.rs"]
+mod double;
+use double::Double;
+
 /// Newton steps of one warm solve (all active-set and structure changes included).
 const MAX_STEPS: u32 = 10;
 /// Steps after which a Newton run still making relative steps above 1e-2 is given up.
 const DIVERGING: u32 = 4;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
-/// A step this small (relative) leaves an error of its square: time to check the certificate.
-const STEP_CHECK: f64 = 1e-5;
+/// A step this small (relative) leaves an error of about its square in u and its fourth power in
+/// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
+/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers).
+const STEP_CHECK: f64 = 1e-3;
 /// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
 const HARD_GAP: f64 = 1e-4;
 /// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
 /// in the paper loop (fault case 1, about 6 to 13 s): λ_max is double at the optimum to 1e-10
-/// relative, N ⊥ its eigenspace, and the maximisers form a circle; the system here (k ≤ 2
-/// points) is then singular, so neither the crossover nor the warm path is tried there.
+/// relative, N ⊥ its eigenspace, and the maximisers form a circle; the k ≤ 2 point system here
+/// is singular there, so the crossover takes the moment system of [`double`] instead, and a warm
+/// solve keeps the structure of the point it starts from.
 const DOUBLE_GAP: f64 = 1e-6;
 /// A free surface within this fraction of its box width of a bound counts as active.
 const ACTIVE_FRAC: f64 = 1e-7;
@@ -83,6 +92,10 @@ pub struct PolishStats {
     /// Polishes of a cold answer tried, and certified.
     pub crossovers: u64,
     pub crossovers_certified: u64,
+    /// Of those: warm answers and certified crossovers with a double λ_max(G) (`rftca_double.rs`).
+    pub double_accepted: u64,
+    pub double_crossovers: u64,
+    pub double_crossovers_certified: u64,
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -92,6 +105,8 @@ pub struct PolishStats {
 pub struct Certificate {
     pub lower: f64,
     pub upper: f64,
+    /// Certified with a double λ_max(G) (the circle's atoms, `rftca_double.rs`) rather than k ≤ 2 points.
+    pub double: bool,
 }
 
 /// The problem data of one solve (the σ-scaled workspace of [`RftcaFast`], free surfaces only).
@@ -140,6 +155,9 @@ pub(super) struct Polish {
     r: [Vector3<f64>; 2],
     tau: [f64; 2],
     w: f64,
+    /// The double structure instead of the k points (λ_max(G) double, [`double`]), its state.
+    double: bool,
+    dbl: Double,
     // Work arrays.
     mcol: Vec<Vector3<f64>>,
     inact: Vec<usize>,
@@ -152,7 +170,8 @@ pub(super) struct Polish {
     grad: Vec<f64>,
     jac: Vec<f64>,
     rhs: Vec<f64>,
-    /// The Schur complement onto (r, τ, w) and its right-hand side ([`schur_solve`]).
+    /// The Schur complement onto the unknowns after u_I ((r, τ, w), or the double structure's
+    /// 16) and its right-hand side ([`schur_solve`]).
     schur: Vec<f64>,
     schur_rhs: Vec<f64>,
     m: usize,
@@ -163,7 +182,7 @@ pub(super) struct Polish {
 
 impl Polish {
     pub(super) fn new(m: usize, q: usize) -> Self {
-        let n = m + 9;
+        let n = m + double::EXTRA;
         Self {
             valid: false,
             free: Vec::with_capacity(m),
@@ -175,6 +194,8 @@ impl Polish {
             r: [Vector3::zeros(); 2],
             tau: [0.0; 2],
             w: 1.0,
+            double: false,
+            dbl: Double::default(),
             mcol: vec![Vector3::zeros(); q],
             inact: Vec::with_capacity(m),
             beta: vec![0.0; 2 * m],
@@ -183,8 +204,8 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             rhs: vec![0.0; n],
-            schur: vec![0.0; 81 + 9 * m],
-            schur_rhs: vec![0.0; 9],
+            schur: vec![0.0; SCHUR_MAX * (SCHUR_MAX + m)],
+            schur_rhs: vec![0.0; SCHUR_MAX],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -326,6 +347,15 @@ impl Polish {
     /// U − L ≤ the cold path's tolerance, λ = the dual upper bound on r²(u). Leaves the QP's
     /// gradient in `grad` (for the active-set decisions).
     fn certify(&mut self, p: &Problem) -> Option<f64> {
+        let (r, tau) = (self.r, self.tau);
+        let w = [self.weight(0), self.weight(1)];
+        self.certify_points(p, &r[..self.k], &tau[..self.k], &w[..self.k])
+    }
+
+    /// The certificate for the worst residuals rᵢ (multipliers τᵢ) with weights wᵢ at the
+    /// current u: the Frank–Wolfe lower bound of q = Σ wᵢ g_{φᵢ} + ε-term, φᵢ = ρMᵀrᵢ/τᵢ scaled
+    /// into the unit ball, against the S-lemma dual upper bound (module documentation).
+    fn certify_points(&mut self, p: &Problem, r: &[Vector3<f64>], tau: &[f64], w: &[f64]) -> Option<f64> {
         let nf = p.nf();
         let (n, g) = self.eval(p);
         let r2 = dual_bound(&g, &n)?;
@@ -338,9 +368,8 @@ impl Polish {
         let upper = r2 + reg;
         let mut lower = reg;
         let rho2 = p.rho * p.rho;
-        for i in 0..self.k {
-            let (ri, ti) = (self.r[i], self.tau[i]);
-            let wi = self.weight(i).clamp(0.0, 1.0);
+        for ((&ri, &ti), &wi) in r.iter().zip(tau).zip(w) {
+            let wi = wi.clamp(0.0, 1.0);
             if !(ti > 0.0 && ti.is_finite()) {
                 return None;
             }
@@ -362,7 +391,7 @@ impl Polish {
             lower += (gk * (p.lo[k] - self.u[k])).min(gk * (p.hi[k] - self.u[k]));
         }
         let ok = upper.is_finite() && lower.is_finite() && upper - lower <= GAP_ABS + GAP_REL * upper.abs();
-        self.last = ok.then_some(Certificate { lower, upper });
+        self.last = ok.then_some(Certificate { lower, upper, double: self.double });
         ok.then_some(r2)
     }
 
@@ -462,6 +491,26 @@ impl Polish {
             self.frac[k] = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
         }
         self.valid = true;
+    }
+
+    /// Release the active bound whose multiplier (from the certificate's gradient in `grad`)
+    /// has the most wrong sign, just inside its box; false if there is none.
+    fn release_worst_bound(&mut self, p: &Problem) -> bool {
+        let mut worst = None;
+        let mut worst_val = 0.0;
+        for k in 0..p.nf() {
+            let v = -f64::from(self.act[k]) * self.grad[k];
+            if v < worst_val {
+                (worst, worst_val) = (Some(k), v);
+            }
+        }
+        let Some(k) = worst else {
+            return false;
+        };
+        self.act[k] = 0;
+        let frac = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
+        self.u[k] = p.lo[k] + frac.clamp(1e-6, 1.0 - 1e-6) * (p.hi[k] - p.lo[k]);
+        true
     }
 
     /// Newton with active-set and structure changes from the current state until the
@@ -565,18 +614,7 @@ impl Polish {
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
             // single maximiser that is not the global one.
-            let mut worst = None;
-            let mut worst_val = 0.0;
-            for k in 0..nf {
-                let v = -f64::from(self.act[k]) * self.grad[k];
-                if v < worst_val {
-                    (worst, worst_val) = (Some(k), v);
-                }
-            }
-            if let Some(k) = worst {
-                self.act[k] = 0;
-                let frac = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
-                self.u[k] = p.lo[k] + frac.clamp(1e-6, 1.0 - 1e-6) * (p.hi[k] - p.lo[k]);
+            if self.release_worst_bound(p) {
                 continue;
             }
             if self.k == 1 {
@@ -615,7 +653,7 @@ impl RftcaFast {
     /// The certificate of the last solve when the polish (warm path or crossover) answered it.
     pub fn last_certificate(&self) -> Option<Certificate> {
         let s2 = self.polish.sigma * self.polish.sigma;
-        self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2 })
+        self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2, ..c })
     }
 
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
@@ -642,8 +680,14 @@ impl RftcaFast {
                 _ => lo + pol.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
             };
         }
-        pol.reinit_inner(&p);
-        let (out, steps) = pol.newton(&p);
+        let (out, steps) = if pol.double {
+            let mut steps = 0;
+            let out = if pol.double_init(&p, true) { pol.newton_double(&p, &mut steps) } else { None };
+            (out, steps)
+        } else {
+            pol.reinit_inner(&p);
+            pol.newton(&p)
+        };
         pol.stats.steps += u64::from(steps);
         let Some(lambda) = out else {
             pol.valid = false;
@@ -651,6 +695,7 @@ impl RftcaFast {
             return Err(steps);
         };
         pol.stats.accepted += 1;
+        pol.stats.double_accepted += u64::from(pol.double);
         pol.keep(&p, &self.ws.free, self.ws.sigma);
         self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
         Ok((lambda, Status::Optimal, steps))
@@ -674,22 +719,26 @@ impl RftcaFast {
         pol.classify(&p, &self.ws.x[..nf]);
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
-        if a[2] - a[1] <= DOUBLE_GAP * a[2] {
-            // A double λ_max(G): the maximisers form a circle, outside this method (see `DOUBLE_GAP`).
-            return None;
-        }
-        pol.structure_from(&n, &g, tau_b);
+        pol.double = a[2] - a[1] <= DOUBLE_GAP * a[2];
         pol.stats.crossovers += 1;
-        let (out, _) = pol.newton(&p);
+        let out = if pol.double {
+            // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
+            pol.stats.double_crossovers += 1;
+            let mut steps = 0;
+            if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
+        } else {
+            pol.structure_from(&n, &g, tau_b);
+            pol.newton(&p).0
+        };
         if out.is_some() {
             pol.stats.crossovers_certified += 1;
+            pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
             return out;
         }
         pol.last = None;
-        // Not certified (measured: mostly a double λ_max(G) at the optimum, where the maximisers
-        // form a circle and this system is singular): the next solve starts cold.
+        // Not certified: the next solve starts cold.
         pol.valid = false;
         None
     }
@@ -713,15 +762,18 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
     (t > 0.0 && f.is_finite()).then_some(f)
 }
 
+/// Trailing unknowns [`schur_solve`] takes: the double structure's ([`double::EXTRA`]).
+const SCHUR_MAX: usize = double::EXTRA;
+
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
-/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most 9×9, in `s`, with
+/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most [`SCHUR_MAX`]², in `s`, with
 /// partial pivoting; `s` holds S and then D⁻¹B) for the trailing unknowns, then the leading ones by D⁻¹. None (b
 /// unchanged) when the block is not of that form or S is singular: the caller then solves
 /// densely; Some(false) if the solution is not finite.
 fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: &mut [f64]) -> Option<bool> {
     let m = n - ni;
-    if m > 9 {
+    if m > SCHUR_MAX {
         return None;
     }
     for k in 0..ni {
@@ -753,7 +805,12 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
         }
         g[r] = gr;
     }
-    if !lu_solve(&mut s[..m * m], &mut g[..m], m) {
+    let solved = if m <= 9 {
+        lu_solve_fixed::<9>(&s[..m * m], &mut g[..m])
+    } else {
+        lu_solve_fixed::<SCHUR_MAX>(&s[..m * m], &mut g[..m])
+    };
+    if !solved {
         return None;
     }
     for k in 0..ni {
@@ -765,6 +822,61 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
     }
     b[ni..n].copy_from_slice(&g[..m]);
     Some(b.iter().all(|x| x.is_finite()))
+}
+
+/// [`lu_solve`] for n = b.len() ≤ N in a fixed N×N array, A padded with the identity (the
+/// padding's unknowns are 0 and never pivot into the rest): constant trip counts, which the
+/// compiler unrolls (the Schur systems of the polish, 5, 9 or 16 unknowns).
+fn lu_solve_fixed<const N: usize>(a_in: &[f64], b_in: &mut [f64]) -> bool {
+    let n = b_in.len();
+    debug_assert!(n <= N && a_in.len() == n * n);
+    let mut a = [[0.0; N]; N];
+    let mut b = [0.0; N];
+    for r in 0..N {
+        if r < n {
+            a[r][..n].copy_from_slice(&a_in[r * n..(r + 1) * n]);
+            b[r] = b_in[r];
+        } else {
+            a[r][r] = 1.0;
+        }
+    }
+    for c in 0..N {
+        let mut piv = c;
+        for r in c + 1..N {
+            if a[r][c].abs() > a[piv][c].abs() {
+                piv = r;
+            }
+        }
+        let d = a[piv][c];
+        if d == 0.0 || !d.is_finite() {
+            return false;
+        }
+        if piv != c {
+            a.swap(c, piv);
+            b.swap(c, piv);
+        }
+        let inv = 1.0 / d;
+        let (top, rest) = a.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for (r, row) in rest.iter_mut().enumerate() {
+            let f = row[c] * inv;
+            if f != 0.0 {
+                for x in c + 1..N {
+                    row[x] -= f * pivot_row[x];
+                }
+                b[c + 1 + r] -= f * b[c];
+            }
+        }
+    }
+    for c in (0..N).rev() {
+        let mut s = b[c];
+        for x in c + 1..N {
+            s -= a[c][x] * b[x];
+        }
+        b[c] = s / a[c][c];
+    }
+    b_in.copy_from_slice(&b[..n]);
+    b_in.iter().all(|x| x.is_finite())
 }
 
 /// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
