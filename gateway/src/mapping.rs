@@ -5,7 +5,7 @@ use mavlink::dialects::common::*;
 
 const DEG: f64 = 180.0 / std::f64::consts::PI;
 
-/// Surfaces the gateway drives (u[1]..u[7] on controls[0..7]).
+/// Surfaces the gateway drives (`u[1]..u[7]` on `controls[0..7]`).
 pub const N_SURFACES: usize = 7;
 
 /// Bounds a state message must respect to be used.

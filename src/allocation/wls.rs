@@ -227,7 +227,7 @@ where
 
 impl Wls {
     /// Solve into a caller-owned answer: with `out.u` of the right length, no heap allocation
-    /// (see [`Work::active_set`] for the method).
+    /// (see `Work::active_set` for the method).
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
         let m = self.eff_model.b.ncols();
         if out.u.len() != m {

@@ -250,7 +250,7 @@ type FreeKey = (Scenario, Method, Actuators, bool, u64, Vec<u64>);
 
 /// Shared by all cases: the airframe, its controller, the SPEC, and the RMS of
 /// the fault-free runs already done (a fault-free run is a pure function of
-/// its [`FreeKey`], so sharing it between the fault sets changes no bit).
+/// its `FreeKey`, so sharing it between the fault sets changes no bit).
 pub struct Context<'a> {
     pub af: &'a Airframe,
     pub ctrl: &'a VirtualController,

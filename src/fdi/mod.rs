@@ -37,7 +37,7 @@
 //!    *Detection of Abrupt Changes*, 1993, §2.4 and §7.2), one per surface, on
 //!    the filter's innovations e(k) (covariance S(k) = H P Hᵀ + R): hypothesis
 //!    (i, τ) is "surface i changed at τ": e(k) = ρᵢ(k, τ) [a; c] + v with unknown
-//!    (a, c), ρ the filter's own failure signature ([`signature`]: at τ it is
+//!    (a, c), ρ the filter's own failure signature (`signature.rs`: at τ it is
 //!    bᵢ (δ̂ᵢ(k), 1), afterwards less what the filter absorbs), τ any sample of
 //!    a sliding window of N samples. The generalised likelihood ratio is
 //!    the weighted LS fit's explained sum of squares, χ²(2) under no change:
@@ -117,16 +117,16 @@ pub struct FdiConfig {
     pub confirm: usize,
     /// Excitation amplitude (deg per surface before projection); 0: none.
     pub excitation: f64,
-    /// Random-walk variance per sample of the moment bias b (see [`model_error`]);
+    /// Random-walk variance per sample of the moment bias b (see `model_error.rs`);
     /// 0 with `p0_bias` 0: no bias state.
     pub q_bias: f64,
     /// Prior variance of each component of b.
     pub p0_bias: f64,
-    /// Prior variance of each gyroscopic coefficient ψ (see [`model_error`]);
+    /// Prior variance of each gyroscopic coefficient ψ (see `model_error.rs`);
     /// 0: not estimated.
     pub p0_gyro: f64,
     /// Variance σₘ² of the relative error of the nominal aerodynamic moment,
-    /// taken as white noise (see [`model_error`]); 0: none.
+    /// taken as white noise (see `model_error.rs`); 0: none.
     pub scale_noise: f64,
     /// The servo model used to predict δ from the commands.
     pub actuators: ActuatorModel,
