@@ -41,7 +41,12 @@
 //! enters primal–dual (Wächter & Biegler 2006): the Hessian's box term is z/s, with bound
 //! duals z updated by their own Newton step, instead of the primal μ/s²; the Newton
 //! direction is still a descent direction of the barrier function, whose line search is
-//! unchanged. μ shrinks until
+//! unchanged. The first Newton step after each reduction of μ to μ⁺ is the tangent
+//! predictor of the central path: gradient at μ⁺, the S-barrier's Hessian still at the old μ
+//! (as the box duals z still are), i.e. dx = −H(μ)⁻¹(∇f + μ⁺∇B) = (μ − μ⁺) dx/dμ at a
+//! centred point (Fiacco & McCormick 1968, §5; Nocedal & Wright 2006, §19.3's extrapolation);
+//! with the Hessian at μ⁺ the first step overshoots where the barrier's curvature grows as
+//! 1/μ (the hard case, τ → ρ²λ_max). μ shrinks until
 //! the central-path gap bound ν μ (ν = 3 + 2·#free) is below the tolerance. Every
 //! iterate is strictly feasible, so at any stop (also at the iteration bound, status
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
@@ -471,7 +476,8 @@ impl RftcaFast {
         Some(Point { n, s_inv, y, objective: f + reg, barrier, f, t })
     }
 
-    /// Gradient and Hessian of objective + μ·barrier at the current point.
+    /// Gradient of objective + μ·barrier and its Hessian with the S-barrier's terms at
+    /// `mu_h` (μ itself, or the previous μ for the tangent predictor) at the current point.
     ///
     /// With h = NᵀS⁻¹N, y = S⁻¹N, S_k = ∂S/∂x_k, v_k = N_k − S_k y:
     /// h_k = (v_k + N_k)ᵀy, h_kl = 2 v_kᵀS⁻¹v_l − yᵀS_kl y; f = τ(1 + h) gives
@@ -479,9 +485,9 @@ impl RftcaFast {
     /// ∂_k = tr(S⁻¹S_k), ∂_kl = tr(S⁻¹S_kl) − tr(S⁻¹S_k S⁻¹S_l). For uᵢ,
     /// S_k = −ρ²Σⱼ(A_{i,j}Mⱼᵀ + MⱼA_{i,j}ᵀ), S_kl = −ρ²Σⱼ(A_{i,j}A_{l,j}ᵀ + A_{l,j}A_{i,j}ᵀ);
     /// for τ, S_τ = I and N_τ = 0.
-    fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
+    fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         if self.ws.single {
-            self.derivatives_single(pt, rho, mu);
+            self.derivatives_single(pt, rho, mu, mu_h);
             return;
         }
         let q = self.q();
@@ -558,7 +564,7 @@ impl RftcaFast {
                     fkl += ws.hk[k];
                 }
                 let tt = ws.t[k].component_mul(&ws.t[l].transpose()).sum();
-                let mut val = fkl - mu * (tr_skl - tt);
+                let mut val = fkl - mu_h * (tr_skl - tt);
                 if k == l && k < nf {
                     let u = ws.x[k];
                     val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
@@ -605,7 +611,7 @@ impl RftcaFast {
     /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
     /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
     /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
-    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64) {
+    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -650,21 +656,21 @@ impl RftcaFast {
             for l in 0..k {
                 // tr(S⁻¹S_k S⁻¹S_l) of the rank-2 S_k, S_l; S_kl = 0 for k ≠ l.
                 let tt = 2.0 * r4 * (m.dot(&pa[l]) * mk[l].dot(&pak) + m.dot(&pm[l]) * a.dot(&pa[l]));
-                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu * tt;
+                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu_h * tt;
             }
             let u = x[k];
             let tt = 2.0 * r4 * (m.dot(&pak).powi(2) + m.dot(&pm[k]) * a.dot(&pak));
             let hkk = 2.0 * vk.dot(&sv[k]) + 2.0 * r2 * aty[k] * aty[k];
             let tr_skk = -2.0 * r2 * a.dot(&pak);
-            row[k] = tau * hkk - mu * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
+            row[k] = tau * hkk - mu_h * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
         }
         // The τ row: f_τl = τh_τl + h_l, tr(S⁻¹ S⁻¹S_l) = −2ρ²(Pm_l)ᵀ(Pa_l); f_ττ = τh_ττ + 2h_τ.
         let vt = v[nf];
         let row = &mut hess[nf * n..];
         for l in 0..nf {
-            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu * 2.0 * r2 * pm[l].dot(&pa[l]);
+            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu_h * 2.0 * r2 * pm[l].dot(&pa[l]);
         }
-        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu * p.norm_squared();
+        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu_h * p.norm_squared();
         for k in 0..n {
             for l in 0..k {
                 hess[l * n + k] = hess[k * n + l];
@@ -754,6 +760,8 @@ impl RftcaFast {
         };
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
+        let mut floored = false;
+        let mut mu_prev = mu;
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -767,15 +775,19 @@ impl RftcaFast {
             };
             self.ws.t_gap = pt.t;
             let tol = GAP_ABS + GAP_REL * pt.objective.abs();
-            let last = nu * mu <= tol * (1.0 + 1e-9);
+            // The last μ: at the gap floor, or floored there by the previous update (the
+            // objective, hence the floor, drops as the path converges; a second stage at
+            // that same μ would only repeat a centred point).
+            let last = floored || nu * mu <= tol * (1.0 + 1e-9);
             // Centre for this μ: Newton on ψ(u) = min_τ Φ(u, τ) (the joint Newton step's
             // u part, since ∂Φ/∂τ = 0 at τ*), line search with τ re-centred.
             let mut centred = false;
-            for _ in 0..50 {
+            for inner in 0..50 {
                 if iters >= self.max_iter {
                     return (pt.f, Status::Inaccurate, iters);
                 }
-                self.derivatives(&pt, rho, mu);
+                let mu_h = if inner == 0 { mu_prev } else { mu };
+                self.derivatives(&pt, rho, mu, mu_h);
                 if !self.newton_step() {
                     return (pt.f, Status::Inaccurate, iters);
                 }
@@ -848,6 +860,8 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
+            floored = mu * MU_FACTOR <= tol / nu;
+            mu_prev = mu;
             mu = (mu * MU_FACTOR).max(tol / nu);
         }
     }
@@ -1189,7 +1203,7 @@ mod tests {
             s.ws.zl[k] = mu / (s.ws.x[k] - s.ws.lo[k]);
             s.ws.zh[k] = mu / (s.ws.hi[k] - s.ws.x[k]);
         }
-        s.derivatives(&pt, req.rho, mu);
+        s.derivatives(&pt, req.rho, mu, mu);
         let grad = s.ws.grad[..n].to_vec();
         let hess = s.ws.hess[..n * n].to_vec();
         let phi = |s: &mut RftcaFast, x: &[f64]| -> f64 {
