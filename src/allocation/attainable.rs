@@ -204,6 +204,122 @@ pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_ma
     if ok && s_lo <= s_hi { (Some((s_lo, s_hi.max(0.0))), rank) } else { (None, rank) }
 }
 
+/// The facet normals of the position-limit AMS, cached across calls (issue 12).
+///
+/// The unit normals ±cᵢ × cⱼ/‖cᵢ × cⱼ‖ of a full-rank Z do not depend on the effectiveness
+/// (cᵢ = eᵢ bᵢ, eᵢ > 0 scales the cross product, not its direction) nor on the bounds: they
+/// are those of the columns bᵢ of B, so nᵀbᵢ for every candidate n and column i is computed
+/// once, at construction; a call then only forms h_Z(±n) = ±nᵀh + Σᵢ eᵢ max/min(nᵀbᵢ loᵢ,
+/// nᵀbᵢ hiᵢ) for the surfaces present, and the ray interval of [`ray_interval`] from them.
+/// Flat and lower-rank Z (many losses) take the uncached [`scale_demand`]. Holds no state
+/// besides B's normals, so the same problem gives the same answer whatever came before.
+#[derive(Debug, Clone)]
+pub struct FacetNormals {
+    m: usize,
+    /// The axes, then one unit normal per pair i < j with bᵢ × bⱼ ≠ 0 (relative 1e-9).
+    normals: Vec<Vector3<f64>>,
+    /// The pair (i, j) of each normal (the axes: None).
+    pairs: Vec<Option<(usize, usize)>>,
+    /// nb[k·m + i] = n_kᵀ bᵢ.
+    nb: Vec<f64>,
+    /// ‖bᵢ‖.
+    b_norm: Vec<f64>,
+}
+
+impl FacetNormals {
+    /// The candidate normals of the columns of `b` (3×m).
+    pub fn new(b: &DMatrix<f64>) -> Self {
+        let m = b.ncols();
+        let col = |i: usize| Vector3::new(b[(0, i)], b[(1, i)], b[(2, i)]);
+        let mut normals: Vec<Vector3<f64>> = (0..3).map(|k| Vector3::ith(k, 1.0)).collect();
+        let mut pairs = vec![None; 3];
+        for i in 0..m {
+            for j in i + 1..m {
+                let n = col(i).cross(&col(j));
+                if n.norm() > 1e-9 * col(i).norm() * col(j).norm() {
+                    normals.push(n / n.norm());
+                    pairs.push(Some((i, j)));
+                }
+            }
+        }
+        let nb = normals.iter().flat_map(|n| (0..m).map(move |i| n.dot(&col(i)))).collect();
+        Self { m, normals, pairs, nb, b_norm: (0..m).map(|i| col(i).norm()).collect() }
+    }
+
+    /// [`super::rftca::scaled_demand`]'s answer from the cached normals: the position-limit
+    /// AMS of `eff` (a surface is present when eff > [`super::bounds::LOST`] and its limits
+    /// differ, as in [`position_generators`]); `gens` is a work buffer (capacity m: no
+    /// allocation), filled with the generators as [`position_generators`] fills it.
+    pub fn scale_demand(
+        &self,
+        b: &DMatrix<f64>,
+        eff: &DVector<f64>,
+        (u_min, u_max): (&DVector<f64>, &DVector<f64>),
+        hold: &DVector<f64>,
+        d_des: &Vector3<f64>,
+        gens: &mut Vec<Generator>,
+    ) -> Scaled {
+        let h = position_generators(b, eff, u_min, u_max, hold, gens);
+        if *d_des == Vector3::zeros() || gens.is_empty() || !full_rank(gens) {
+            return scale_demand(gens, &h, d_des);
+        }
+        // Present surfaces as a bit mask over the columns (m ≤ 64 here; wider B: uncached).
+        if self.m > 64 {
+            return scale_demand(gens, &h, d_des);
+        }
+        // eᵢloᵢ and eᵢhiᵢ of the present surfaces, 0 for the others (which then add nothing),
+        // so that the loop over normals has no branch per surface.
+        let mut lo = [0.0; 64];
+        let mut hi = [0.0; 64];
+        let mut mask = 0u64;
+        let mut scale = h.norm();
+        for i in 0..self.m {
+            if eff[i] > super::bounds::LOST && u_max[i] > u_min[i] {
+                mask |= 1 << i;
+                (lo[i], hi[i]) = (eff[i] * u_min[i], eff[i] * u_max[i]);
+                scale += eff[i].abs() * self.b_norm[i] * u_min[i].abs().max(u_max[i].abs());
+            }
+        }
+        let (lo, hi) = (&lo[..self.m], &hi[..self.m]);
+        let tol = 1e-12 * scale;
+        let d_norm = d_des.norm();
+        let (mut s_lo, mut s_hi, mut ok) = (0.0_f64, 1.0_f64, true);
+        let mut cut = |hz: f64, nd: f64| {
+            if nd.abs() <= 1e-14 * d_norm {
+                if hz < -tol {
+                    ok = false;
+                }
+            } else if nd > 0.0 {
+                s_hi = s_hi.min((hz + tol) / nd);
+            } else {
+                s_lo = s_lo.max((hz + tol) / nd);
+            }
+        };
+        for ((n, pair), nb) in self.normals.iter().zip(&self.pairs).zip(self.nb.chunks_exact(self.m)) {
+            if let Some((i, j)) = *pair
+                && (mask >> i) & (mask >> j) & 1 == 0
+            {
+                continue;
+            }
+            let (mut up, mut down) = (n.dot(&h), -n.dot(&h));
+            for ((nbi, l), u) in nb.iter().zip(lo).zip(hi) {
+                let (a, b) = (nbi * l, nbi * u);
+                up += a.max(b);
+                down -= a.min(b);
+            }
+            let nd = n.dot(d_des);
+            cut(up, nd);
+            cut(down, -nd);
+        }
+        if ok && s_lo <= s_hi {
+            let s = s_hi.max(0.0);
+            Scaled { d: d_des * s, s, rank: 3, preserved: true }
+        } else {
+            Scaled { d: *d_des, s: 1.0, rank: 3, preserved: false }
+        }
+    }
+}
+
 /// The largest s ∈ [0, 1] with s·d ∈ Z, or None if no s ∈ [0, 1] has it; with the rank.
 pub fn ray_scale(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>) -> (Option<f64>, usize) {
     let (iv, rank) = ray_interval(gens, h, d, 1.0);

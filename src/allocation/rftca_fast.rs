@@ -68,8 +68,8 @@
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
 
-use super::attainable::Generator;
-use super::rftca::{DEFAULT_SPEED_WEIGHT, scaled_demand, speed_weights};
+use super::attainable::{FacetNormals, Generator};
+use super::rftca::{DEFAULT_SPEED_WEIGHT, speed_weights};
 use super::sym3::sym_eigen3;
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
@@ -244,6 +244,8 @@ pub struct RftcaFast {
     /// Scale unattainable demands into the AMS first (default true).
     preserve: bool,
     gens: Vec<Generator>,
+    /// The AMS facet normals of B, for the scaling of d_des (computed once).
+    normals: FacetNormals,
     max_iter: u32,
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
@@ -269,6 +271,7 @@ impl RftcaFast {
             speed: speed_weights(af),
             preserve: true,
             gens: Vec::with_capacity(m),
+            normals: FacetNormals::new(&af.b),
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
@@ -1047,7 +1050,9 @@ impl RftcaFast {
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         let d = if self.preserve {
-            scaled_demand(&self.b, (&self.u_min, &self.u_max), req, bounds, &mut self.gens).d
+            self.normals
+                .scale_demand(&self.b, &req.eff, (&self.u_min, &self.u_max), &bounds.hold, &d_des, &mut self.gens)
+                .d
         } else {
             d_des
         };
