@@ -90,6 +90,9 @@ const GAP_REL: f64 = 1e-9;
 const GAP_ABS: f64 = 1e-11;
 /// Barrier reduction per outer step.
 const MU_FACTOR: f64 = 0.05;
+/// Relative step at which the τ re-centring stops: Newton's last step leaves an error of about
+/// its square, and Φ's error is second order in τ's (∂Φ/∂τ = 0 at τ*), so this is exact in f64.
+const TAU_TOL: f64 = 1e-8;
 /// A μ before the last counts as centred when the Newton decrement² is below this multiple of
 /// the gap bound ν μ (the last μ is centred to 1e-11 relative, which keeps the certificate).
 const CENTRING: f64 = 1.0;
@@ -912,7 +915,7 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
         if !(next > lo && next < hi && next.is_finite()) {
             next = if hi.is_finite() { if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi } } else { 2.0 * t };
         }
-        if (next - t).abs() <= 1e-15 * t {
+        if (next - t).abs() <= TAU_TOL * t {
             return next;
         }
         t = next;
