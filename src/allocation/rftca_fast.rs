@@ -41,7 +41,12 @@
 //! enters primal–dual (Wächter & Biegler 2006): the Hessian's box term is z/s, with bound
 //! duals z updated by their own Newton step, instead of the primal μ/s²; the Newton
 //! direction is still a descent direction of the barrier function, whose line search is
-//! unchanged. μ shrinks until
+//! unchanged. The first Newton step after each reduction of μ to μ⁺ is the tangent
+//! predictor of the central path: gradient at μ⁺, the S-barrier's Hessian still at the old μ
+//! (as the box duals z still are), i.e. dx = −H(μ)⁻¹(∇f + μ⁺∇B) = (μ − μ⁺) dx/dμ at a
+//! centred point (Fiacco & McCormick 1968, §5; Nocedal & Wright 2006, §19.3's extrapolation);
+//! with the Hessian at μ⁺ the first step overshoots where the barrier's curvature grows as
+//! 1/μ (the hard case, τ → ρ²λ_max). μ shrinks until
 //! the central-path gap bound ν μ (ν = 3 + 2·#free) is below the tolerance. Every
 //! iterate is strictly feasible, so at any stop (also at the iteration bound, status
 //! [`Status::Inaccurate`]) u is inside the bounds and λ = f(u, τ) is a valid
@@ -63,8 +68,8 @@
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
 
-use super::attainable::Generator;
-use super::rftca::{DEFAULT_SPEED_WEIGHT, scaled_demand, speed_weights};
+use super::attainable::{FacetNormals, Generator};
+use super::rftca::{DEFAULT_SPEED_WEIGHT, speed_weights};
 use super::sym3::sym_eigen3;
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
@@ -85,6 +90,9 @@ const GAP_REL: f64 = 1e-9;
 const GAP_ABS: f64 = 1e-11;
 /// Barrier reduction per outer step.
 const MU_FACTOR: f64 = 0.05;
+/// Relative step at which the τ re-centring stops: Newton's last step leaves an error of about
+/// its square, and Φ's error is second order in τ's (∂Φ/∂τ = 0 at τ*), so this is exact in f64.
+const TAU_TOL: f64 = 1e-8;
 /// A μ before the last counts as centred when the Newton decrement² is below this multiple of
 /// the gap bound ν μ (the last μ is centred to 1e-11 relative, which keeps the certificate).
 const CENTRING: f64 = 1.0;
@@ -239,6 +247,8 @@ pub struct RftcaFast {
     /// Scale unattainable demands into the AMS first (default true).
     preserve: bool,
     gens: Vec<Generator>,
+    /// The AMS facet normals of B, for the scaling of d_des (computed once).
+    normals: FacetNormals,
     max_iter: u32,
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
@@ -264,6 +274,7 @@ impl RftcaFast {
             speed: speed_weights(af),
             preserve: true,
             gens: Vec::with_capacity(m),
+            normals: FacetNormals::new(&af.b),
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
@@ -471,7 +482,8 @@ impl RftcaFast {
         Some(Point { n, s_inv, y, objective: f + reg, barrier, f, t })
     }
 
-    /// Gradient and Hessian of objective + μ·barrier at the current point.
+    /// Gradient of objective + μ·barrier and its Hessian with the S-barrier's terms at
+    /// `mu_h` (μ itself, or the previous μ for the tangent predictor) at the current point.
     ///
     /// With h = NᵀS⁻¹N, y = S⁻¹N, S_k = ∂S/∂x_k, v_k = N_k − S_k y:
     /// h_k = (v_k + N_k)ᵀy, h_kl = 2 v_kᵀS⁻¹v_l − yᵀS_kl y; f = τ(1 + h) gives
@@ -479,9 +491,9 @@ impl RftcaFast {
     /// ∂_k = tr(S⁻¹S_k), ∂_kl = tr(S⁻¹S_kl) − tr(S⁻¹S_k S⁻¹S_l). For uᵢ,
     /// S_k = −ρ²Σⱼ(A_{i,j}Mⱼᵀ + MⱼA_{i,j}ᵀ), S_kl = −ρ²Σⱼ(A_{i,j}A_{l,j}ᵀ + A_{l,j}A_{i,j}ᵀ);
     /// for τ, S_τ = I and N_τ = 0.
-    fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64) {
+    fn derivatives(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         if self.ws.single {
-            self.derivatives_single(pt, rho, mu);
+            self.derivatives_single(pt, rho, mu, mu_h);
             return;
         }
         let q = self.q();
@@ -558,7 +570,7 @@ impl RftcaFast {
                     fkl += ws.hk[k];
                 }
                 let tt = ws.t[k].component_mul(&ws.t[l].transpose()).sum();
-                let mut val = fkl - mu * (tr_skl - tt);
+                let mut val = fkl - mu_h * (tr_skl - tt);
                 if k == l && k < nf {
                     let u = ws.x[k];
                     val += 2.0 * ws.eps[k] + ws.zl[k] / (u - ws.lo[k]) + ws.zh[k] / (ws.hi[k] - u);
@@ -605,7 +617,7 @@ impl RftcaFast {
     /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
     /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
     /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
-    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64) {
+    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -650,21 +662,21 @@ impl RftcaFast {
             for l in 0..k {
                 // tr(S⁻¹S_k S⁻¹S_l) of the rank-2 S_k, S_l; S_kl = 0 for k ≠ l.
                 let tt = 2.0 * r4 * (m.dot(&pa[l]) * mk[l].dot(&pak) + m.dot(&pm[l]) * a.dot(&pa[l]));
-                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu * tt;
+                row[l] = tau * 2.0 * vk.dot(&sv[l]) + mu_h * tt;
             }
             let u = x[k];
             let tt = 2.0 * r4 * (m.dot(&pak).powi(2) + m.dot(&pm[k]) * a.dot(&pak));
             let hkk = 2.0 * vk.dot(&sv[k]) + 2.0 * r2 * aty[k] * aty[k];
             let tr_skk = -2.0 * r2 * a.dot(&pak);
-            row[k] = tau * hkk - mu * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
+            row[k] = tau * hkk - mu_h * (tr_skk - tt) + 2.0 * eps[k] + zl[k] / (u - lo[k]) + zh[k] / (hi[k] - u);
         }
         // The τ row: f_τl = τh_τl + h_l, tr(S⁻¹ S⁻¹S_l) = −2ρ²(Pm_l)ᵀ(Pa_l); f_ττ = τh_ττ + 2h_τ.
         let vt = v[nf];
         let row = &mut hess[nf * n..];
         for l in 0..nf {
-            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu * 2.0 * r2 * pm[l].dot(&pa[l]);
+            row[l] = tau * 2.0 * vt.dot(&sv[l]) + hk[l] - mu_h * 2.0 * r2 * pm[l].dot(&pa[l]);
         }
-        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu * p.norm_squared();
+        row[nf] = tau * 2.0 * vt.dot(&sv[nf]) + 2.0 * hk[nf] + mu_h * p.norm_squared();
         for k in 0..n {
             for l in 0..k {
                 hess[l * n + k] = hess[k * n + l];
@@ -754,6 +766,8 @@ impl RftcaFast {
         };
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
+        let mut floored = false;
+        let mut mu_prev = mu;
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -767,15 +781,19 @@ impl RftcaFast {
             };
             self.ws.t_gap = pt.t;
             let tol = GAP_ABS + GAP_REL * pt.objective.abs();
-            let last = nu * mu <= tol * (1.0 + 1e-9);
+            // The last μ: at the gap floor, or floored there by the previous update (the
+            // objective, hence the floor, drops as the path converges; a second stage at
+            // that same μ would only repeat a centred point).
+            let last = floored || nu * mu <= tol * (1.0 + 1e-9);
             // Centre for this μ: Newton on ψ(u) = min_τ Φ(u, τ) (the joint Newton step's
             // u part, since ∂Φ/∂τ = 0 at τ*), line search with τ re-centred.
             let mut centred = false;
-            for _ in 0..50 {
+            for inner in 0..50 {
                 if iters >= self.max_iter {
                     return (pt.f, Status::Inaccurate, iters);
                 }
-                self.derivatives(&pt, rho, mu);
+                let mu_h = if inner == 0 { mu_prev } else { mu };
+                self.derivatives(&pt, rho, mu, mu_h);
                 if !self.newton_step() {
                     return (pt.f, Status::Inaccurate, iters);
                 }
@@ -848,6 +866,8 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
+            floored = mu * MU_FACTOR <= tol / nu;
+            mu_prev = mu;
             mu = (mu * MU_FACTOR).max(tol / nu);
         }
     }
@@ -895,7 +915,7 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
         if !(next > lo && next < hi && next.is_finite()) {
             next = if hi.is_finite() { if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi } } else { 2.0 * t };
         }
-        if (next - t).abs() <= 1e-15 * t {
+        if (next - t).abs() <= TAU_TOL * t {
             return next;
         }
         t = next;
@@ -1033,7 +1053,9 @@ impl RftcaFast {
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         let d = if self.preserve {
-            scaled_demand(&self.b, (&self.u_min, &self.u_max), req, bounds, &mut self.gens).d
+            self.normals
+                .scale_demand(&self.b, &req.eff, (&self.u_min, &self.u_max), &bounds.hold, &d_des, &mut self.gens)
+                .d
         } else {
             d_des
         };
@@ -1189,7 +1211,7 @@ mod tests {
             s.ws.zl[k] = mu / (s.ws.x[k] - s.ws.lo[k]);
             s.ws.zh[k] = mu / (s.ws.hi[k] - s.ws.x[k]);
         }
-        s.derivatives(&pt, req.rho, mu);
+        s.derivatives(&pt, req.rho, mu, mu);
         let grad = s.ws.grad[..n].to_vec();
         let hess = s.ws.hess[..n * n].to_vec();
         let phi = |s: &mut RftcaFast, x: &[f64]| -> f64 {
