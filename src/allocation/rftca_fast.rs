@@ -36,8 +36,8 @@
 //! −log det S is convex (S is matrix-concave in (u, τ)) and keeps the iterates in
 //! the domain of f, also in the "hard case" where the optimal τ lies on
 //! τ = ρ²λ_max(M Mᵀ). Each μ is followed by damped Newton steps with exact
-//! gradient and Hessian (formulas at [`RftcaFast::derivatives`]; for the per-surface
-//! structure the rank-2 form of ∂S/∂uₖ, [`RftcaFast::derivatives_single`]). The box
+//! gradient and Hessian (formulas at `RftcaFast::derivatives`; for the per-surface
+//! structure the rank-2 form of ∂S/∂uₖ, `RftcaFast::derivatives_single`). The box
 //! enters primal–dual (Wächter & Biegler 2006): the Hessian's box term is z/s, with bound
 //! duals z updated by their own Newton step, instead of the primal μ/s²; the Newton
 //! direction is still a descent direction of the barrier function, whose line search is
@@ -61,7 +61,7 @@
 //! certificate as tight as this method's stopping rule, and falls back to the barrier.
 //!
 //! The Newton iterations allocate nothing: all work arrays are sized at
-//! construction ([`Workspace`]). [`RftcaFast::solve_into`] with a reused
+//! construction (`Workspace`). [`RftcaFast::solve_into`] with a reused
 //! [`Bounds`] and [`Allocation`] makes no heap allocation per call; the trait's
 //! `allocate` builds both afresh, and the pseudo-inverse fallback allocates.
 
