@@ -390,7 +390,7 @@ impl Polish {
             // Through the Schur complement of the diagonal ∂D/∂u block (per-surface structure).
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let ni = self.inact.len();
-            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur, &mut self.schur_rhs) {
+            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
                 None => lu_solve(jac, rhs, dim),
             };

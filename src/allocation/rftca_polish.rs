@@ -170,10 +170,9 @@ pub(super) struct Polish {
     grad: Vec<f64>,
     jac: Vec<f64>,
     rhs: Vec<f64>,
-    /// The Schur complement onto the unknowns after u_I ((r, τ, w), or the double structure's
-    /// 16) and its right-hand side ([`schur_solve`]).
+    /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w), or the
+    /// double structure's 16; [`schur_solve`]).
     schur: Vec<f64>,
-    schur_rhs: Vec<f64>,
     m: usize,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
@@ -204,8 +203,7 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             rhs: vec![0.0; n],
-            schur: vec![0.0; SCHUR_MAX * (SCHUR_MAX + m)],
-            schur_rhs: vec![0.0; SCHUR_MAX],
+            schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -539,7 +537,7 @@ impl Polish {
             let dim = self.newton_system(p, &n, &g);
             let ni = self.inact.len();
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
-            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur, &mut self.schur_rhs) {
+            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
                 None => lu_solve(jac, rhs, dim),
             };
@@ -767,13 +765,26 @@ const SCHUR_MAX: usize = double::EXTRA;
 
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
-/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most [`SCHUR_MAX`]², in `s`, with
-/// partial pivoting; `s` holds S and then D⁻¹B) for the trailing unknowns, then the leading ones by D⁻¹. None (b
-/// unchanged) when the block is not of that form or S is singular: the caller then solves
-/// densely; Some(false) if the solution is not finite.
-fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: &mut [f64]) -> Option<bool> {
+/// per-surface structure (∂Dₖ/∂u_l = 0 for k ≠ l): S = E − C D⁻¹B (at most [`SCHUR_MAX`]², on the
+/// stack, with partial pivoting) for the trailing unknowns, then the leading ones by D⁻¹ (`s`
+/// holds D⁻¹B and D⁻¹b₁). None (b unchanged) when the block is not of that form or S is
+/// singular: the caller then solves densely; Some(false) if the solution is not finite.
+/// Dispatched to a fixed size M ≥ n − ni (5, 9 or 16: the polish's systems) so every inner
+/// loop has a constant trip count the compiler unrolls and vectorises (measured with
+/// callgrind; the padding's unknowns are 0).
+fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> Option<bool> {
+    match n - ni {
+        m if m <= 5 => schur_fixed::<5>(a, b, n, ni, s),
+        m if m <= 9 => schur_fixed::<9>(a, b, n, ni, s),
+        m if m <= SCHUR_MAX => schur_fixed::<SCHUR_MAX>(a, b, n, ni, s),
+        _ => None,
+    }
+}
+
+/// [`schur_solve`] with the trailing block padded to M×M by the identity.
+fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
     let m = n - ni;
-    if m > SCHUR_MAX {
+    if buf.len() < ni * (M + 1) {
         return None;
     }
     for k in 0..ni {
@@ -782,67 +793,64 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64], g: 
             return None;
         }
     }
-    // D⁻¹B row by row (into the tail of `s`'s buffer after S), then S = E − C·D⁻¹B.
-    let (s, bi) = s.split_at_mut(m * m);
+    // D⁻¹B row by row (zero-padded to M columns), and D⁻¹b₁.
+    let (bi, bd) = buf.split_at_mut(ni * M);
+    let (bi, _) = bi.as_chunks_mut::<M>();
     for k in 0..ni {
         let dk = a[k * n + k];
-        for (x, &v) in bi[k * m..(k + 1) * m].iter_mut().zip(&a[k * n + ni..(k + 1) * n]) {
-            *x = v / dk;
+        let row = &a[k * n + ni..(k + 1) * n];
+        let out = &mut bi[k];
+        for x in 0..M {
+            out[x] = if x < m { row[x] / dk } else { 0.0 };
         }
+        bd[k] = b[k] / dk;
     }
-    for r in 0..m {
+    // S = E − C·D⁻¹B, g = b₂ − C·D⁻¹b₁.
+    let mut s = [[0.0; M]; M];
+    let mut g = [0.0; M];
+    for r in 0..M {
+        if r >= m {
+            s[r][r] = 1.0;
+            continue;
+        }
         let row = &a[(ni + r) * n..(ni + r + 1) * n];
-        let srow = &mut s[r * m..(r + 1) * m];
-        srow.copy_from_slice(&row[ni..]);
+        let sr = &mut s[r];
+        sr[..m].copy_from_slice(&row[ni..]);
         let mut gr = b[ni + r];
         for (k, &ck) in row[..ni].iter().enumerate() {
             if ck != 0.0 {
-                gr -= ck * b[k] / a[k * n + k];
-                for (x, &v) in srow.iter_mut().zip(&bi[k * m..(k + 1) * m]) {
-                    *x -= ck * v;
+                gr -= ck * bd[k];
+                let bk = &bi[k];
+                for x in 0..M {
+                    sr[x] -= ck * bk[x];
                 }
             }
         }
         g[r] = gr;
     }
-    let solved = if m <= 9 {
-        lu_solve_fixed::<9>(&s[..m * m], &mut g[..m])
-    } else {
-        lu_solve_fixed::<SCHUR_MAX>(&s[..m * m], &mut g[..m])
-    };
-    if !solved {
+    if !lu_fixed(&mut s, &mut g) {
         return None;
     }
     for k in 0..ni {
-        let mut v = b[k];
-        for c in 0..m {
-            v -= a[k * n + ni + c] * g[c];
+        let bk = &bi[k];
+        let mut v = bd[k];
+        for x in 0..M {
+            v -= bk[x] * g[x];
         }
-        b[k] = v / a[k * n + k];
+        b[k] = v;
     }
     b[ni..n].copy_from_slice(&g[..m]);
     Some(b.iter().all(|x| x.is_finite()))
 }
 
-/// [`lu_solve`] for n = b.len() ≤ N in a fixed N×N array, A padded with the identity (the
-/// padding's unknowns are 0 and never pivot into the rest): constant trip counts, which the
-/// compiler unrolls (the Schur systems of the polish, 5, 9 or 16 unknowns).
-fn lu_solve_fixed<const N: usize>(a_in: &[f64], b_in: &mut [f64]) -> bool {
-    let n = b_in.len();
-    debug_assert!(n <= N && a_in.len() == n * n);
-    let mut a = [[0.0; N]; N];
-    let mut b = [0.0; N];
-    for r in 0..N {
-        if r < n {
-            a[r][..n].copy_from_slice(&a_in[r * n..(r + 1) * n]);
-            b[r] = b_in[r];
-        } else {
-            a[r][r] = 1.0;
-        }
-    }
-    for c in 0..N {
+/// Solve a x = b in place on a fixed M×M array by Gaussian elimination with partial pivoting
+/// (Golub & Van Loan, Alg. 3.4.1), b overwritten by x; false if a pivot is zero or not finite.
+/// The row updates run over whole rows (the entries left of the pivot column are dead): a
+/// constant trip count, unrolled and vectorised, fewer instructions than the shrinking range.
+fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
+    for c in 0..M {
         let mut piv = c;
-        for r in c + 1..N {
+        for r in c + 1..M {
             if a[r][c].abs() > a[piv][c].abs() {
                 piv = r;
             }
@@ -858,25 +866,25 @@ fn lu_solve_fixed<const N: usize>(a_in: &[f64], b_in: &mut [f64]) -> bool {
         let inv = 1.0 / d;
         let (top, rest) = a.split_at_mut(c + 1);
         let pivot_row = &top[c];
+        let bc = b[c];
         for (r, row) in rest.iter_mut().enumerate() {
             let f = row[c] * inv;
             if f != 0.0 {
-                for x in c + 1..N {
+                for x in 0..M {
                     row[x] -= f * pivot_row[x];
                 }
-                b[c + 1 + r] -= f * b[c];
+                b[c + 1 + r] -= f * bc;
             }
         }
     }
-    for c in (0..N).rev() {
+    for c in (0..M).rev() {
         let mut s = b[c];
-        for x in c + 1..N {
+        for x in c + 1..M {
             s -= a[c][x] * b[x];
         }
         b[c] = s / a[c][c];
     }
-    b_in.copy_from_slice(&b[..n]);
-    b_in.iter().all(|x| x.is_finite())
+    b.iter().all(|x| x.is_finite())
 }
 
 /// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
