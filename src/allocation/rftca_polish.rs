@@ -61,8 +61,13 @@ use double::Double;
 
 /// Newton steps of one warm solve (all active-set and structure changes included).
 const MAX_STEPS: u32 = 10;
-/// Steps after which a Newton run still making relative steps above 1e-2 is given up.
+/// Steps after which a Newton run still making relative steps above [`DIVERGING_STEP`] is given up.
 const DIVERGING: u32 = 4;
+/// See [`DIVERGING`]. Measured in the paper loops (`tests/rftca_polish.rs`, callgrind's
+/// `loop-warm`): 1.0 rather than 1e-2 lets 41–57 more steps per loop be answered warm (the
+/// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
+/// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
+const DIVERGING_STEP: f64 = 1.0;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
@@ -568,7 +573,7 @@ impl Polish {
                 return None;
             }
             if rel > STEP_CHECK {
-                if *steps >= DIVERGING && rel > 1e-2 {
+                if *steps >= DIVERGING && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
                     return None;
                 }
