@@ -825,9 +825,8 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
         for (k, &ck) in row[..ni].iter().enumerate() {
             if ck != 0.0 {
                 gr -= ck * bd[k];
-                let bk = &bi[k];
-                for x in 0..M {
-                    sr[x] -= ck * bk[x];
+                for (x, v) in sr.iter_mut().zip(&bi[k]) {
+                    *x -= ck * v;
                 }
             }
         }
@@ -869,16 +868,17 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
             b.swap(c, piv);
         }
         let inv = 1.0 / d;
-        let (top, rest) = a.split_at_mut(c + 1);
-        let pivot_row = &top[c];
+        // A copy of the pivot row: with it the update loop vectorises (measured).
+        let pivot_row = a[c];
         let bc = b[c];
-        for (r, row) in rest.iter_mut().enumerate() {
+        for r in c + 1..M {
+            let row = &mut a[r];
             let f = row[c] * inv;
             if f != 0.0 {
-                for x in 0..M {
-                    row[x] -= f * pivot_row[x];
+                for (x, p) in row.iter_mut().zip(&pivot_row) {
+                    *x -= f * p;
                 }
-                b[c + 1 + r] -= f * bc;
+                b[r] -= f * bc;
             }
         }
     }
