@@ -892,10 +892,38 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
     b.iter().all(|x| x.is_finite())
 }
 
-/// Solve A x = b in place (A n×n row-major, overwritten by its LU factors; x in `b`) by
+/// [`lu_fixed`] for the n×n row-major A (n ≤ M; A left unchanged), padded with the identity
+/// (the padding's unknowns are 0 and never pivot into the rest).
+fn lu_padded<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
+    let mut a = [[0.0; M]; M];
+    let mut b = [0.0; M];
+    for r in 0..M {
+        if r < n {
+            a[r][..n].copy_from_slice(&a_in[r * n..(r + 1) * n]);
+            b[r] = b_in[r];
+        } else {
+            a[r][r] = 1.0;
+        }
+    }
+    let ok = lu_fixed(&mut a, &mut b);
+    if ok {
+        b_in[..n].copy_from_slice(&b[..n]);
+    }
+    ok
+}
+
+/// Solve A x = b in place (A n×n row-major, overwritten by its LU factors when n > 24; x in `b`) by
 /// Gaussian elimination with partial pivoting (Golub & Van Loan, Alg. 3.4.1); false if a
 /// pivot is zero or not finite.
 fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+    // The polish's systems (n ≤ 23): at a fixed size on the stack, which vectorises (measured).
+    match n {
+        n if n <= 5 => return lu_padded::<5>(a, b, n),
+        n if n <= 9 => return lu_padded::<9>(a, b, n),
+        n if n <= 16 => return lu_padded::<16>(a, b, n),
+        n if n <= 24 => return lu_padded::<24>(a, b, n),
+        _ => {}
+    }
     for c in 0..n {
         let mut piv = c;
         for r in c + 1..n {
