@@ -64,7 +64,7 @@ const MAX_STEPS: u32 = 10;
 /// Steps after which a Newton run still making relative steps above [`DIVERGING_STEP`] is given up.
 const DIVERGING: u32 = 4;
 /// See [`DIVERGING`]. Measured in the paper loops (`tests/rftca_polish.rs`, callgrind's
-/// `loop-warm`): 1.0 rather than 1e-2 lets 41–57 more steps per loop be answered warm (the
+/// `loop-warm`): 1.0 rather than 1e-2 lets 38–57 more steps per loop be answered warm (the
 /// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
 /// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
 const DIVERGING_STEP: f64 = 1.0;
