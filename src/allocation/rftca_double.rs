@@ -39,7 +39,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
+use super::{DIVERGING, DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -390,7 +390,7 @@ impl Polish {
             // Through the Schur complement of the diagonal ∂D/∂u block (per-surface structure).
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let ni = self.inact.len();
-            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur, &mut self.schur_rhs) {
+            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
                 None => lu_solve(jac, rhs, dim),
             };
@@ -403,7 +403,7 @@ impl Polish {
                 return None;
             }
             if rel > STEP_CHECK {
-                if *steps >= DIVERGING && rel > 1e-2 {
+                if *steps >= DIVERGING && rel > DIVERGING_STEP {
                     return None;
                 }
                 continue;
