@@ -173,7 +173,11 @@ impl Polish {
     pub(super) fn double_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
-        self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
+        // Every entry written below is written at every call (the pattern depends on dim only).
+        if self.jac_double != dim {
+            self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
+            self.jac_double = dim;
+        }
         let Double { tau, p1, v, n1, alpha, rbar, rr } = self.dbl;
         let r2 = p.rho * p.rho;
         let (it, ip, iv, in1, ia, irb, irr) = (ni, ni + 1, ni + 2, ni + 5, ni + 6, ni + 7, ni + 10);
@@ -392,7 +396,11 @@ impl Polish {
             let ni = self.inact.len();
             let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
-                None => lu_solve(jac, rhs, dim),
+                None => {
+                    // The dense fallback may overwrite the matrix (n > 24).
+                    self.jac_double = 0;
+                    lu_solve(jac, rhs, dim)
+                }
             };
             if !solved {
                 return None;

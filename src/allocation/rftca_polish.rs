@@ -174,6 +174,9 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
+    /// The dimension of the double system whose zero pattern `jac` holds (0: none): that
+    /// system writes the same entries at every step, so its zeros need clearing only once.
+    jac_double: usize,
     rhs: Vec<f64>,
     /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w), or the
     /// double structure's 16; [`schur_solve`]).
@@ -207,6 +210,7 @@ impl Polish {
             h: vec![0.0; 2 * m],
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
+            jac_double: 0,
             rhs: vec![0.0; n],
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
@@ -279,6 +283,7 @@ impl Polish {
         let ni = self.inact.len();
         let dim = ni + 4 * self.k + usize::from(self.k == 2);
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
+        self.jac_double = 0;
         let r2 = p.rho * p.rho;
         let m = self.m;
         for (row, &k) in self.inact.iter().enumerate() {
