@@ -19,13 +19,13 @@
 //! exact (the S-lemma with one equality), so its feasible set is the convex hull of
 //! {(z, zzᵀ)}. The realisation by at most 3 atoms is [`Polish::circle_atoms`].
 //!
-//! Unknowns (16 + the inactive u): u_I, τ, p₁, v (3), n₁, α, r̄ (3), R (6). Equations:
+//! Unknowns (16 + the inactive u): u_I, α, τ, p₁, v (3), n₁, r̄ (3), R (6). Equations:
 //!
 //! ```text
 //! D_I = 0                                          (QP stationarity, ni)
+//! α(τ − p₁) − τn₁ = 0                              (the circle's centre)
 //! G(u) − τI − (p₁ − τ)vvᵀ = 0,  ‖v‖² = 1           (λ₁ = λ₂ = τ, v ⊥ their plane: 7)
 //! N(u) − n₁v = 0                                   (N ⊥ the plane: 3)
-//! α(τ − p₁) − τn₁ = 0                              (the circle's centre)
 //! vᵀr̄ − α = 0,  Rv − αr̄ = 0                        (μ on the plane vᵀr = α: 4)
 //! τ tr R − τα² − τ² + α²p₁ = 0                     (μ on ‖r − αv‖ = s)
 //! ```
@@ -35,7 +35,7 @@
 //! degrees of freedom of a measure's (m, Z) on the circle, fixed by D_I. Square and
 //! polynomial; the Jacobian is exact ([`Polish::double_system`], checked against central
 //! differences in the unit test); it is solved through the Schur complement of its diagonal
-//! ∂D/∂u block (per-surface structure), a 16×16 system. The certificate is unchanged in kind: the atoms of
+//! ∂D/∂u block (per-surface structure) and of the centre equation's α entry, a 15×15 system. The certificate is unchanged in kind: the atoms of
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
@@ -48,6 +48,24 @@ const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)
 
 /// Unknowns beyond the inactive u.
 pub(super) const EXTRA: usize = 16;
+
+/// Offsets after u_I of the unknowns [α, τ, p₁, v, n₁, r̄, R] and of the equations
+/// [centre, G (6), ‖v‖, N (3), vᵀr̄, Rv (3), trace]. α and its equation come first: its row
+/// α(τ − p₁) − τn₁ has no u_I entry and no D_I row has an α entry, so (α, centre) joins the
+/// diagonal block of the Schur complement, which is then 15×15 rather than 16×16 (measured).
+const IA: usize = 0;
+const IT: usize = 1;
+const IP: usize = 2;
+const IV: usize = 3;
+const IN1: usize = 6;
+const IRB: usize = 7;
+const IRR: usize = 10;
+const EG: usize = 1;
+const EV: usize = 7;
+const EN: usize = 8;
+const ER: usize = 11;
+const ERV: usize = 12;
+const ETR: usize = 15;
 
 /// The inner state of the double structure (module documentation).
 #[derive(Debug, Clone, Copy)]
@@ -165,7 +183,7 @@ impl Polish {
     }
 
     /// Fill the Newton system J Δ = −F of the double structure at the current point
-    /// (unknowns [u_I, τ, p₁, v, n₁, α, r̄, R], equations in the order of the module
+    /// (unknowns [u_I, α, τ, p₁, v, n₁, r̄, R], equations in the order of the module
     /// documentation); returns its size. With ∂G/∂u_l = ρ²Σⱼ(A_{l,j}Mⱼᵀ + MⱼA_{l,j}ᵀ):
     /// ∂Dₖ/∂u_l = (ρ²/τ)Σⱼ A_{k,j}ᵀRA_{l,j} + εₖδₖₗ, ∂Dₖ/∂τ = −(ρ²/τ²)Σⱼ A_{k,j}ᵀRMⱼ,
     /// ∂Dₖ/∂r̄ = cₖᵀ, ∂Dₖ/∂R_ab = (ρ²/τ)Σⱼ(A_{k,j,a}M_{j,b} + [a ≠ b] A_{k,j,b}M_{j,a});
@@ -180,7 +198,7 @@ impl Polish {
         }
         let Double { tau, p1, v, n1, alpha, rbar, rr } = self.dbl;
         let r2 = p.rho * p.rho;
-        let (it, ip, iv, in1, ia, irb, irr) = (ni, ni + 1, ni + 2, ni + 5, ni + 6, ni + 7, ni + 10);
+        let (it, ip, iv, in1, ia, irb, irr) = (ni + IT, ni + IP, ni + IV, ni + IN1, ni + IA, ni + IRB, ni + IRR);
         for (row, &k) in self.inact.iter().enumerate() {
             let (d, s) = self.double_d(p, k, &rbar, &rr, tau);
             self.rhs[row] = -d;
@@ -212,7 +230,7 @@ impl Polish {
             }
         }
         for (q, &(a, b)) in SYM.iter().enumerate() {
-            let row = ni + q;
+            let row = ni + EG + q;
             let dab = f64::from(u8::from(a == b));
             self.rhs[row] = -(g[(a, b)] - tau * dab - (p1 - tau) * v[a] * v[b]);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
@@ -231,13 +249,13 @@ impl Polish {
                 jr[iv + c] = -(p1 - tau) * dv;
             }
         }
-        let row = ni + 6;
+        let row = ni + EV;
         self.rhs[row] = -(v.norm_squared() - 1.0);
         for c in 0..3 {
             self.jac[row * dim + iv + c] = 2.0 * v[c];
         }
         for a in 0..3 {
-            let row = ni + 7 + a;
+            let row = ni + EN + a;
             self.rhs[row] = -(n[a] - n1 * v[a]);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
             for (col, &l) in self.inact.iter().enumerate() {
@@ -246,11 +264,11 @@ impl Polish {
             jr[in1] = -v[a];
             jr[iv + a] = -n1;
         }
-        let row = ni + 10;
+        let row = ni;
         self.rhs[row] = -(alpha * (tau - p1) - tau * n1);
         let jr = &mut self.jac[row * dim..(row + 1) * dim];
         (jr[it], jr[ip], jr[in1], jr[ia]) = (alpha - n1, -alpha, -tau, tau - p1);
-        let row = ni + 11;
+        let row = ni + ER;
         self.rhs[row] = -(v.dot(&rbar) - alpha);
         let jr = &mut self.jac[row * dim..(row + 1) * dim];
         for c in 0..3 {
@@ -260,7 +278,7 @@ impl Polish {
         jr[ia] = -1.0;
         let rv = rr * v;
         for a in 0..3 {
-            let row = ni + 12 + a;
+            let row = ni + ERV + a;
             self.rhs[row] = -(rv[a] - alpha * rbar[a]);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
             for c in 0..3 {
@@ -273,7 +291,7 @@ impl Polish {
                 jr[irr + q] = if a == b { v[c] } else { 0.0 } + if a == c && b != c { v[b] } else { 0.0 };
             }
         }
-        let row = ni + 15;
+        let row = ni + ETR;
         let tr = rr.trace();
         self.rhs[row] = -(tau * tr - tau * alpha * alpha - tau * tau + alpha * alpha * p1);
         let jr = &mut self.jac[row * dim..(row + 1) * dim];
@@ -295,21 +313,22 @@ impl Polish {
         }
         let d = &mut self.dbl;
         let rs = d.rr.trace().abs().sqrt().max(1e-300);
-        let dv = Vector3::new(x[ni + 2], x[ni + 3], x[ni + 4]);
-        let drb = Vector3::new(x[ni + 7], x[ni + 8], x[ni + 9]);
+        let dv = Vector3::new(x[ni + IV], x[ni + IV + 1], x[ni + IV + 2]);
+        let drb = Vector3::new(x[ni + IRB], x[ni + IRB + 1], x[ni + IRB + 2]);
         let mut drr = Matrix3::zeros();
         for (q, &(a, b)) in SYM.iter().enumerate() {
-            drr[(a, b)] = x[ni + 10 + q];
-            drr[(b, a)] = x[ni + 10 + q];
+            drr[(a, b)] = x[ni + IRR + q];
+            drr[(b, a)] = x[ni + IRR + q];
         }
         let ts = d.tau.abs().max(1e-300);
-        rel = rel.max(x[ni].abs() / ts).max(x[ni + 1].abs() / ts).max(dv.norm());
-        rel = rel.max(x[ni + 5].abs() / rs).max(x[ni + 6].abs() / rs).max(drb.norm() / rs).max(drr.amax() / (rs * rs));
-        d.tau += x[ni];
-        d.p1 += x[ni + 1];
+        rel = rel.max(x[ni + IT].abs() / ts).max(x[ni + IP].abs() / ts).max(dv.norm());
+        rel =
+            rel.max(x[ni + IN1].abs() / rs).max(x[ni + IA].abs() / rs).max(drb.norm() / rs).max(drr.amax() / (rs * rs));
+        d.tau += x[ni + IT];
+        d.p1 += x[ni + IP];
         d.v += dv;
-        d.n1 += x[ni + 5];
-        d.alpha += x[ni + 6];
+        d.n1 += x[ni + IN1];
+        d.alpha += x[ni + IA];
         d.rbar += drb;
         d.rr += drr;
         rel
@@ -394,7 +413,7 @@ impl Polish {
             // Through the Schur complement of the diagonal ∂D/∂u block (per-surface structure).
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let ni = self.inact.len();
-            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
+            let solved = match schur_solve(jac, rhs, dim, ni + 1, &mut self.schur) {
                 Some(ok) => ok,
                 None => {
                     // The dense fallback may overwrite the matrix (n > 24).
@@ -499,14 +518,14 @@ mod tests {
             let d = &mut pol.dbl;
             match c {
                 c if c < ni => pol.u[pol.inact[c]] += h,
-                c if c == ni => d.tau += h,
-                c if c == ni + 1 => d.p1 += h,
-                c if c < ni + 5 => d.v[c - ni - 2] += h,
-                c if c == ni + 5 => d.n1 += h,
-                c if c == ni + 6 => d.alpha += h,
-                c if c < ni + 10 => d.rbar[c - ni - 7] += h,
+                c if c == ni + IA => d.alpha += h,
+                c if c == ni + IT => d.tau += h,
+                c if c == ni + IP => d.p1 += h,
+                c if c < ni + IN1 => d.v[c - ni - IV] += h,
+                c if c == ni + IN1 => d.n1 += h,
+                c if c < ni + IRR => d.rbar[c - ni - IRB] += h,
                 c => {
-                    let (a, b) = SYM[c - ni - 10];
+                    let (a, b) = SYM[c - ni - IRR];
                     d.rr[(a, b)] += h;
                     if a != b {
                         d.rr[(b, a)] += h;
