@@ -19,12 +19,12 @@
 //! exact (the S-lemma with one equality), so its feasible set is the convex hull of
 //! {(z, zzᵀ)}. The realisation by at most 3 atoms is [`Polish::circle_atoms`].
 //!
-//! Unknowns (16 + the inactive u): u_I, α, τ, p₁, v (3), n₁, r̄ (3), R (6). Equations:
+//! Unknowns (16 + the inactive u): u_I, α, v_c, τ, p₁, the other v (2), n₁, r̄ (3), R (6). Equations:
 //!
 //! ```text
 //! D_I = 0                                          (QP stationarity, ni)
 //! α(τ − p₁) − τn₁ = 0                              (the circle's centre)
-//! G(u) − τI − (p₁ − τ)vvᵀ = 0,  ‖v‖² = 1           (λ₁ = λ₂ = τ, v ⊥ their plane: 7)
+//! ‖v‖² = 1,  G(u) − τI − (p₁ − τ)vvᵀ = 0           (λ₁ = λ₂ = τ, v ⊥ their plane: 7)
 //! N(u) − n₁v = 0                                   (N ⊥ the plane: 3)
 //! vᵀr̄ − α = 0,  Rv − αr̄ = 0                        (μ on the plane vᵀr = α: 4)
 //! τ tr R − τα² − τ² + α²p₁ = 0                     (μ on ‖r − αv‖ = s)
@@ -34,8 +34,12 @@
 //! eigenvalue (2) with N orthogonal to its plane (2)"; the 6 moment equations leave the 4
 //! degrees of freedom of a measure's (m, Z) on the circle, fixed by D_I. Square and
 //! polynomial; the Jacobian is exact ([`Polish::double_system`], checked against central
-//! differences in the unit test); it is solved through the Schur complement of its diagonal
-//! ∂D/∂u block (per-surface structure) and of the centre equation's α entry, a 15×15 system. The certificate is unchanged in kind: the atoms of
+//! differences in the unit test); it is solved through the Schur complement of a diagonal
+//! block — ∂D/∂u (per-surface structure), α in the centre equation and v's largest component
+//! in the norm equation — a 14×14 system. The smaller system of the inner quantities from
+//! the eigendecomposition (u_I and 4 moments) would cut more, but its Jacobian needs the
+//! second-order perturbation of a double eigenvalue; this keeps the polynomial system and its
+//! exact Jacobian and only orders it for the elimination. The certificate is unchanged in kind: the atoms of
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
@@ -49,19 +53,20 @@ const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)
 /// Unknowns beyond the inactive u.
 pub(super) const EXTRA: usize = 16;
 
-/// Offsets after u_I of the unknowns [α, τ, p₁, v, n₁, r̄, R] and of the equations
-/// [centre, G (6), ‖v‖, N (3), vᵀr̄, Rv (3), trace]. α and its equation come first: its row
-/// α(τ − p₁) − τn₁ has no u_I entry and no D_I row has an α entry, so (α, centre) joins the
-/// diagonal block of the Schur complement, which is then 15×15 rather than 16×16 (measured).
+/// Offsets after u_I of the unknowns [α, v_c, τ, p₁, the other two v, n₁, r̄, R] (c the
+/// largest |v| component, [`v_cols`]) and of the equations [centre, ‖v‖, G (6), N (3), vᵀr̄,
+/// Rv (3), trace]. α, v_c and their equations come first: the centre row α(τ − p₁) − τn₁ and
+/// the row ‖v‖² − 1 (sign-scaled so its pivot 2|v_c| is positive) have no entry in u_I or in
+/// each other's unknown, and no D_I row has an α or v entry, so both join the diagonal block
+/// of the Schur complement, which is then 14×14 rather than 16×16 (measured).
 const IA: usize = 0;
-const IT: usize = 1;
-const IP: usize = 2;
-const IV: usize = 3;
+const IT: usize = 2;
+const IP: usize = 3;
 const IN1: usize = 6;
 const IRB: usize = 7;
 const IRR: usize = 10;
-const EG: usize = 1;
-const EV: usize = 7;
+const EV: usize = 1;
+const EG: usize = 2;
 const EN: usize = 8;
 const ER: usize = 11;
 const ERV: usize = 12;
@@ -83,6 +88,20 @@ impl Default for Double {
     fn default() -> Self {
         Self { tau: 0.0, p1: 0.0, v: Vector3::x(), n1: 0.0, alpha: 0.0, rbar: Vector3::zeros(), rr: Matrix3::zeros() }
     }
+}
+
+/// The columns (after u_I) of v's three components: the largest in magnitude at 1, the
+/// others at 4 and 5; and that component's index.
+fn v_cols(v: &Vector3<f64>) -> ([usize; 3], usize) {
+    let c = v.iamax();
+    let mut cols = [1; 3];
+    let mut other = 4;
+    for (x, col) in cols.iter_mut().enumerate() {
+        if x != c {
+            (*col, other) = (other, other + 1);
+        }
+    }
+    (cols, c)
 }
 
 /// An orthonormal basis (e₁, e₂) of v^⊥ (v of unit length).
@@ -183,7 +202,7 @@ impl Polish {
     }
 
     /// Fill the Newton system J Δ = −F of the double structure at the current point
-    /// (unknowns [u_I, α, τ, p₁, v, n₁, r̄, R], equations in the order of the module
+    /// (unknowns [u_I, α, v_c, τ, p₁, v_others, n₁, r̄, R], equations in the order of the module
     /// documentation); returns its size. With ∂G/∂u_l = ρ²Σⱼ(A_{l,j}Mⱼᵀ + MⱼA_{l,j}ᵀ):
     /// ∂Dₖ/∂u_l = (ρ²/τ)Σⱼ A_{k,j}ᵀRA_{l,j} + εₖδₖₗ, ∂Dₖ/∂τ = −(ρ²/τ²)Σⱼ A_{k,j}ᵀRMⱼ,
     /// ∂Dₖ/∂r̄ = cₖᵀ, ∂Dₖ/∂R_ab = (ρ²/τ)Σⱼ(A_{k,j,a}M_{j,b} + [a ≠ b] A_{k,j,b}M_{j,a});
@@ -191,14 +210,18 @@ impl Polish {
     pub(super) fn double_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
-        // Every entry written below is written at every call (the pattern depends on dim only).
-        if self.jac_double != dim {
-            self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
-            self.jac_double = dim;
-        }
         let Double { tau, p1, v, n1, alpha, rbar, rr } = self.dbl;
+        let (vc, lead) = v_cols(&v);
+        let vcol = vc.map(|x| ni + x);
+        // Every entry written below is written at every call (the pattern depends on dim and
+        // v's leading component only).
+        let layout = dim * 3 + lead + 1;
+        if self.jac_double != layout {
+            self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
+            self.jac_double = layout;
+        }
         let r2 = p.rho * p.rho;
-        let (it, ip, iv, in1, ia, irb, irr) = (ni + IT, ni + IP, ni + IV, ni + IN1, ni + IA, ni + IRB, ni + IRR);
+        let (it, ip, in1, ia, irb, irr) = (ni + IT, ni + IP, ni + IN1, ni + IA, ni + IRB, ni + IRR);
         for (row, &k) in self.inact.iter().enumerate() {
             let (d, s) = self.double_d(p, k, &rbar, &rr, tau);
             self.rhs[row] = -d;
@@ -246,13 +269,14 @@ impl Polish {
             jr[ip] = -v[a] * v[b];
             for c in 0..3 {
                 let dv = if a == c { v[b] } else { 0.0 } + if b == c { v[a] } else { 0.0 };
-                jr[iv + c] = -(p1 - tau) * dv;
+                jr[vcol[c]] = -(p1 - tau) * dv;
             }
         }
         let row = ni + EV;
-        self.rhs[row] = -(v.norm_squared() - 1.0);
+        let sg = v[lead].signum();
+        self.rhs[row] = -sg * (v.norm_squared() - 1.0);
         for c in 0..3 {
-            self.jac[row * dim + iv + c] = 2.0 * v[c];
+            self.jac[row * dim + vcol[c]] = sg * 2.0 * v[c];
         }
         for a in 0..3 {
             let row = ni + EN + a;
@@ -262,7 +286,7 @@ impl Polish {
                 jr[col] = p.c[l][a];
             }
             jr[in1] = -v[a];
-            jr[iv + a] = -n1;
+            jr[vcol[a]] = -n1;
         }
         let row = ni;
         self.rhs[row] = -(alpha * (tau - p1) - tau * n1);
@@ -272,7 +296,7 @@ impl Polish {
         self.rhs[row] = -(v.dot(&rbar) - alpha);
         let jr = &mut self.jac[row * dim..(row + 1) * dim];
         for c in 0..3 {
-            jr[iv + c] = rbar[c];
+            jr[vcol[c]] = rbar[c];
             jr[irb + c] = v[c];
         }
         jr[ia] = -1.0;
@@ -282,7 +306,7 @@ impl Polish {
             self.rhs[row] = -(rv[a] - alpha * rbar[a]);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
             for c in 0..3 {
-                jr[iv + c] = rr[(a, c)];
+                jr[vcol[c]] = rr[(a, c)];
             }
             jr[ia] = -rbar[a];
             jr[irb + a] = -alpha;
@@ -313,7 +337,8 @@ impl Polish {
         }
         let d = &mut self.dbl;
         let rs = d.rr.trace().abs().sqrt().max(1e-300);
-        let dv = Vector3::new(x[ni + IV], x[ni + IV + 1], x[ni + IV + 2]);
+        let vc = v_cols(&d.v).0;
+        let dv = Vector3::new(x[ni + vc[0]], x[ni + vc[1]], x[ni + vc[2]]);
         let drb = Vector3::new(x[ni + IRB], x[ni + IRB + 1], x[ni + IRB + 2]);
         let mut drr = Matrix3::zeros();
         for (q, &(a, b)) in SYM.iter().enumerate() {
@@ -413,7 +438,7 @@ impl Polish {
             // Through the Schur complement of the diagonal ∂D/∂u block (per-surface structure).
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let ni = self.inact.len();
-            let solved = match schur_solve(jac, rhs, dim, ni + 1, &mut self.schur) {
+            let solved = match schur_solve(jac, rhs, dim, ni + 2, &mut self.schur) {
                 Some(ok) => ok,
                 None => {
                     // The dense fallback may overwrite the matrix (n > 24).
@@ -514,6 +539,7 @@ mod tests {
         let (jac, _) = residual(&mut pol);
         let ni = pol.inact.len();
         let dim = ni + EXTRA;
+        let vc = v_cols(&pol.dbl.v).0;
         let shift = |pol: &mut Polish, c: usize, h: f64| {
             let d = &mut pol.dbl;
             match c {
@@ -521,7 +547,7 @@ mod tests {
                 c if c == ni + IA => d.alpha += h,
                 c if c == ni + IT => d.tau += h,
                 c if c == ni + IP => d.p1 += h,
-                c if c < ni + IN1 => d.v[c - ni - IV] += h,
+                c if c < ni + IN1 => d.v[vc.iter().position(|&x| x == c - ni).unwrap()] += h,
                 c if c == ni + IN1 => d.n1 += h,
                 c if c < ni + IRR => d.rbar[c - ni - IRB] += h,
                 c => {

@@ -212,7 +212,7 @@ impl Polish {
             jac: vec![0.0; n * n],
             jac_double: 0,
             rhs: vec![0.0; n],
-            schur: vec![0.0; (m + 1) * (SCHUR_MAX + 1)],
+            schur: vec![0.0; (m + 2) * (SCHUR_MAX + 1)],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -786,7 +786,7 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> 
     match n - ni {
         m if m <= 5 => schur_fixed::<5>(a, b, n, ni, s),
         m if m <= 9 => schur_fixed::<9>(a, b, n, ni, s),
-        m if m <= 15 => schur_fixed::<15>(a, b, n, ni, s),
+        m if m <= 14 => schur_fixed::<14>(a, b, n, ni, s),
         m if m <= SCHUR_MAX => schur_fixed::<SCHUR_MAX>(a, b, n, ni, s),
         _ => None,
     }
