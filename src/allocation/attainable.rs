@@ -173,22 +173,8 @@ fn full_rank(gens: &[Generator]) -> bool {
 
 /// The interval {s ≥ 0 : s·d ∈ Z} ∩ [0, s_max] as (s_lo, s_hi), None if empty; with the rank.
 pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_max: f64) -> (Option<(f64, f64)>, usize) {
-    let (mut s_lo, mut s_hi, mut ok) = (0.0_f64, s_max, true);
     let scale = gens.iter().map(|(c, lo, hi)| c.norm() * lo.abs().max(hi.abs())).sum::<f64>() + h.norm();
-    // Roundoff in h_Z is ~1e-14·scale: a flat Z's own plane must not count as missed.
-    let tol = 1e-12 * scale;
-    let d_norm = d.norm();
-    let mut cut = |hz: f64, nd: f64| {
-        if nd.abs() <= 1e-14 * d_norm {
-            if hz < -tol {
-                ok = false;
-            }
-        } else if nd > 0.0 {
-            s_hi = s_hi.min((hz + tol) / nd);
-        } else {
-            s_lo = s_lo.max((hz + tol) / nd);
-        }
-    };
+    let mut ray = RayCut::new(scale, d, s_max);
     let rank = for_each_normal(gens, |n| {
         // h_Z(n) and h_Z(−n) = −nᵀh − Σᵢ min(nᵀcᵢ loᵢ, nᵀcᵢ hiᵢ) from the same nᵀcᵢ.
         let (mut up, mut down) = (n.dot(h), -n.dot(h));
@@ -197,11 +183,54 @@ pub fn ray_interval(gens: &[Generator], h: &Vector3<f64>, d: &Vector3<f64>, s_ma
             up += a.max(b);
             down -= a.min(b);
         }
-        let nd = n.dot(d);
-        cut(up, nd);
-        cut(down, -nd);
+        ray.cut_both(up, down, n.dot(d));
     });
-    if ok && s_lo <= s_hi { (Some((s_lo, s_hi.max(0.0))), rank) } else { (None, rank) }
+    (ray.interval(), rank)
+}
+
+/// The ray interval {s ∈ [0, s_max] : s·d ∈ Z} cut down by facet after facet: for a unit
+/// normal n with support h_Z(n), s·nᵀd ≤ h_Z(n). One rule for [`ray_interval`] and the cached
+/// [`FacetNormals`].
+struct RayCut {
+    s_lo: f64,
+    s_hi: f64,
+    ok: bool,
+    /// Roundoff in h_Z is ~1e-14·scale: a flat Z's own plane must not count as missed.
+    tol: f64,
+    /// |nᵀd| at or below this: d is parallel to the facet.
+    nd_tol: f64,
+}
+
+impl RayCut {
+    fn new(scale: f64, d: &Vector3<f64>, s_max: f64) -> Self {
+        Self { s_lo: 0.0, s_hi: s_max, ok: true, tol: 1e-12 * scale, nd_tol: 1e-14 * d.norm() }
+    }
+
+    /// The half-space s·nd ≤ hz.
+    #[inline]
+    fn cut(&mut self, hz: f64, nd: f64) {
+        if nd.abs() <= self.nd_tol {
+            if hz < -self.tol {
+                self.ok = false;
+            }
+        } else if nd > 0.0 {
+            self.s_hi = self.s_hi.min((hz + self.tol) / nd);
+        } else {
+            self.s_lo = self.s_lo.max((hz + self.tol) / nd);
+        }
+    }
+
+    /// The pair of facets ±n: h_Z(n) = `up`, h_Z(−n) = `down`, nd = nᵀd.
+    #[inline]
+    fn cut_both(&mut self, up: f64, down: f64, nd: f64) {
+        self.cut(up, nd);
+        self.cut(down, -nd);
+    }
+
+    /// (s_lo, s_hi), or None if the ray misses Z within [0, s_max].
+    fn interval(&self) -> Option<(f64, f64)> {
+        (self.ok && self.s_lo <= self.s_hi).then(|| (self.s_lo, self.s_hi.max(0.0)))
+    }
 }
 
 /// The facet normals of the position-limit AMS, cached across calls (issue 12).
@@ -281,20 +310,7 @@ impl FacetNormals {
             }
         }
         let (lo, hi) = (&lo[..self.m], &hi[..self.m]);
-        let tol = 1e-12 * scale;
-        let d_norm = d_des.norm();
-        let (mut s_lo, mut s_hi, mut ok) = (0.0_f64, 1.0_f64, true);
-        let mut cut = |hz: f64, nd: f64| {
-            if nd.abs() <= 1e-14 * d_norm {
-                if hz < -tol {
-                    ok = false;
-                }
-            } else if nd > 0.0 {
-                s_hi = s_hi.min((hz + tol) / nd);
-            } else {
-                s_lo = s_lo.max((hz + tol) / nd);
-            }
-        };
+        let mut ray = RayCut::new(scale, d_des, 1.0);
         for ((n, pair), nb) in self.normals.iter().zip(&self.pairs).zip(self.nb.chunks_exact(self.m)) {
             if let Some((i, j)) = *pair
                 && (mask >> i) & (mask >> j) & 1 == 0
@@ -307,15 +323,11 @@ impl FacetNormals {
                 up += a.max(b);
                 down -= a.min(b);
             }
-            let nd = n.dot(d_des);
-            cut(up, nd);
-            cut(down, -nd);
+            ray.cut_both(up, down, n.dot(d_des));
         }
-        if ok && s_lo <= s_hi {
-            let s = s_hi.max(0.0);
-            Scaled { d: d_des * s, s, rank: 3, preserved: true }
-        } else {
-            Scaled { d: *d_des, s: 1.0, rank: 3, preserved: false }
+        match ray.interval() {
+            Some((_, s)) => Scaled { d: d_des * s, s, rank: 3, preserved: true },
+            None => Scaled { d: *d_des, s: 1.0, rank: 3, preserved: false },
         }
     }
 }
