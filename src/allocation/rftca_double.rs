@@ -494,34 +494,21 @@ impl Polish {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::{RHO, arbitrary_start, assert_jacobian, solver_for_jacobian_tests};
     use super::super::{Polish, problem};
     use super::*;
-    use crate::airframe::Airframe;
-    use crate::allocation::rftca_fast::RftcaFast;
-    use crate::allocation::{Bounds, Request};
     use nalgebra::DVector;
 
     /// The double system's Jacobian against central differences of its residual, at an
     /// arbitrary point (not a solution), one bound active.
     #[test]
     fn double_jacobian_matches_finite_differences() {
-        let af = Airframe::admire();
-        let mut s = RftcaFast::new(&af);
         let mut eff = DVector::from_element(7, 1.0);
         eff[1] = 0.4;
-        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.2, u_prev: None };
-        let bounds = Bounds::new(&af, &req);
-        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
-        s.setup(&req, &bounds, &d);
-        let p = problem(&s.ws, s.b_unc.len(), req.rho);
-        let nf = p.nf();
+        let s = solver_for_jacobian_tests(eff);
+        let p = problem(&s.ws, s.b_unc.len(), RHO);
         let mut pol = Polish::new(7, 7);
-        for i in 0..nf {
-            pol.u[i] = 0.3 * p.lo[i] + 0.7 * p.hi[i] - 0.5 * i as f64;
-            pol.act[i] = if i == 2 { 1 } else { 0 };
-        }
-        pol.inact.clear();
-        pol.inact.extend((0..nf).filter(|&i| pol.act[i] == 0));
+        arbitrary_start(&mut pol, &p);
         pol.dbl = Double {
             tau: 2.3,
             p1: 0.7,
@@ -559,19 +546,7 @@ mod tests {
                 }
             }
         };
-        for c in 0..dim {
-            let h = 1e-6;
-            shift(&mut pol, c, h);
-            let (_, fp) = residual(&mut pol);
-            shift(&mut pol, c, -2.0 * h);
-            let (_, fm) = residual(&mut pol);
-            shift(&mut pol, c, h);
-            for r in 0..dim {
-                let fd = (fp[r] - fm[r]) / (2.0 * h);
-                let an = jac[r * dim + c];
-                assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "J[{r},{c}] = {an} vs fd {fd}");
-            }
-        }
+        assert_jacobian(&mut pol, &jac, dim, residual, shift, "double");
     }
 
     /// The atoms reproduce the moments they came from, and lie on the circle.

@@ -992,33 +992,73 @@ mod tests {
     use crate::allocation::{Bounds, Request};
     use nalgebra::DVector;
 
+    /// ρ of [`solver_for_jacobian_tests`].
+    pub(super) const RHO: f64 = 0.2;
+
+    /// The ADMIRE solver set up for one request (d_des = (−2.9, 5.4, −7.2), ρ = [`RHO`], no
+    /// rate window) with effectiveness `eff`: the problem of the Jacobian tests.
+    pub(super) fn solver_for_jacobian_tests(eff: DVector<f64>) -> RftcaFast {
+        let af = Airframe::admire();
+        let mut s = RftcaFast::new(&af);
+        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: RHO, u_prev: None };
+        let bounds = Bounds::new(&af, &req);
+        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        s.setup(&req, &bounds, &d);
+        s
+    }
+
+    /// An arbitrary point of the box (not a solution), the third free surface's bound active.
+    pub(super) fn arbitrary_start(pol: &mut Polish, p: &Problem) {
+        let nf = p.nf();
+        for i in 0..nf {
+            pol.u[i] = 0.3 * p.lo[i] + 0.7 * p.hi[i] - 0.5 * i as f64;
+            pol.act[i] = if i == 2 { 1 } else { 0 };
+        }
+        pol.inact.clear();
+        pol.inact.extend((0..nf).filter(|&i| pol.act[i] == 0));
+    }
+
+    /// `jac` (dim × dim, row-major) against central differences (h = 1e-6) of `residual`,
+    /// unknown c moved by `shift(pol, c, h)`; `what` names the system in a failure.
+    pub(super) fn assert_jacobian(
+        pol: &mut Polish,
+        jac: &[f64],
+        dim: usize,
+        residual: impl Fn(&mut Polish) -> (Vec<f64>, Vec<f64>),
+        shift: impl Fn(&mut Polish, usize, f64),
+        what: &str,
+    ) {
+        for c in 0..dim {
+            let h = 1e-6;
+            shift(pol, c, h);
+            let (_, fp) = residual(pol);
+            shift(pol, c, -2.0 * h);
+            let (_, fm) = residual(pol);
+            shift(pol, c, h);
+            for r in 0..dim {
+                let fd = (fp[r] - fm[r]) / (2.0 * h);
+                let an = jac[r * dim + c];
+                assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "{what}: J[{r},{c}] = {an} vs fd {fd}");
+            }
+        }
+    }
+
     /// The Newton system's Jacobian against central differences of its residual, for one and
     /// two maximisers, at an arbitrary point (not a solution).
     #[test]
     fn jacobian_matches_finite_differences() {
-        let af = Airframe::admire();
-        let mut s = RftcaFast::new(&af);
         let mut eff = DVector::from_element(7, 1.0);
         eff[1] = 0.4;
         eff[3] = 0.0;
-        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.2, u_prev: None };
-        let bounds = Bounds::new(&af, &req);
-        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
-        s.setup(&req, &bounds, &d);
-        let p = problem(&s.ws, s.b_unc.len(), req.rho);
-        let nf = p.nf();
+        let s = solver_for_jacobian_tests(eff);
+        let p = problem(&s.ws, s.b_unc.len(), RHO);
         for k in [1usize, 2] {
             let mut pol = Polish::new(7, 7);
-            for i in 0..nf {
-                pol.u[i] = 0.3 * p.lo[i] + 0.7 * p.hi[i] - 0.5 * i as f64;
-                pol.act[i] = if i == 2 { 1 } else { 0 };
-            }
+            arbitrary_start(&mut pol, &p);
             pol.k = k;
             pol.r = [Vector3::new(0.3, -1.2, 0.7), Vector3::new(-0.8, 0.4, 1.1)];
             pol.tau = [2.5, 1.7];
             pol.w = if k == 2 { 0.35 } else { 1.0 };
-            pol.inact.clear();
-            pol.inact.extend((0..nf).filter(|&i| pol.act[i] == 0));
             let residual = |pol: &mut Polish| -> (Vec<f64>, Vec<f64>) {
                 let (n, g) = pol.eval(&p);
                 pol.per_surface(&p);
@@ -1039,19 +1079,7 @@ mod tests {
                     pol.w += h;
                 }
             };
-            for c in 0..dim {
-                let h = 1e-6;
-                shift(&mut pol, c, h);
-                let (_, fp) = residual(&mut pol);
-                shift(&mut pol, c, -2.0 * h);
-                let (_, fm) = residual(&mut pol);
-                shift(&mut pol, c, h);
-                for r in 0..dim {
-                    let fd = (fp[r] - fm[r]) / (2.0 * h);
-                    let an = jac[r * dim + c];
-                    assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "k {k}: J[{r},{c}] = {an} vs fd {fd}");
-                }
-            }
+            assert_jacobian(&mut pol, &jac, dim, residual, shift, &format!("k {k}"));
         }
     }
 }
