@@ -12,8 +12,8 @@
 //! the estimator: `observe(x)`, `eff_hat`, the excitation, `commanded(u)`. The replay must
 //! reproduce the recorded eff_hat and flags (checked: it is the same estimator on the same
 //! inputs), so the timed work is the loop's. `dump` writes several whole runs (cases 1 and 2,
-//! a stuck surface, no fault) for a before/after comparison of a change that must not alter
-//! the results.
+//! a stuck surface, no fault, each twice, with other seeds and another surface) for a
+//! before/after comparison of a change that must not alter the results.
 
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
@@ -104,11 +104,17 @@ fn dump(af: &Airframe, ctrl: &VirtualController, path: &str) -> std::io::Result<
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     let mut stuck = config(af, FaultCase::None, Method::Rftca, 1);
     stuck.surface_fault = Some(SurfaceFault { surface: 3, onset: 6.5, eff: 1.0, stuck_at: Some(5.0) });
+    let mut stuck1 = config(af, FaultCase::None, Method::Rftca, 6);
+    stuck1.surface_fault = Some(SurfaceFault { surface: 1, onset: 4.0, eff: 1.0, stuck_at: Some(-4.0) });
     let runs = [
         ("case1", config(af, FaultCase::Case1, Method::Rftca, 1)),
         ("case2", config(af, FaultCase::Case2, Method::Rftca, 2)),
         ("stuck3", stuck),
         ("none", config(af, FaultCase::None, Method::Rftca, 3)),
+        ("case1s4", config(af, FaultCase::Case1, Method::Rftca, 4)),
+        ("case2s5", config(af, FaultCase::Case2, Method::Rftca, 5)),
+        ("stuck1", stuck1),
+        ("nones8", config(af, FaultCase::None, Method::Rftca, 8)),
     ];
     for (name, c) in runs {
         let tr = run(af, ctrl, &c).map_err(std::io::Error::other)?;
