@@ -66,12 +66,16 @@
 //! by the rate window. A surface's offset is never identifiable separately
 //! from the others' unless it is declared (then it is the only free offset).
 
+mod bound;
 mod model_error;
 mod signature;
+#[cfg(test)]
+mod signature_reference;
 mod small_spd;
 
 use crate::airframe::Airframe;
 use crate::simulation::actuators::{ActuatorModel, Actuators};
+use bound::PairBound;
 use model_error::{Gyroscopic, N_NUISANCE};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
 use signature::Signatures;
@@ -202,6 +206,11 @@ pub struct Fdi {
     declared: Vec<bool>,
     /// The filter's failure signatures per onset candidate (the GLR bank's data).
     sig: Signatures,
+    /// The bound per candidate that rules the pair hypotheses out (`bound.rs`).
+    pair_bound: PairBound,
+    /// Fit every pair at every candidate (the bound unused): for the tests' comparison.
+    #[cfg(test)]
+    fit_every_pair: bool,
     /// The hypothesis that passed at the last samples and for how many in a row.
     best: Option<(Set, usize)>,
     /// The best hypothesis's GLR exceeded the threshold at the last sample (gate or not).
@@ -391,6 +400,9 @@ impl Fdi {
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
             sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, ONSET_STEP),
+            pair_bound: PairBound::new(m, cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
+            #[cfg(test)]
+            fit_every_pair: false,
             best: None,
             testing: false,
             samples: 0,
@@ -777,48 +789,51 @@ impl Fdi {
     /// of the window that have at least N/5 samples (Willsky & Jones's
     /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
-    /// `fit_constrained`). χ²(2·|set|) under no change.
-    fn fit(&self, set: &[usize]) -> Option<Fit> {
+    /// `fit_constrained`). χ²(2·|set|) under no change. The candidates where `skip` is
+    /// true are left out (the pairs' bound, `bound.rs`).
+    fn fit(&self, set: &[usize], skip: impl Fn(usize) -> bool) -> Option<Fit> {
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
         }
         let min_len = (self.cfg.window / 5).max(1);
-        let mut best: Option<(Fit, Matrix4<f64>, Vector4<f64>)> = None;
-        for (idx, slot) in self.sig.slots.iter().enumerate() {
-            if !slot.active || slot.len < min_len {
+        // Columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
+        let mut cols = [0usize; 4];
+        for (k, &i) in set.iter().enumerate() {
+            cols[2 * k] = 2 * i;
+            cols[2 * k + 1] = 2 * i + 1;
+        }
+        let cols = &cols[..dim];
+        let mut best: Option<(Fit, Matrix4<f64>, Vector4<f64>, [f64; 2])> = None;
+        for slot in 0..self.sig.slots() {
+            if !self.sig.has(slot, min_len) || skip(slot) {
                 continue;
             }
-            // Columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
-            let mut cols = [0usize; 4];
+            let mut phi0 = [0.0; 2];
             for (k, &i) in set.iter().enumerate() {
-                cols[2 * k] = 2 * i;
-                cols[2 * k + 1] = 2 * i + 1;
+                phi0[k] = self.sig.phi0(slot, i);
             }
-            let cols = &cols[..dim];
             let mut n: Matrix4<f64> = Matrix4::zeros();
             let mut g: Vector4<f64> = Vector4::zeros();
-            let (gram, m2) = (slot.gram.as_slice(), slot.gram.nrows()); // column-major
             for (r, &cr) in cols.iter().enumerate() {
-                g[r] = slot.rhs[cr];
+                g[r] = self.sig.rhs(slot, cr);
                 for (c, &cc) in cols.iter().enumerate() {
-                    n[(r, c)] = gram[cc * m2 + cr];
+                    n[(r, c)] = self.sig.gram(slot, cr, cc);
                 }
             }
-            if let Some(f) = self.fit_constrained(set, &slot.phi0, &n, &g, false)
+            if let Some(f) = self.fit_constrained(set, &phi0, &n, &g, false)
                 && best.as_ref().is_none_or(|b| f.glr > b.0.glr)
             {
-                best = Some((Fit { slot: idx, ..f }, n, g));
+                best = Some((Fit { slot, ..f }, n, g, phi0));
             }
         }
         // The best fit again, with its variances.
-        let (f, n, g) = best?;
-        let slot = &self.sig.slots[f.slot];
-        self.fit_constrained(set, &slot.phi0, &n, &g, true).map(|v| Fit { slot: f.slot, ..v })
+        let (f, n, g, phi0) = best?;
+        self.fit_constrained(set, &phi0, &n, &g, true).map(|v| Fit { slot: f.slot, ..v })
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
-    /// effectiveness φᵢ⁰ + aᵢ (φ⁰ = φ̂ at the onset) lies in its physical range [0, 1 + ρ]. A quadratic's
+    /// effectiveness φᵢ⁰ + aᵢ (φ⁰ = φ̂ at the onset, per surface of the set) lies in its physical range [0, 1 + ρ]. A quadratic's
     /// maximum over that box, when the free one is outside, lies on its boundary:
     /// an active set fixes those a there and maximises over the rest (at most
     /// |set| rounds). Without it a change confounded with a ramp of δ̂ (a and c
@@ -829,7 +844,7 @@ impl Fdi {
     fn fit_constrained(
         &self,
         set: &[usize],
-        phi0: &DVector<f64>,
+        phi0: &[f64; 2],
         n: &Matrix4<f64>,
         g: &Vector4<f64>,
         with_var: bool,
@@ -843,14 +858,14 @@ impl Fdi {
         let (coef_free, var_free) = (theta, var);
         for _ in 0..set.len() {
             let before = n_fixed;
-            for (k, &i) in set.iter().enumerate().take(2) {
+            for (k, _) in set.iter().enumerate().take(2) {
                 if fixed[..before].iter().any(|f| f.0 == 2 * k) {
                     continue;
                 }
-                let eff = phi0[i] + theta[2 * k];
+                let eff = phi0[k] + theta[2 * k];
                 let lim = eff.clamp(0.0, 1.0 + self.rho);
                 if lim != eff {
-                    fixed[n_fixed] = (2 * k, lim - phi0[i]);
+                    fixed[n_fixed] = (2 * k, lim - phi0[k]);
                     n_fixed += 1;
                 }
             }
@@ -872,7 +887,7 @@ impl Fdi {
         let free = |i: usize| !self.declared[i];
         let mut single: Option<(Set, Fit)> = None;
         for i in (0..m).filter(|&i| free(i)) {
-            let Some(f) = self.fit(&[i]) else { continue };
+            let Some(f) = self.fit(&[i], |_| false) else { continue };
             self.glr[i] = f.glr;
             if single.as_ref().is_none_or(|b| f.glr > b.1.glr) {
                 single = Some((Set::of(&[i]), f));
@@ -880,10 +895,45 @@ impl Fdi {
         }
         let (mut set, mut fit) = single?;
         // Two simultaneous changes (a loss and a damaged rudder, say) only when
-        // they explain clearly more than the best single one.
+        // they explain clearly more than the best single one: more than t (the best
+        // fit's GLR only grows below), which no pair reaches at a candidate whose bound
+        // is at most t (`bound.rs`).
+        let t = fit.glr + self.cfg.pair_margin;
+        let n_free = (0..m).filter(|&i| free(i)).count();
+        let bounded = (2..=32).contains(&n_free);
+        if bounded {
+            let mut cols = [0usize; 64];
+            let mut nc = 0;
+            for i in (0..m).filter(|&i| free(i)) {
+                cols[nc] = 2 * i;
+                cols[nc + 1] = 2 * i + 1;
+                nc += 2;
+            }
+            self.pair_bound.compute(&self.sig, &cols[..nc]);
+        }
+        #[cfg(test)]
+        let every = self.fit_every_pair;
+        #[cfg(not(test))]
+        let every = false;
+        let skip = |s: usize| !every && bounded && self.pair_bound.ub[s] <= t;
+        {
+            use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+            static C: [AtomicUsize; 3] = [AtomicUsize::new(0), AtomicUsize::new(0), AtomicUsize::new(0)];
+            let min_len = (self.cfg.window / 5).max(1);
+            for s in 0..self.sig.slots() {
+                if self.sig.has(s, min_len) {
+                    C[0].fetch_add(1, Relaxed);
+                    if skip(s) { C[1].fetch_add(1, Relaxed); }
+                    if self.pair_bound.ub[s].is_infinite() { C[2].fetch_add(1, Relaxed); }
+                }
+            }
+            if self.samples % 1000 == 0 {
+                eprintln!("DBG sample {} cand {} skipped {} inf {} t {t} ub {:?}", self.samples, C[0].load(Relaxed), C[1].load(Relaxed), C[2].load(Relaxed), &self.pair_bound.ub[..8]);
+            }
+        }
         for i in (0..m).filter(|&i| free(i)) {
             for j in (i + 1..m).filter(|&j| free(j)) {
-                if let Some(f) = self.fit(&[i, j])
+                if let Some(f) = self.fit(&[i, j], skip)
                     && f.glr > fit.glr + self.cfg.pair_margin
                     && (set.len == 1 || f.glr > fit.glr)
                 {
@@ -902,7 +952,7 @@ impl Fdi {
         let mut pass = [(0usize, 0.0f64, 0.0f64, 0.0f64, 0.0f64); 2];
         let mut n_pass = 0;
         for (k, &i) in set.as_slice().iter().enumerate() {
-            let phi0 = self.sig.slots[fit.slot].phi0[i];
+            let phi0 = self.sig.phi0(fit.slot, i);
             let cand = (i, phi0 + fit.coef[2 * k], fit.coef[2 * k + 1], fit.var[2 * k], fit.var[2 * k + 1]);
             let (_, _, c, _, _) = cand;
             let (eff_free, va_free) = (phi0 + fit.coef_free[2 * k], fit.var_free[2 * k]);
@@ -944,10 +994,11 @@ impl Fdi {
         // τ: correct them by its estimated effect Δp = G θ̂ (Willsky & Jones's state
         // correction on detection, eq. 3.13), so that the declared surfaces'
         // parameters take the fault.
-        let g = &self.sig.slots[fit.slot].g;
         for (k, &i) in set.as_slice().iter().enumerate() {
             for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
-                self.p.axpy(th, &g.column(col), 1.0);
+                for j in 0..n {
+                    self.p[j] += th * self.sig.g(fit.slot, j, col);
+                }
             }
         }
         let mut first = None;

@@ -22,48 +22,57 @@
 //! (their eq. 3.13). The filter's clamps (φ in its range) are ignored here: the
 //! recursion is that of the linear filter.
 //!
-//! The products are written out (issue 12, a cheaper bank): ρ's entries as dot products
-//! of contiguous slices, ρᵀS⁻¹ρ symmetric (its upper triangle, mirrored), K ρ fused
-//! into G's update.
-//!
 //! Onset candidates τ are started every `step` samples and each is followed for
 //! `window` samples, so that the change time is estimated to within `step`.
+//!
+//! The layout (issue 12, a bank 3× cheaper): every candidate obeys the same recursion with
+//! the same H, K and S⁻¹, so the candidates are the innermost index of every array (G's
+//! entry (j, c) of all candidates is one contiguous run): each product above is a loop
+//! over the candidates with the same coefficient, which the compiler vectorises. Each
+//! entry is still computed by the same expression in the same order as one candidate at a
+//! time (`signature_reference.rs`, kept for the tests), so the numbers are the same. Rows
+//! j of G whose H column is zero (the offsets cⱼ of undeclared surfaces) add nothing to ρ,
+//! and rows whose K row is zero (the same) do not change: both are skipped, exactly.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-/// One onset candidate τ.
-pub(super) struct Slot {
-    /// Followed (started less than `window` samples ago).
-    pub active: bool,
-    /// Samples since τ, τ's included.
-    pub len: usize,
-    /// φ̂ at τ, the effectiveness the change is measured from.
-    pub phi0: DVector<f64>,
-    /// G: n × 2m, columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
-    pub g: DMatrix<f64>,
-    /// Σ ρᵀ S⁻¹ ρ (2m × 2m) and Σ ρᵀ S⁻¹ e (2m) since τ.
-    pub gram: DMatrix<f64>,
-    pub rhs: DVector<f64>,
-}
-
-/// The onset candidates of the last `window` samples.
+/// The onset candidates of the last `window` samples, candidate-innermost (see above).
 pub(super) struct Signatures {
-    pub slots: Vec<Slot>,
     m: usize,
+    /// Filter states (G's rows).
+    n: usize,
+    /// Candidates (slots of the ring), the innermost stride of every array.
+    ns: usize,
     step: usize,
     window: usize,
     /// Samples pushed since the last reset.
     count: usize,
     next: usize,
+    /// Per candidate: followed (started less than `window` samples ago), and its samples
+    /// since τ (τ's included).
+    active: Vec<bool>,
+    len: Vec<usize>,
+    /// φ̂ at τ, the effectiveness the change is measured from: (i, s) at i·ns + s.
+    phi0: Vec<f64>,
+    /// G: n × 2m per candidate, columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1: (j, c, s) at
+    /// (j·2m + c)·ns + s.
+    g: Vec<f64>,
+    /// Σ ρᵀ S⁻¹ ρ (2m × 2m, symmetric: the upper triangle r ≤ c kept, (r, c, s) at
+    /// (r·2m + c)·ns + s) and Σ ρᵀ S⁻¹ e (2m: (c, s) at c·ns + s) since τ.
+    gram: Vec<f64>,
+    rhs: Vec<f64>,
     /// Buffers of `push`, sized at construction (issue 12: no heap allocation per sample).
     ws: Work,
 }
 
-/// ρ (3 × 2m) and S⁻¹ρ, column-major, and H's rows (3 × n, row-major).
+/// ρ (3 × 2m) and S⁻¹ρ per candidate, (r, c, s) at (r·2m + c)·ns + s; H's rows (3 × n,
+/// row-major); the rows of G that H reads and that K changes.
 struct Work {
     rho: Vec<f64>,
     w: Vec<f64>,
     ht: Vec<f64>,
+    rows_h: Vec<usize>,
+    rows_k: Vec<usize>,
 }
 
 impl Signatures {
@@ -72,24 +81,75 @@ impl Signatures {
     pub fn new(n: usize, m: usize, window: usize, step: usize) -> Self {
         let step = step.max(1);
         let window = window.max(1);
-        let slot = || Slot {
-            active: false,
-            len: 0,
-            phi0: DVector::zeros(m),
-            g: DMatrix::zeros(n, 2 * m),
-            gram: DMatrix::zeros(2 * m, 2 * m),
-            rhs: DVector::zeros(2 * m),
+        let ns = window.div_ceil(step) + 1;
+        let m2 = 2 * m;
+        let ws = Work {
+            rho: vec![0.0; 3 * m2 * ns],
+            w: vec![0.0; 3 * m2 * ns],
+            ht: vec![0.0; 3 * n],
+            rows_h: Vec::with_capacity(n),
+            rows_k: Vec::with_capacity(n),
         };
-        let ws = Work { rho: vec![0.0; 6 * m], w: vec![0.0; 6 * m], ht: vec![0.0; 3 * n] };
-        let slots = (0..window.div_ceil(step) + 1).map(|_| slot()).collect();
-        Self { slots, m, step, window, count: 0, next: 0, ws }
+        Self {
+            m,
+            n,
+            ns,
+            step,
+            window,
+            count: 0,
+            next: 0,
+            active: vec![false; ns],
+            len: vec![0; ns],
+            phi0: vec![0.0; m * ns],
+            g: vec![0.0; n * m2 * ns],
+            gram: vec![0.0; m2 * m2 * ns],
+            rhs: vec![0.0; m2 * ns],
+            ws,
+        }
     }
 
     /// Forget every candidate (after a declaration or a restart).
     pub fn reset(&mut self) {
-        self.slots.iter_mut().for_each(|s| s.active = false);
+        self.active.iter_mut().for_each(|a| *a = false);
         self.count = 0;
         self.next = 0;
+    }
+
+    /// The number of candidates (slots), active or not.
+    pub fn slots(&self) -> usize {
+        self.ns
+    }
+
+    /// Candidate `s` is followed and has at least `min_len` samples.
+    pub fn has(&self, s: usize, min_len: usize) -> bool {
+        self.active[s] && self.len[s] >= min_len
+    }
+
+    /// φ̂ᵢ at candidate `s`'s onset.
+    pub fn phi0(&self, s: usize, i: usize) -> f64 {
+        self.phi0[i * self.ns + s]
+    }
+
+    /// Entry (r, c) of candidate `s`'s Σ ρᵀ S⁻¹ ρ.
+    pub fn gram(&self, s: usize, r: usize, c: usize) -> f64 {
+        let (r, c) = if r <= c { (r, c) } else { (c, r) };
+        self.gram[(r * 2 * self.m + c) * self.ns + s]
+    }
+
+    /// Entry c of candidate `s`'s Σ ρᵀ S⁻¹ e.
+    pub fn rhs(&self, s: usize, c: usize) -> f64 {
+        self.rhs[c * self.ns + s]
+    }
+
+    /// Entry (j, c) of candidate `s`'s G.
+    pub fn g(&self, s: usize, j: usize, c: usize) -> f64 {
+        self.g[(j * 2 * self.m + c) * self.ns + s]
+    }
+
+    /// The upper triangle of Σ ρᵀ S⁻¹ ρ and Σ ρᵀ S⁻¹ e of every candidate, laid out as
+    /// described at the fields (for loops over all candidates at once).
+    pub fn sums(&self) -> (&[f64], &[f64]) {
+        (&self.gram, &self.rhs)
     }
 
     /// One sample: `h` (3 × n), the gain `k` (n × 3) the filter uses at it,
@@ -103,81 +163,121 @@ impl Signatures {
         b: &DMatrix<f64>,
         phi: &DVector<f64>,
     ) {
-        let m = self.m;
+        let (m, n, ns) = (self.m, self.n, self.ns);
+        let m2 = 2 * m;
         if self.count.is_multiple_of(self.step) {
-            let n_slots = self.slots.len();
-            let s = &mut self.slots[self.next];
-            self.next = (self.next + 1) % n_slots;
-            s.active = true;
-            s.len = 0;
-            s.phi0.copy_from(&phi.rows(0, m));
-            s.g.fill(0.0);
+            // A new candidate τ at this sample: G(τ) = [e_φᵢ 0], empty sums.
+            let s = self.next;
+            self.next = (self.next + 1) % ns;
+            self.active[s] = true;
+            self.len[s] = 0;
             for i in 0..m {
-                s.g[(i, 2 * i)] = 1.0;
+                self.phi0[i * ns + s] = phi[i];
             }
-            s.gram.fill(0.0);
-            s.rhs.fill(0.0);
+            for j in 0..n {
+                for c in 0..m2 {
+                    self.g[(j * m2 + c) * ns + s] = if c % 2 == 0 && j == c / 2 { 1.0 } else { 0.0 };
+                }
+            }
+            for rc in 0..m2 * m2 {
+                self.gram[rc * ns + s] = 0.0;
+            }
+            for c in 0..m2 {
+                self.rhs[c * ns + s] = 0.0;
+            }
         }
         self.count += 1;
-        // H's rows, contiguous (ρ's entries are then dot products of contiguous slices).
+        for s in 0..ns {
+            if self.active[s] && self.len[s] >= self.window {
+                self.active[s] = false;
+            }
+        }
         let ws = &mut self.ws;
-        let n = h.ncols();
+        // H's rows, contiguous, and the rows of G that matter (see the module's doc).
         for r in 0..3 {
             for j in 0..n {
                 ws.ht[r * n + j] = h[(r, j)];
             }
         }
-        let (h0, h1, h2) = (&ws.ht[..n], &ws.ht[n..2 * n], &ws.ht[2 * n..3 * n]);
+        ws.rows_h.clear();
+        ws.rows_h.extend((0..n).filter(|&j| (0..3).any(|r| h[(r, j)] != 0.0)));
+        ws.rows_k.clear();
+        ws.rows_k.extend((0..n).filter(|&j| (0..3).any(|r| k[(j, r)] != 0.0)));
         let ks = k.as_slice(); // n × 3, column-major
-        let (k0, k1, k2) = (&ks[..n], &ks[n..2 * n], &ks[2 * n..3 * n]);
-        let bs = b.as_slice();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        let m2 = 2 * m;
-        for s in &mut self.slots {
-            if s.active && s.len >= self.window {
-                s.active = false;
-            }
-            if !s.active {
-                continue;
-            }
-            let gs = s.g.as_mut_slice(); // n × 2m
-            // ρ = H G + [0 bᵢ], column by column; W = S⁻¹ ρ.
-            for c in 0..m2 {
-                let gc = &gs[c * n..(c + 1) * n];
-                let mut v = [dot(h0, gc), dot(h1, gc), dot(h2, gc)];
-                if c % 2 == 1 {
-                    for (r, vr) in v.iter_mut().enumerate() {
-                        *vr += bs[3 * (c / 2) + r];
-                    }
-                }
-                ws.rho[3 * c..3 * c + 3].copy_from_slice(&v);
-                for r in 0..3 {
-                    ws.w[3 * c + r] = s_inv[(r, 0)] * v[0] + s_inv[(r, 1)] * v[1] + s_inv[(r, 2)] * v[2];
+        let bs = b.as_slice(); // 3 × m, column-major
+        // The inactive candidates are carried along (their numbers are not read; a new
+        // candidate starts from G(τ)), so that every loop runs over all of them.
+        let cm = m2 * ns;
+        let (rho0, rest) = ws.rho.split_at_mut(cm);
+        let (rho1, rho2) = rest.split_at_mut(cm);
+        let (w0, rest) = ws.w.split_at_mut(cm);
+        let (w1, w2) = rest.split_at_mut(cm);
+        // ρ = H G + [0 bᵢ], column by column: Σⱼ over the rows in order (as a dot product).
+        for c in 0..m2 {
+            let col = c * ns..(c + 1) * ns;
+            let (r0, r1, r2) = (&mut rho0[col.clone()], &mut rho1[col.clone()], &mut rho2[col.clone()]);
+            r0.fill(0.0);
+            r1.fill(0.0);
+            r2.fill(0.0);
+            for &j in &ws.rows_h {
+                let (h0, h1, h2) = (ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]);
+                let gj = &self.g[(j * m2 + c) * ns..(j * m2 + c + 1) * ns];
+                for (((a, b), d), g) in r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut()).zip(gj) {
+                    *a += h0 * g;
+                    *b += h1 * g;
+                    *d += h2 * g;
                 }
             }
-            // Σ ρᵀ S⁻¹ ρ (symmetric: the upper triangle, mirrored) and Σ ρᵀ S⁻¹ e.
-            let gram = s.gram.as_mut_slice(); // 2m × 2m
-            for c in 0..m2 {
-                let wc = &ws.w[3 * c..3 * c + 3];
-                for r in 0..=c {
-                    let rr = &ws.rho[3 * r..3 * r + 3];
-                    let v = rr[0] * wc[0] + rr[1] * wc[1] + rr[2] * wc[2];
-                    gram[c * m2 + r] += v;
-                    if r != c {
-                        gram[r * m2 + c] += v;
-                    }
-                }
-                s.rhs[c] += wc[0] * e[0] + wc[1] * e[1] + wc[2] * e[2];
-            }
-            // G ← G − K ρ.
-            for c in 0..m2 {
-                let (r0, r1, r2) = (ws.rho[3 * c], ws.rho[3 * c + 1], ws.rho[3 * c + 2]);
-                let gc = &mut gs[c * n..(c + 1) * n];
-                for (((g, a), b), d) in gc.iter_mut().zip(k0).zip(k1).zip(k2) {
-                    *g -= a * r0 + b * r1 + d * r2;
+            if c % 2 == 1 {
+                let bi = &bs[3 * (c / 2)..3 * (c / 2) + 3];
+                for ((a, b), d) in r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut()) {
+                    *a += bi[0];
+                    *b += bi[1];
+                    *d += bi[2];
                 }
             }
-            s.len += 1;
+            // W = S⁻¹ ρ.
+            let (x0, x1, x2) = (&mut w0[col.clone()], &mut w1[col.clone()], &mut w2[col]);
+            for (((((a, b), d), p), q), t) in
+                x0.iter_mut().zip(x1.iter_mut()).zip(x2.iter_mut()).zip(&*r0).zip(&*r1).zip(&*r2)
+            {
+                *a = s_inv[(0, 0)] * p + s_inv[(0, 1)] * q + s_inv[(0, 2)] * t;
+                *b = s_inv[(1, 0)] * p + s_inv[(1, 1)] * q + s_inv[(1, 2)] * t;
+                *d = s_inv[(2, 0)] * p + s_inv[(2, 1)] * q + s_inv[(2, 2)] * t;
+            }
+        }
+        // Σ ρᵀ S⁻¹ ρ (its upper triangle: ρ_rᵀ W_c, r ≤ c) and Σ ρᵀ S⁻¹ e.
+        for c in 0..m2 {
+            let col = c * ns..(c + 1) * ns;
+            let (x0, x1, x2) = (&w0[col.clone()], &w1[col.clone()], &w2[col.clone()]);
+            for r in 0..=c {
+                let row = r * ns..(r + 1) * ns;
+                let (p, q, t) = (&rho0[row.clone()], &rho1[row.clone()], &rho2[row]);
+                let acc = &mut self.gram[(r * m2 + c) * ns..(r * m2 + c + 1) * ns];
+                for ((((((v, p), q), t), a), b), d) in acc.iter_mut().zip(p).zip(q).zip(t).zip(x0).zip(x1).zip(x2) {
+                    *v += p * a + q * b + t * d;
+                }
+            }
+            for (((v, a), b), d) in self.rhs[col].iter_mut().zip(x0).zip(x1).zip(x2) {
+                *v += a * e[0] + b * e[1] + d * e[2];
+            }
+        }
+        // G ← G − K ρ.
+        for c in 0..m2 {
+            let col = c * ns..(c + 1) * ns;
+            let (p, q, t) = (&rho0[col.clone()], &rho1[col.clone()], &rho2[col]);
+            for &j in &ws.rows_k {
+                let (k0, k1, k2) = (ks[j], ks[n + j], ks[2 * n + j]);
+                let gj = &mut self.g[(j * m2 + c) * ns..(j * m2 + c + 1) * ns];
+                for (((g, p), q), t) in gj.iter_mut().zip(p).zip(q).zip(t) {
+                    *g -= k0 * p + k1 * q + k2 * t;
+                }
+            }
+        }
+        for s in 0..ns {
+            if self.active[s] {
+                self.len[s] += 1;
+            }
         }
     }
 
