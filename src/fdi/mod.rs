@@ -399,8 +399,8 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            sig: Signatures::new(2 * m + N_NUISANCE, m, cfg.window, ONSET_STEP),
-            pair_bound: PairBound::new(m, cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
+            sig: Signatures::new(2 * m + N_NUISANCE, &af.b, cfg.window, ONSET_STEP),
+            pair_bound: PairBound::new(m + 3, cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
             #[cfg(test)]
             fit_every_pair: false,
             best: None,
@@ -570,7 +570,7 @@ impl Fdi {
         if !std::mem::replace(&mut self.pending, false) {
             return None;
         }
-        self.sig.push(&self.ws.h, &self.ws.k, &self.s_inv, &self.e, &self.b, &self.phi_before);
+        self.sig.push(&self.ws.h, &self.ws.k, &self.s_inv, &self.e, &self.phi_before);
         self.detect()
     }
 
@@ -900,14 +900,18 @@ impl Fdi {
         // is at most t (`bound.rs`).
         let t = fit.glr + self.cfg.pair_margin;
         let n_free = (0..m).filter(|&i| free(i)).count();
-        let bounded = (2..=32).contains(&n_free);
+        let bounded = (2..=61).contains(&n_free);
         if bounded {
+            // The free surfaces' effectiveness columns and the three q columns.
             let mut cols = [0usize; 64];
             let mut nc = 0;
             for i in (0..m).filter(|&i| free(i)) {
-                cols[nc] = 2 * i;
-                cols[nc + 1] = 2 * i + 1;
-                nc += 2;
+                cols[nc] = i;
+                nc += 1;
+            }
+            for q in 0..3 {
+                cols[nc] = m + q;
+                nc += 1;
             }
             self.pair_bound.compute(&self.sig, &cols[..nc]);
         }
@@ -916,21 +920,6 @@ impl Fdi {
         #[cfg(not(test))]
         let every = false;
         let skip = |s: usize| !every && bounded && self.pair_bound.ub[s] <= t;
-        {
-            use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
-            static C: [AtomicUsize; 3] = [AtomicUsize::new(0), AtomicUsize::new(0), AtomicUsize::new(0)];
-            let min_len = (self.cfg.window / 5).max(1);
-            for s in 0..self.sig.slots() {
-                if self.sig.has(s, min_len) {
-                    C[0].fetch_add(1, Relaxed);
-                    if skip(s) { C[1].fetch_add(1, Relaxed); }
-                    if self.pair_bound.ub[s].is_infinite() { C[2].fetch_add(1, Relaxed); }
-                }
-            }
-            if self.samples % 1000 == 0 {
-                eprintln!("DBG sample {} cand {} skipped {} inf {} t {t} ub {:?}", self.samples, C[0].load(Relaxed), C[1].load(Relaxed), C[2].load(Relaxed), &self.pair_bound.ub[..8]);
-            }
-        }
         for i in (0..m).filter(|&i| free(i)) {
             for j in (i + 1..m).filter(|&j| free(j)) {
                 if let Some(f) = self.fit(&[i, j], skip)

@@ -25,12 +25,23 @@
 //! Onset candidates τ are started every `step` samples and each is followed for
 //! `window` samples, so that the change time is estimated to within `step`.
 //!
-//! The layout (issue 12, a bank 3× cheaper): every candidate obeys the same recursion with
+//! The offsets' signatures are images of three (issue 12, a bank 3× cheaper). The
+//! recursion of an offset column is linear in its forcing bᵢ and starts from 0, so with
+//! G_q the signature of a unit moment offset (forcing I₃, three columns q₀, q₁, q₂),
+//!
+//!   G(k) e_cᵢ = G_q(k) bᵢ,   ρ(k) e_cᵢ = ρ_q(k) bᵢ,
+//!
+//! exactly (induction over k). The bank follows the m effectiveness columns and the three
+//! q columns, m + 3 = 10 instead of 2m = 14, and forms the offsets' entries of Σ ρᵀS⁻¹ρ,
+//! Σ ρᵀS⁻¹e and G from them when read: N(aᵢ, cⱼ) = N(aᵢ, q) bⱼ, N(cᵢ, cⱼ) = bᵢᵀ N(q, q) bⱼ,
+//! g(cᵢ) = bᵢᵀ g(q), G e_cⱼ = G_q bⱼ (the same numbers to rounding).
+//!
+//! The layout (issue 12): every candidate obeys the same recursion with
 //! the same H, K and S⁻¹, so the candidates are the innermost index of every array (G's
 //! entry (j, c) of all candidates is one contiguous run): each product above is a loop
 //! over the candidates with the same coefficient, which the compiler vectorises. Each
 //! entry is still computed by the same expression in the same order as one candidate at a
-//! time (`signature_reference.rs`, kept for the tests), so the numbers are the same. Rows
+//! time (`signature_reference.rs`, kept for the tests). Rows
 //! j of G whose H column is zero (the offsets cⱼ of undeclared surfaces) add nothing to ρ,
 //! and rows whose K row is zero (the same) do not change: both are skipped, exactly.
 
@@ -39,6 +50,10 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 /// The onset candidates of the last `window` samples, candidate-innermost (see above).
 pub(super) struct Signatures {
     m: usize,
+    /// The columns followed: m effectiveness columns, then the three q columns.
+    nb: usize,
+    /// The nominal B (3 × m, column-major): bⱼ maps the q columns to cⱼ's.
+    b: Vec<f64>,
     /// Filter states (G's rows).
     n: usize,
     /// Candidates (slots of the ring), the innermost stride of every array.
@@ -54,18 +69,18 @@ pub(super) struct Signatures {
     len: Vec<usize>,
     /// φ̂ at τ, the effectiveness the change is measured from: (i, s) at i·ns + s.
     phi0: Vec<f64>,
-    /// G: n × 2m per candidate, columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1: (j, c, s) at
-    /// (j·2m + c)·ns + s.
+    /// G: n × (m + 3) per candidate, columns aᵢ at i, q_r at m + r: (j, c, s) at
+    /// (j·nb + c)·ns + s.
     g: Vec<f64>,
-    /// Σ ρᵀ S⁻¹ ρ (2m × 2m, symmetric: the upper triangle r ≤ c kept, (r, c, s) at
-    /// (r·2m + c)·ns + s) and Σ ρᵀ S⁻¹ e (2m: (c, s) at c·ns + s) since τ.
+    /// Σ ρᵀ S⁻¹ ρ (nb × nb, symmetric: the upper triangle r ≤ c kept, (r, c, s) at
+    /// (r·nb + c)·ns + s) and Σ ρᵀ S⁻¹ e (nb: (c, s) at c·ns + s) since τ, of those columns.
     gram: Vec<f64>,
     rhs: Vec<f64>,
     /// Buffers of `push`, sized at construction (issue 12: no heap allocation per sample).
     ws: Work,
 }
 
-/// ρ (3 × 2m) and S⁻¹ρ per candidate, (r, c, s) at (r·2m + c)·ns + s; H's rows (3 × n,
+/// ρ (3 × nb) and S⁻¹ρ per candidate, (r, c, s) at (r·nb + c)·ns + s; H's rows (3 × n,
 /// row-major); the rows of G that H reads and that K changes.
 struct Work {
     rho: Vec<f64>,
@@ -76,22 +91,25 @@ struct Work {
 }
 
 impl Signatures {
-    /// `n` filter states, `m` surfaces; a new onset every `step` samples,
-    /// each followed for `window` samples.
-    pub fn new(n: usize, m: usize, window: usize, step: usize) -> Self {
+    /// `n` filter states, `m` surfaces of nominal effectiveness `b` (3 × m); a new onset
+    /// every `step` samples, each followed for `window` samples.
+    pub fn new(n: usize, b: &DMatrix<f64>, window: usize, step: usize) -> Self {
+        let m = b.ncols();
         let step = step.max(1);
         let window = window.max(1);
         let ns = window.div_ceil(step) + 1;
-        let m2 = 2 * m;
+        let nb = m + 3;
         let ws = Work {
-            rho: vec![0.0; 3 * m2 * ns],
-            w: vec![0.0; 3 * m2 * ns],
+            rho: vec![0.0; 3 * nb * ns],
+            w: vec![0.0; 3 * nb * ns],
             ht: vec![0.0; 3 * n],
             rows_h: Vec::with_capacity(n),
             rows_k: Vec::with_capacity(n),
         };
         Self {
             m,
+            nb,
+            b: b.as_slice().to_vec(),
             n,
             ns,
             step,
@@ -101,9 +119,9 @@ impl Signatures {
             active: vec![false; ns],
             len: vec![0; ns],
             phi0: vec![0.0; m * ns],
-            g: vec![0.0; n * m2 * ns],
-            gram: vec![0.0; m2 * m2 * ns],
-            rhs: vec![0.0; m2 * ns],
+            g: vec![0.0; n * nb * ns],
+            gram: vec![0.0; nb * nb * ns],
+            rhs: vec![0.0; nb * ns],
             ws,
         }
     }
@@ -130,43 +148,81 @@ impl Signatures {
         self.phi0[i * self.ns + s]
     }
 
-    /// Entry (r, c) of candidate `s`'s Σ ρᵀ S⁻¹ ρ.
+    /// Entry (r, c), r ≤ c, of the followed columns' Σ ρᵀ S⁻¹ ρ at candidate `s`.
+    fn gb(&self, s: usize, r: usize, c: usize) -> f64 {
+        self.gram[(r * self.nb + c) * self.ns + s]
+    }
+
+    /// bⱼ's component r.
+    fn bj(&self, j: usize, r: usize) -> f64 {
+        self.b[3 * j + r]
+    }
+
+    /// Entry (r, c) of candidate `s`'s Σ ρᵀ S⁻¹ ρ over the hypotheses' columns (aᵢ, cᵢ)
+    /// of surface i at 2i, 2i + 1 (symmetric: the same number for (c, r)).
     pub fn gram(&self, s: usize, r: usize, c: usize) -> f64 {
         let (r, c) = if r <= c { (r, c) } else { (c, r) };
-        self.gram[(r * 2 * self.m + c) * self.ns + s]
+        let m = self.m;
+        match (r % 2, c % 2) {
+            (0, 0) => self.gb(s, r / 2, c / 2),
+            (1, 1) => {
+                // bᵢᵀ N(q, q) bⱼ.
+                let (i, j) = (r / 2, c / 2);
+                let mut v = 0.0;
+                for p in 0..3 {
+                    let mut w = 0.0;
+                    for q in 0..3 {
+                        w += self.gb(s, m + p.min(q), m + p.max(q)) * self.bj(j, q);
+                    }
+                    v += self.bj(i, p) * w;
+                }
+                v
+            }
+            _ => {
+                // N(aᵢ, q) bⱼ.
+                let (i, j) = if r % 2 == 0 { (r / 2, c / 2) } else { (c / 2, r / 2) };
+                (0..3).map(|q| self.gb(s, i, m + q) * self.bj(j, q)).sum()
+            }
+        }
     }
 
-    /// Entry c of candidate `s`'s Σ ρᵀ S⁻¹ e.
+    /// Entry c of candidate `s`'s Σ ρᵀ S⁻¹ e (columns as [`gram`](Self::gram)).
     pub fn rhs(&self, s: usize, c: usize) -> f64 {
-        self.rhs[c * self.ns + s]
+        let ns = self.ns;
+        if c % 2 == 0 {
+            self.rhs[c / 2 * ns + s]
+        } else {
+            (0..3).map(|q| self.rhs[(self.m + q) * ns + s] * self.bj(c / 2, q)).sum()
+        }
     }
 
-    /// Entry (j, c) of candidate `s`'s G.
+    /// Entry (j, c) of candidate `s`'s G (columns as [`gram`](Self::gram)).
     pub fn g(&self, s: usize, j: usize, c: usize) -> f64 {
-        self.g[(j * 2 * self.m + c) * self.ns + s]
+        let at = |c: usize| self.g[(j * self.nb + c) * self.ns + s];
+        if c % 2 == 0 { at(c / 2) } else { (0..3).map(|q| at(self.m + q) * self.bj(c / 2, q)).sum() }
     }
 
-    /// The upper triangle of Σ ρᵀ S⁻¹ ρ and Σ ρᵀ S⁻¹ e of every candidate, laid out as
-    /// described at the fields (for loops over all candidates at once).
-    pub fn sums(&self) -> (&[f64], &[f64]) {
-        (&self.gram, &self.rhs)
+    /// The upper triangle of Σ ρᵀ S⁻¹ ρ and Σ ρᵀ S⁻¹ e of the followed columns (aᵢ at i,
+    /// q_r at m + r) of every candidate, laid out as described at the fields (for loops
+    /// over all candidates at once), and their number m + 3.
+    pub fn sums(&self) -> (&[f64], &[f64], usize) {
+        (&self.gram, &self.rhs, self.nb)
     }
 
     /// One sample: `h` (3 × n), the gain `k` (n × 3) the filter uses at it,
-    /// S⁻¹, the innovation `e`, the nominal B (3 × m) and φ̂ before the update.
+    /// S⁻¹, the innovation `e` and φ̂ before the update.
     pub fn push(
         &mut self,
         h: &DMatrix<f64>,
         k: &DMatrix<f64>,
         s_inv: &Matrix3<f64>,
         e: &Vector3<f64>,
-        b: &DMatrix<f64>,
         phi: &DVector<f64>,
     ) {
         let (m, n, ns) = (self.m, self.n, self.ns);
-        let m2 = 2 * m;
+        let nb = self.nb;
         if self.count.is_multiple_of(self.step) {
-            // A new candidate τ at this sample: G(τ) = [e_φᵢ 0], empty sums.
+            // A new candidate τ at this sample: G(τ) = [e_φᵢ 0] (q columns 0), empty sums.
             let s = self.next;
             self.next = (self.next + 1) % ns;
             self.active[s] = true;
@@ -175,14 +231,14 @@ impl Signatures {
                 self.phi0[i * ns + s] = phi[i];
             }
             for j in 0..n {
-                for c in 0..m2 {
-                    self.g[(j * m2 + c) * ns + s] = if c % 2 == 0 && j == c / 2 { 1.0 } else { 0.0 };
+                for c in 0..nb {
+                    self.g[(j * nb + c) * ns + s] = if j == c && c < m { 1.0 } else { 0.0 };
                 }
             }
-            for rc in 0..m2 * m2 {
+            for rc in 0..nb * nb {
                 self.gram[rc * ns + s] = 0.0;
             }
-            for c in 0..m2 {
+            for c in 0..nb {
                 self.rhs[c * ns + s] = 0.0;
             }
         }
@@ -204,16 +260,15 @@ impl Signatures {
         ws.rows_k.clear();
         ws.rows_k.extend((0..n).filter(|&j| (0..3).any(|r| k[(j, r)] != 0.0)));
         let ks = k.as_slice(); // n × 3, column-major
-        let bs = b.as_slice(); // 3 × m, column-major
         // The inactive candidates are carried along (their numbers are not read; a new
         // candidate starts from G(τ)), so that every loop runs over all of them.
-        let cm = m2 * ns;
+        let cm = nb * ns;
         let (rho0, rest) = ws.rho.split_at_mut(cm);
         let (rho1, rho2) = rest.split_at_mut(cm);
         let (w0, rest) = ws.w.split_at_mut(cm);
         let (w1, w2) = rest.split_at_mut(cm);
-        // ρ = H G + [0 bᵢ], column by column: Σⱼ over the rows in order (as a dot product).
-        for c in 0..m2 {
+        // ρ = H G + [0 I₃], column by column: Σⱼ over the rows in order (as a dot product).
+        for c in 0..nb {
             let col = c * ns..(c + 1) * ns;
             let (r0, r1, r2) = (&mut rho0[col.clone()], &mut rho1[col.clone()], &mut rho2[col.clone()]);
             r0.fill(0.0);
@@ -221,20 +276,20 @@ impl Signatures {
             r2.fill(0.0);
             for &j in &ws.rows_h {
                 let (h0, h1, h2) = (ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]);
-                let gj = &self.g[(j * m2 + c) * ns..(j * m2 + c + 1) * ns];
+                let gj = &self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns];
                 for (((a, b), d), g) in r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut()).zip(gj) {
                     *a += h0 * g;
                     *b += h1 * g;
                     *d += h2 * g;
                 }
             }
-            if c % 2 == 1 {
-                let bi = &bs[3 * (c / 2)..3 * (c / 2) + 3];
-                for ((a, b), d) in r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut()) {
-                    *a += bi[0];
-                    *b += bi[1];
-                    *d += bi[2];
-                }
+            if c >= m {
+                let r = match c - m {
+                    0 => &mut *r0,
+                    1 => &mut *r1,
+                    _ => &mut *r2,
+                };
+                r.iter_mut().for_each(|v| *v += 1.0);
             }
             // W = S⁻¹ ρ.
             let (x0, x1, x2) = (&mut w0[col.clone()], &mut w1[col.clone()], &mut w2[col]);
@@ -247,13 +302,13 @@ impl Signatures {
             }
         }
         // Σ ρᵀ S⁻¹ ρ (its upper triangle: ρ_rᵀ W_c, r ≤ c) and Σ ρᵀ S⁻¹ e.
-        for c in 0..m2 {
+        for c in 0..nb {
             let col = c * ns..(c + 1) * ns;
             let (x0, x1, x2) = (&w0[col.clone()], &w1[col.clone()], &w2[col.clone()]);
             for r in 0..=c {
                 let row = r * ns..(r + 1) * ns;
                 let (p, q, t) = (&rho0[row.clone()], &rho1[row.clone()], &rho2[row]);
-                let acc = &mut self.gram[(r * m2 + c) * ns..(r * m2 + c + 1) * ns];
+                let acc = &mut self.gram[(r * nb + c) * ns..(r * nb + c + 1) * ns];
                 for ((((((v, p), q), t), a), b), d) in acc.iter_mut().zip(p).zip(q).zip(t).zip(x0).zip(x1).zip(x2) {
                     *v += p * a + q * b + t * d;
                 }
@@ -263,12 +318,12 @@ impl Signatures {
             }
         }
         // G ← G − K ρ.
-        for c in 0..m2 {
+        for c in 0..nb {
             let col = c * ns..(c + 1) * ns;
             let (p, q, t) = (&rho0[col.clone()], &rho1[col.clone()], &rho2[col]);
             for &j in &ws.rows_k {
                 let (k0, k1, k2) = (ks[j], ks[n + j], ks[2 * n + j]);
-                let gj = &mut self.g[(j * m2 + c) * ns..(j * m2 + c + 1) * ns];
+                let gj = &mut self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns];
                 for (((g, p), q), t) in gj.iter_mut().zip(p).zip(q).zip(t) {
                     *g -= k0 * p + k1 * q + k2 * t;
                 }
