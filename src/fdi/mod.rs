@@ -817,8 +817,10 @@ impl Fdi {
             let mut g: Vector4<f64> = Vector4::zeros();
             for (r, &cr) in cols.iter().enumerate() {
                 g[r] = self.sig.rhs(slot, cr);
-                for (c, &cc) in cols.iter().enumerate() {
+                // Symmetric (the same number either way): the upper triangle, mirrored.
+                for (c, &cc) in cols.iter().enumerate().skip(r) {
                     n[(r, c)] = self.sig.gram(slot, cr, cc);
+                    n[(c, r)] = n[(r, c)];
                 }
             }
             if let Some(f) = self.fit_constrained(set, &phi0, &n, &g, false)

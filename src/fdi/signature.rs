@@ -139,67 +139,68 @@ impl Signatures {
     }
 
     /// Candidate `s` is followed and has at least `min_len` samples.
+    #[inline]
     pub fn has(&self, s: usize, min_len: usize) -> bool {
         self.active[s] && self.len[s] >= min_len
     }
 
     /// φ̂ᵢ at candidate `s`'s onset.
+    #[inline]
     pub fn phi0(&self, s: usize, i: usize) -> f64 {
         self.phi0[i * self.ns + s]
     }
 
-    /// Entry (r, c), r ≤ c, of the followed columns' Σ ρᵀ S⁻¹ ρ at candidate `s`.
-    fn gb(&self, s: usize, r: usize, c: usize) -> f64 {
-        self.gram[(r * self.nb + c) * self.ns + s]
-    }
-
-    /// bⱼ's component r.
-    fn bj(&self, j: usize, r: usize) -> f64 {
-        self.b[3 * j + r]
-    }
-
     /// Entry (r, c) of candidate `s`'s Σ ρᵀ S⁻¹ ρ over the hypotheses' columns (aᵢ, cᵢ)
     /// of surface i at 2i, 2i + 1 (symmetric: the same number for (c, r)).
+    #[inline]
     pub fn gram(&self, s: usize, r: usize, c: usize) -> f64 {
         let (r, c) = if r <= c { (r, c) } else { (c, r) };
-        let m = self.m;
+        let (m, nb, ns) = (self.m, self.nb, self.ns);
+        let at = |r: usize, c: usize| self.gram[(r * nb + c) * ns + s];
+        let bj = |j: usize| &self.b[3 * j..3 * j + 3];
         match (r % 2, c % 2) {
-            (0, 0) => self.gb(s, r / 2, c / 2),
+            (0, 0) => at(r / 2, c / 2),
             (1, 1) => {
-                // bᵢᵀ N(q, q) bⱼ.
-                let (i, j) = (r / 2, c / 2);
-                let mut v = 0.0;
-                for p in 0..3 {
-                    let mut w = 0.0;
-                    for q in 0..3 {
-                        w += self.gb(s, m + p.min(q), m + p.max(q)) * self.bj(j, q);
-                    }
-                    v += self.bj(i, p) * w;
-                }
-                v
+                // bᵢᵀ (N(q, q) bⱼ).
+                let (bi, bj) = (bj(r / 2), bj(c / 2));
+                let (q00, q01, q02) = (at(m, m), at(m, m + 1), at(m, m + 2));
+                let (q11, q12, q22) = (at(m + 1, m + 1), at(m + 1, m + 2), at(m + 2, m + 2));
+                let w0 = q00 * bj[0] + q01 * bj[1] + q02 * bj[2];
+                let w1 = q01 * bj[0] + q11 * bj[1] + q12 * bj[2];
+                let w2 = q02 * bj[0] + q12 * bj[1] + q22 * bj[2];
+                bi[0] * w0 + bi[1] * w1 + bi[2] * w2
             }
             _ => {
                 // N(aᵢ, q) bⱼ.
                 let (i, j) = if r % 2 == 0 { (r / 2, c / 2) } else { (c / 2, r / 2) };
-                (0..3).map(|q| self.gb(s, i, m + q) * self.bj(j, q)).sum()
+                let bj = bj(j);
+                at(i, m) * bj[0] + at(i, m + 1) * bj[1] + at(i, m + 2) * bj[2]
             }
         }
     }
 
     /// Entry c of candidate `s`'s Σ ρᵀ S⁻¹ e (columns as [`gram`](Self::gram)).
+    #[inline]
     pub fn rhs(&self, s: usize, c: usize) -> f64 {
-        let ns = self.ns;
+        let (m, ns) = (self.m, self.ns);
         if c % 2 == 0 {
             self.rhs[c / 2 * ns + s]
         } else {
-            (0..3).map(|q| self.rhs[(self.m + q) * ns + s] * self.bj(c / 2, q)).sum()
+            let bj = &self.b[3 * (c / 2)..3 * (c / 2) + 3];
+            self.rhs[m * ns + s] * bj[0] + self.rhs[(m + 1) * ns + s] * bj[1] + self.rhs[(m + 2) * ns + s] * bj[2]
         }
     }
 
     /// Entry (j, c) of candidate `s`'s G (columns as [`gram`](Self::gram)).
+    #[inline]
     pub fn g(&self, s: usize, j: usize, c: usize) -> f64 {
         let at = |c: usize| self.g[(j * self.nb + c) * self.ns + s];
-        if c % 2 == 0 { at(c / 2) } else { (0..3).map(|q| at(self.m + q) * self.bj(c / 2, q)).sum() }
+        if c % 2 == 0 {
+            at(c / 2)
+        } else {
+            let bj = &self.b[3 * (c / 2)..3 * (c / 2) + 3];
+            at(self.m) * bj[0] + at(self.m + 1) * bj[1] + at(self.m + 2) * bj[2]
+        }
     }
 
     /// The upper triangle of Σ ρᵀ S⁻¹ ρ and Σ ρᵀ S⁻¹ e of the followed columns (aᵢ at i,
