@@ -1,3 +1,7 @@
+//! The bank before issue 12's candidate-innermost rewrite (`signature.rs`), one candidate
+//! at a time over all 2m columns, kept as the tests' reference (`tests.rs`: the new bank
+//! must give its numbers). Its documentation as it was:
+//!
 //! The adaptive filter's own failure signatures, for the GLR bank (issue 11).
 //!
 //! Willsky & Jones, "A generalized likelihood ratio approach to the detection

@@ -158,3 +158,192 @@ fn never_more_than_max_declared_and_offsets_within_the_limits() {
     });
     assert!(most >= 1, "nothing declared: a weak test");
 }
+
+/// Open-loop data as in `drive` (u uniform in ±3 deg, ideal actuators; the effectiveness
+/// 1 until sample `onset`, `phi` from then on), with every sample's filter update (`measure`) and bank update (`finish`) visible to `each`: it gets
+/// the estimator between the two, and again after.
+fn drive_split(
+    af: &Airframe,
+    fdis: &mut [Fdi],
+    phi: &[f64],
+    onset: usize,
+    n: usize,
+    seed: u64,
+    mut between: impl FnMut(&Fdi, usize),
+    mut after: impl FnMut(&[Fdi], usize),
+) {
+    let r = noise_cov(af, &fdis[0].cfg);
+    let l = r.cholesky().unwrap().l();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let uni = rand_distr::Uniform::new(-3.0, 3.0).unwrap();
+    let mut x = DVector::zeros(5);
+    fdis.iter_mut().for_each(|f| drop(f.observe(&x)));
+    for k in 0..n {
+        let u = DVector::from_fn(7, |_, _| uni.sample(&mut rng));
+        let h = DMatrix::from_fn(3, 7, |i, j| af.b[(i, j)] * u[j]);
+        let clean = if k < onset { &h * DVector::from_element(7, 1.0) } else { &h * DVector::from_column_slice(phi) };
+        let z = Vector3::new(unit.sample(&mut rng), unit.sample(&mut rng), unit.sample(&mut rng));
+        let y = Vector3::new(clean[0], clean[1], clean[2]) + l * z;
+        x = &af.a * &x + &af.bv * DVector::from_column_slice(y.as_slice());
+        for f in fdis.iter_mut() {
+            f.commanded(&u);
+            f.measure(&x);
+            between(f, k);
+            f.finish();
+        }
+        after(fdis, k);
+    }
+}
+
+#[test]
+fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
+    // The candidate-innermost bank with the offsets' signatures formed from the three q
+    // columns (signature.rs), against the bank it replaced (signature_reference.rs, one
+    // candidate at a time, all 2m columns), fed the same filter data at every sample:
+    // the effectiveness columns' sums and G bit for bit (the same expressions in the same
+    // order), the offsets' to rounding. Through declarations (one surface lost at sample
+    // 250; two others, one partly).
+    let af = Airframe::admire();
+    let mut cfg = FdiConfig::for_airframe(&af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.excitation = 0.0;
+    let m = af.n_surfaces();
+    let n = 2 * m + N_NUISANCE;
+    let reference = std::cell::RefCell::new(signature_reference::Signatures::new(n, m, cfg.window, ONSET_STEP));
+    let mut fdis = [Fdi::new(&af, cfg.clone())];
+    let (mut compared, mut worst) = (0usize, 0.0f64);
+    let mut declared = 0;
+    for (phi, seed) in [([1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], 21), ([1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 0.0], 22)] {
+        fdis[0].restart();
+        reference.borrow_mut().reset();
+        drive_split(
+            &af,
+            &mut fdis,
+            &phi,
+            250,
+            900,
+            seed,
+            |f, _| {
+                if f.pending() {
+                    reference.borrow_mut().push(&f.ws.h, &f.ws.k, &f.s_inv, &f.e, &f.b, &f.phi_before);
+                }
+            },
+            |fs, _| {
+                let f = &fs[0];
+                let mut rf = reference.borrow_mut();
+                if f.detections.len() > declared {
+                    // A declaration resets the bank (after this sample's push).
+                    declared = f.detections.len();
+                    rf.reset();
+                }
+                assert_eq!(f.sig.count(), rf.count());
+                for (s, slot) in rf.slots.iter().enumerate() {
+                    assert_eq!(f.sig.has(s, 0), slot.active, "candidate {s}");
+                    if !slot.active {
+                        continue;
+                    }
+                    assert!(f.sig.has(s, slot.len) && !f.sig.has(s, slot.len + 1), "candidate {s}'s length");
+                    let scale = slot.gram.amax().max(1.0);
+                    for r in 0..2 * m {
+                        for c in 0..2 * m {
+                            let (new, old) = (f.sig.gram(s, r, c), slot.gram[(r, c)]);
+                            if r % 2 == 0 && c % 2 == 0 {
+                                assert_eq!(new.to_bits(), old.to_bits(), "N({r}, {c}) at {s}");
+                            }
+                            worst = worst.max((new - old).abs() / scale);
+                        }
+                        let (new, old) = (f.sig.rhs(s, r), slot.rhs[r]);
+                        if r % 2 == 0 {
+                            assert_eq!(new.to_bits(), old.to_bits(), "g({r}) at {s}");
+                        }
+                        worst = worst.max((new - old).abs() / slot.rhs.amax().max(1.0));
+                        for j in 0..n {
+                            let (new, old) = (f.sig.g(s, j, r), slot.g[(j, r)]);
+                            if r % 2 == 0 {
+                                assert_eq!(new.to_bits(), old.to_bits(), "G({j}, {r}) at {s}");
+                            }
+                            worst = worst.max((new - old).abs() / slot.g.amax().max(1.0));
+                        }
+                    }
+                    for i in 0..m {
+                        assert_eq!(f.sig.phi0(s, i), slot.phi0[i]);
+                    }
+                    compared += 1;
+                }
+            },
+        );
+    }
+    println!("{compared} candidates compared, {declared} declarations; offsets' entries within {worst:.1e} relative");
+    assert!(declared >= 2, "the data should make the estimator declare: {declared}");
+    assert!(compared > 50_000);
+    assert!(worst < 1e-12, "offsets' entries off by {worst:e} relative");
+}
+
+#[test]
+fn pair_bound_holds_and_leaving_pairs_out_changes_nothing() {
+    // Two estimators on the same data, one fitting every pair at every candidate (the
+    // bank before the bound), one leaving out the candidates the bound rules out
+    // (bound.rs): the same estimates bit for bit, GLRs and declarations, at every
+    // sample. And at every candidate of the first, every free pair's fit there lies
+    // within the bound. Data: one surface lost, two lost (a pair is the right answer),
+    // a partial loss of two, and no fault.
+    let af = Airframe::admire();
+    let mut cfg = FdiConfig::for_airframe(&af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.excitation = 0.0;
+    let m = af.n_surfaces();
+    let min_len = (cfg.window / 5).max(1);
+    let (mut checked, mut pruned, mut pairs_declared) = (0usize, 0usize, 0usize);
+    let cases: [([f64; 7], u64); 4] = [
+        ([1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], 31),
+        ([0.0, 1.0, 1.0, 1.0, 1.0, 0.0, 1.0], 32),
+        ([1.0, 1.0, 0.5, 1.0, 1.0, 1.0, 0.4], 33),
+        ([1.0; 7], 34),
+    ];
+    for (phi, seed) in cases {
+        let mut every = Fdi::new(&af, cfg.clone());
+        every.fit_every_pair = true;
+        let mut fdis = [every, Fdi::new(&af, cfg.clone())];
+        drive_split(
+            &af,
+            &mut fdis,
+            &phi,
+            250,
+            700,
+            seed,
+            |_, _| {},
+            |fs, _| {
+                let (a, b) = (&fs[0], &fs[1]);
+                assert_eq!(a.p.as_slice(), b.p.as_slice());
+                assert_eq!(a.cov.as_slice(), b.cov.as_slice());
+                assert_eq!(a.glr, b.glr);
+                assert_eq!(a.detections, b.detections);
+                assert_eq!(a.best, b.best);
+                if a.sig.count() < a.cfg.window {
+                    return;
+                }
+                let free: Vec<usize> = (0..m).filter(|&i| !a.declared[i]).collect();
+                let t = free.iter().map(|&i| a.glr[i]).fold(f64::NEG_INFINITY, f64::max) + a.cfg.pair_margin;
+                for s in (0..a.sig.slots()).filter(|&s| a.sig.has(s, min_len)) {
+                    let ub = a.pair_bound.ub[s];
+                    pruned += usize::from(ub <= t);
+                    for (x, &i) in free.iter().enumerate() {
+                        for &j in &free[x + 1..] {
+                            if let Some(f) = a.fit(&[i, j], |o| o != s) {
+                                assert!(f.glr <= ub, "pair ({i}, {j}) at {s}: GLR {} above the bound {ub}", f.glr);
+                                checked += 1;
+                            }
+                        }
+                    }
+                }
+            },
+        );
+        pairs_declared += fdis[0].detections.windows(2).filter(|w| w[0].sample == w[1].sample).count();
+    }
+    println!(
+        "{checked} pair fits within their bound; {pruned} candidate-samples without pairs; {pairs_declared} pairs declared"
+    );
+    assert!(checked > 100_000 && pruned > 10_000);
+    assert!(pairs_declared >= 1, "no pair declared: the comparison did not cover one");
+}
