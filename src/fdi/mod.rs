@@ -804,7 +804,9 @@ impl Fdi {
             cols[2 * k + 1] = 2 * i + 1;
         }
         let cols = &cols[..dim];
-        let mut best: Option<(Fit, Matrix4<f64>, Vector4<f64>, [f64; 2])> = None;
+        // The best candidate's fit, with its N, g and φ⁰ for the variances.
+        type Best = (Fit, Matrix4<f64>, Vector4<f64>, [f64; 2]);
+        let mut best: Option<Best> = None;
         for slot in 0..self.sig.slots() {
             if !self.sig.has(slot, min_len) || skip(slot) {
                 continue;

@@ -183,7 +183,7 @@ impl Signatures {
     #[inline]
     pub fn rhs(&self, s: usize, c: usize) -> f64 {
         let (m, ns) = (self.m, self.ns);
-        if c % 2 == 0 {
+        if c.is_multiple_of(2) {
             self.rhs[c / 2 * ns + s]
         } else {
             let bj = &self.b[3 * (c / 2)..3 * (c / 2) + 3];
@@ -195,7 +195,7 @@ impl Signatures {
     #[inline]
     pub fn g(&self, s: usize, j: usize, c: usize) -> f64 {
         let at = |c: usize| self.g[(j * self.nb + c) * self.ns + s];
-        if c % 2 == 0 {
+        if c.is_multiple_of(2) {
             at(c / 2)
         } else {
             let bj = &self.b[3 * (c / 2)..3 * (c / 2) + 3];

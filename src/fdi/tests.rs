@@ -160,13 +160,12 @@ fn never_more_than_max_declared_and_offsets_within_the_limits() {
 }
 
 /// Open-loop data as in `drive` (u uniform in ±3 deg, ideal actuators; the effectiveness
-/// 1 until sample `onset`, `phi` from then on), with every sample's filter update (`measure`) and bank update (`finish`) visible to `each`: it gets
+/// 1 until sample `onset`, `phi` from then on: `fault` = (phi, onset)), with every sample's filter update (`measure`) and bank update (`finish`) visible to `each`: it gets
 /// the estimator between the two, and again after.
 fn drive_split(
     af: &Airframe,
     fdis: &mut [Fdi],
-    phi: &[f64],
-    onset: usize,
+    (phi, onset): (&[f64], usize),
     n: usize,
     seed: u64,
     mut between: impl FnMut(&Fdi, usize),
@@ -178,7 +177,9 @@ fn drive_split(
     let unit = Normal::new(0.0, 1.0).unwrap();
     let uni = rand_distr::Uniform::new(-3.0, 3.0).unwrap();
     let mut x = DVector::zeros(5);
-    fdis.iter_mut().for_each(|f| drop(f.observe(&x)));
+    for f in fdis.iter_mut() {
+        f.observe(&x);
+    }
     for k in 0..n {
         let u = DVector::from_fn(7, |_, _| uni.sample(&mut rng));
         let h = DMatrix::from_fn(3, 7, |i, j| af.b[(i, j)] * u[j]);
@@ -220,8 +221,7 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
         drive_split(
             &af,
             &mut fdis,
-            &phi,
-            250,
+            (&phi, 250),
             900,
             seed,
             |f, _| {
@@ -308,8 +308,7 @@ fn pair_bound_holds_and_leaving_pairs_out_changes_nothing() {
         drive_split(
             &af,
             &mut fdis,
-            &phi,
-            250,
+            (&phi, 250),
             700,
             seed,
             |_, _| {},
