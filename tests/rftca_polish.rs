@@ -247,44 +247,62 @@ fn measure_crossover_from_coarse_barrier_iterates() {
 }
 
 /// Wall time of the warm path in the paper loop (fault case 1, 5 passes), split into the
-/// solves it answered and the fallbacks; reported, not asserted.
+/// solves it answered (by structure: the double top eigenvalue, the k ≤ 2 points) and the
+/// fallbacks, with the Newton steps of each; reported, not asserted.
 #[test]
 #[ignore = "measurement: cargo test --release --test rftca_polish -- --ignored --nocapture"]
 fn measure_warm_path_time_in_the_paper_loop() {
     let af = Airframe::admire();
     let reqs = paper_requests(&af, FaultCase::Case1).0;
-    let pct = |v: &mut Vec<f64>, p: f64| {
-        v.sort_by(f64::total_cmp);
-        if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * p).round() as usize] }
+    let pct = |v: &mut Vec<(f64, u32)>, p: f64| {
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * p).round() as usize].0 }
     };
+    let mean_steps = |v: &[(f64, u32)]| v.iter().map(|x| f64::from(x.1)).sum::<f64>() / v.len().max(1) as f64;
     for warm_on in [false, true] {
         let mut s = RftcaFast::new(&af).with_warm_start(warm_on);
         let mut out = Allocation::neutral(&af);
         let mut bounds = Bounds::new(&af, &reqs[0]);
-        let (mut all, mut acc, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut all, mut dbl, mut pts, mut rest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for _ in 0..5 {
             s.reset_warm_start();
             for req in &reqs {
-                let before = s.polish_stats().accepted;
+                let before = s.polish_stats();
                 let t0 = std::time::Instant::now();
                 bounds.update(&af, req);
                 s.solve_into(req, &bounds, &mut out);
-                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                let dt = (t0.elapsed().as_secs_f64() * 1e6, out.iterations);
                 all.push(dt);
-                if s.polish_stats().accepted > before { acc.push(dt) } else { rest.push(dt) }
+                let after = s.polish_stats();
+                if after.double_accepted > before.double_accepted {
+                    dbl.push(dt)
+                } else if after.accepted > before.accepted {
+                    pts.push(dt)
+                } else {
+                    rest.push(dt)
+                }
             }
         }
-        let (na, nr) = (acc.len(), rest.len());
+        let n = all.len() as f64;
         eprintln!(
-            "warm start {warm_on}: all {} solves median {:.2} / p99 {:.2} µs; warm path answered {na}: median {:.2} / p99 {:.2} µs; \
-             the others {nr}: median {:.2} / p99 {:.2} µs",
+            "warm start {warm_on}: all {} solves median {:.2} / p99 {:.2} µs",
             all.len(),
             pct(&mut all, 0.5),
-            pct(&mut all, 0.99),
-            pct(&mut acc, 0.5),
-            pct(&mut acc, 0.99),
-            pct(&mut rest, 0.5),
-            pct(&mut rest, 0.99)
+            pct(&mut all, 0.99)
         );
+        for (name, v) in
+            [("warm, double λ_max", &mut dbl), ("warm, k ≤ 2 points", &mut pts), ("the others (cold)", &mut rest)]
+        {
+            eprintln!(
+                "  {name}: {} ({:.1} %), median {:.2} / p10 {:.2} / p90 {:.2} / p99 {:.2} µs, {:.2} Newton steps",
+                v.len(),
+                100.0 * v.len() as f64 / n,
+                pct(v, 0.5),
+                pct(v, 0.1),
+                pct(v, 0.9),
+                pct(v, 0.99),
+                mean_steps(v)
+            );
+        }
     }
 }
