@@ -43,34 +43,12 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING, DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
+use super::{DIVERGING, DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
-/// The symmetric 3×3 entries in the order the system stores R and the equation G − … = 0.
-const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
-
-/// Unknowns beyond the inactive u.
-pub(super) const EXTRA: usize = 16;
-
-/// Offsets after u_I of the unknowns [α, v_c, τ, p₁, the other two v, n₁, r̄, R] (c the
-/// largest |v| component, [`v_cols`]) and of the equations [centre, ‖v‖, G (6), N (3), vᵀr̄,
-/// Rv (3), trace]. α, v_c and their equations come first: the centre row α(τ − p₁) − τn₁ and
-/// the row ‖v‖² − 1 (sign-scaled so its pivot 2|v_c| is positive) have no entry in u_I or in
-/// each other's unknown, and no D_I row has an α or v entry, so both join the diagonal block
-/// of the Schur complement, which is then 14×14 rather than 16×16 (measured).
-const IA: usize = 0;
-const IT: usize = 2;
-const IP: usize = 3;
-const IN1: usize = 6;
-const IRB: usize = 7;
-const IRR: usize = 10;
-const EV: usize = 1;
-const EG: usize = 2;
-const EN: usize = 8;
-const ER: usize = 11;
-const ERV: usize = 12;
-const ETR: usize = 15;
+/// Unknowns beyond the inactive u: the free moments y.
+pub(super) const EXTRA: usize = 4;
 
 /// The inner state of the double structure (module documentation).
 #[derive(Debug, Clone, Copy)]
@@ -90,27 +68,65 @@ impl Default for Double {
     }
 }
 
-/// The columns (after u_I) of v's three components: the largest in magnitude at 1, the
-/// others at 4 and 5; and that component's index.
-fn v_cols(v: &Vector3<f64>) -> ([usize; 3], usize) {
-    let c = v.iamax();
-    let mut cols = [1; 3];
-    let mut other = 4;
-    for (x, col) in cols.iter_mut().enumerate() {
-        if x != c {
-            (*col, other) = (other, other + 1);
-        }
-    }
-    (cols, c)
-}
-
 /// An orthonormal basis (e₁, e₂) of v^⊥ (v of unit length).
 fn plane_basis(v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let i = v.iamin();
-    let mut ax = Vector3::zeros();
-    ax[i] = 1.0;
-    let e1 = v.cross(&ax).normalize();
-    (e1, v.cross(&e1))
+    let e = plane_basis_on(v, v.iamin());
+    (e.0, e.1)
+}
+
+/// The basis of [`plane_basis`] built on the coordinate axis `axis`: e₁ = v × a/‖v × a‖,
+/// e₂ = v × e₁ (a smooth function of v while the axis is kept, which the reduced system's
+/// Jacobian differentiates), and ‖v × a‖.
+fn plane_basis_on(v: &Vector3<f64>, axis: usize) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let w = v.cross(&Vector3::ith(axis, 1.0));
+    let nw = w.norm();
+    let e1 = w / nw;
+    (e1, v.cross(&e1), nw)
+}
+
+/// The inner quantities of the double structure at the current u, from the eigendecomposition
+/// of G(u) (module documentation): its eigenvalues λ (ascending) and vectors W, p₁ = λ₁ and v
+/// its eigenvector (sign kept along a run), τ = (λ₂ + λ₃)/2, n₁ = vᵀN, α = τn₁/(τ − p₁),
+/// s² = τ − α²p₁/τ, and the basis (e₁, e₂) of v^⊥ on the run's axis.
+struct Inner {
+    n: Vector3<f64>,
+    g: Matrix3<f64>,
+    lam: Vector3<f64>,
+    w: Matrix3<f64>,
+    v: Vector3<f64>,
+    tau: f64,
+    p1: f64,
+    n1: f64,
+    alpha: f64,
+    s2: f64,
+    e: [Vector3<f64>; 2],
+    nw: f64,
+    axis: usize,
+}
+
+impl Inner {
+    /// The moments r̄ = αv + m, R = α²vvᵀ + α(vmᵀ + mvᵀ) + Σ Z_ab e_a e_bᵀ of the free moments
+    /// y = (m₁, m₂, Z₁₁ − Z₂₂, Z₁₂) in the basis (v, e₁, e₂), tr Z = s²; and m, Z.
+    fn moments(&self, y: &[f64; 4]) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>, [[f64; 2]; 2]) {
+        let (v, [e1, e2], a) = (self.v, self.e, self.alpha);
+        let m = e1 * y[0] + e2 * y[1];
+        let z = [[0.5 * (self.s2 + y[2]), y[3]], [y[3], 0.5 * (self.s2 - y[2])]];
+        let mut rr = v * v.transpose() * (a * a) + (v * m.transpose() + m * v.transpose()) * a;
+        for x in 0..2 {
+            for w in 0..2 {
+                rr += self.e[x] * self.e[w].transpose() * z[x][w];
+            }
+        }
+        (v * a + m, rr, m, z)
+    }
+
+    /// y of the moments (r̄, R) in this basis (the inverse of [`Self::moments`] on the moment
+    /// equations' solution set).
+    fn free_moments(&self, rbar: &Vector3<f64>, rr: &Matrix3<f64>) -> [f64; 4] {
+        let [e1, e2] = self.e;
+        let (z11, z22, z12) = (e1.dot(&(rr * e1)), e2.dot(&(rr * e2)), e1.dot(&(rr * e2)));
+        [e1.dot(rbar), e2.dot(rbar), z11 - z22, z12]
+    }
 }
 
 impl Polish {
@@ -201,162 +217,135 @@ impl Polish {
         true
     }
 
-    /// Fill the Newton system J Δ = −F of the double structure at the current point
-    /// (unknowns [u_I, α, v_c, τ, p₁, v_others, n₁, r̄, R], equations in the order of the module
-    /// documentation); returns its size. With ∂G/∂u_l = ρ²Σⱼ(A_{l,j}Mⱼᵀ + MⱼA_{l,j}ᵀ):
-    /// ∂Dₖ/∂u_l = (ρ²/τ)Σⱼ A_{k,j}ᵀRA_{l,j} + εₖδₖₗ, ∂Dₖ/∂τ = −(ρ²/τ²)Σⱼ A_{k,j}ᵀRMⱼ,
-    /// ∂Dₖ/∂r̄ = cₖᵀ, ∂Dₖ/∂R_ab = (ρ²/τ)Σⱼ(A_{k,j,a}M_{j,b} + [a ≠ b] A_{k,j,b}M_{j,a});
-    /// the other rows are polynomials of degree ≤ 3 whose derivatives are written out below.
-    pub(super) fn double_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+    /// The inner quantities ([`Inner`]) at the current u, v's sign kept from `self.dbl.v` (the
+    /// previous iterate's) and stored there; None if G has no separated simple p₁ below a top pair.
+    fn double_inner(&mut self, p: &Problem, axis: usize) -> Option<Inner> {
+        let (n, g) = self.eval(p);
+        let (lam, w) = sym_eigen3(&g);
+        let p1 = lam[0];
+        let tau = 0.5 * (lam[1] + lam[2]);
+        if !(tau > 0.0 && tau - p1 > 1e-9 * tau) {
+            return None;
+        }
+        let mut v: Vector3<f64> = w.column(0).into_owned();
+        if v.dot(&self.dbl.v) < 0.0 {
+            v = -v;
+        }
+        self.dbl.v = v;
+        let n1 = v.dot(&n);
+        let alpha = tau * n1 / (tau - p1);
+        let s2 = tau - alpha * alpha * p1 / tau;
+        let (e1, e2, nw) = plane_basis_on(&v, axis);
+        (nw > 1e-3).then_some(Inner { n, g, lam, w, v, tau, p1, n1, alpha, s2, e: [e1, e2], nw, axis })
+    }
+
+    /// Fill the reduced Newton system J Δ = −F in (u_I, y) at the current u (`inn` from
+    /// [`Self::double_inner`] there); returns its size ni + 4. Equations: D_I = 0 with the
+    /// moments of [`Inner::moments`], and the 4 conditions on u, H₁₁ − H₂₂ = 0, H₁₂ = 0
+    /// (H = EᵀGE: λ₂ = λ₃) and EᵀN = 0 (N ⊥ the plane). The Jacobian is exact: with
+    /// G_l = ∂G/∂u_l = ρ²(T_l + T_lᵀ), T_l = Σⱼ A_{l,j}Mⱼᵀ, first-order perturbation of the
+    /// simple p₁ gives dp₁ = vᵀG_lv, dv = −Σ_{i=2,3} wᵢwᵢᵀG_lv/(λᵢ − p₁), and then
+    /// dτ = (tr G_l − dp₁)/2, dn₁ = dvᵀN + vᵀc_l, dα, ds², de₁ = (I − e₁e₁ᵀ)(dv × a)/‖v × a‖,
+    /// de₂ = dv × e₁ + v × de₁, dr̄ and dR by the product rule on [`Inner::moments`];
+    /// ∂D_k/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩ + ε_kδ_kl,
+    /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
+    /// (checked against central differences in the unit test).
+    fn reduced_system(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
-        let Double { tau, p1, v, n1, alpha, rbar, rr } = self.dbl;
-        let (vc, lead) = v_cols(&v);
-        let vcol = vc.map(|x| ni + x);
-        // Every entry written below is written at every call (the pattern depends on dim and
-        // v's leading component only).
-        let layout = dim * 3 + lead + 1;
-        if self.jac_double != layout {
-            self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
-            self.jac_double = layout;
-        }
         let r2 = p.rho * p.rho;
-        let (it, ip, in1, ia, irb, irr) = (ni + IT, ni + IP, ni + IN1, ni + IA, ni + IRB, ni + IRR);
+        let (tau, p1, v, n1, alpha) = (inn.tau, inn.p1, inn.v, inn.n1, inn.alpha);
+        let c = r2 / tau;
+        let [e1, e2] = inn.e;
+        let (rbar, rr, m, z) = inn.moments(y);
+        for &k in &self.inact {
+            let mut t = Matrix3::zeros();
+            for &j in p.js(k) {
+                t += p.a[k * p.q + j] * self.mcol[j].transpose();
+            }
+            self.tk[k] = t;
+        }
+        // D_I and ∂D_I/∂y; ⟨R, T_k⟩ kept in `beta`.
         for (row, &k) in self.inact.iter().enumerate() {
-            let (d, s) = self.double_d(p, k, &rbar, &rr, tau);
-            self.rhs[row] = -d;
+            let t = &self.tk[k];
+            let s = rr.component_mul(t).sum();
+            self.beta[k] = s;
+            self.rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
+            let (te1, te2, tv) = (t * e1, t * e2, t * v);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            for (col, &l) in self.inact.iter().enumerate() {
-                let mut t = 0.0;
+            jr[ni] = p.c[k].dot(&e1) + c * alpha * (v.dot(&te1) + e1.dot(&tv));
+            jr[ni + 1] = p.c[k].dot(&e2) + c * alpha * (v.dot(&te2) + e2.dot(&tv));
+            jr[ni + 2] = c * 0.5 * (e1.dot(&te1) - e2.dot(&te2));
+            jr[ni + 3] = c * (e1.dot(&te2) + e2.dot(&te1));
+        }
+        let ge = [inn.g * e1, inn.g * e2];
+        self.rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
+        self.rhs[ni + 1] = -e1.dot(&ge[1]);
+        self.rhs[ni + 2] = -e1.dot(&inn.n);
+        self.rhs[ni + 3] = -e2.dot(&inn.n);
+        for row in ni..dim {
+            self.jac[row * dim + ni..(row + 1) * dim].iter_mut().for_each(|x| *x = 0.0);
+        }
+        let ax = Vector3::ith(inn.axis, 1.0);
+        let tp = tau - p1;
+        let w = [inn.w.column(1).into_owned(), inn.w.column(2).into_owned()];
+        for (col, &l) in self.inact.iter().enumerate() {
+            let t = &self.tk[l];
+            let gl = (t + t.transpose()) * r2;
+            let cl = p.c[l];
+            let gv = gl * v;
+            let dp1 = v.dot(&gv);
+            let dtau = 0.5 * (gl.trace() - dp1);
+            let dv = -(w[0] * (w[0].dot(&gv) / (inn.lam[1] - p1)) + w[1] * (w[1].dot(&gv) / (inn.lam[2] - p1)));
+            let dn1 = dv.dot(&inn.n) + v.dot(&cl);
+            let dalpha = ((dtau * n1 + tau * dn1) * tp - tau * n1 * (dtau - dp1)) / (tp * tp);
+            let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
+                + alpha * alpha * p1 * dtau / (tau * tau);
+            let dxa = dv.cross(&ax);
+            let de1 = (dxa - e1 * e1.dot(&dxa)) / inn.nw;
+            let de2 = dv.cross(&e1) + v.cross(&de1);
+            let de = [de1, de2];
+            let dm = de1 * y[0] + de2 * y[1];
+            let drb = v * dalpha + dv * alpha + dm;
+            let sym = |x: &Vector3<f64>, y: &Vector3<f64>| x * y.transpose() + y * x.transpose();
+            let mut dr = v * v.transpose() * (2.0 * alpha * dalpha)
+                + sym(&dv, &v) * (alpha * alpha)
+                + sym(&v, &m) * dalpha
+                + (sym(&dv, &m) + sym(&v, &dm)) * alpha
+                + (e1 * e1.transpose() + e2 * e2.transpose()) * (0.5 * ds2);
+            for x in 0..2 {
+                for q in 0..2 {
+                    dr += (de[x] * inn.e[q].transpose() + inn.e[x] * de[q].transpose()) * z[x][q];
+                }
+            }
+            for (row, &k) in self.inact.iter().enumerate() {
+                let mut direct = 0.0;
                 for &j in p.js(k) {
                     if p.a_nz[l * p.q + j] {
-                        t += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
+                        direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
                     }
                 }
-                jr[col] = r2 / tau * t;
-            }
-            jr[row] += p.eps[k];
-            jr[it] = -r2 / (tau * tau) * s;
-            for x in 0..3 {
-                jr[irb + x] = p.c[k][x];
-            }
-            for (q, &(a, b)) in SYM.iter().enumerate() {
-                let mut t = 0.0;
-                for &j in p.js(k) {
-                    let (ak, mj) = (p.a[k * p.q + j], self.mcol[j]);
-                    t += ak[a] * mj[b];
-                    if a != b {
-                        t += ak[b] * mj[a];
-                    }
+                let mut d = p.c[k].dot(&drb) + c * (dr.component_mul(&self.tk[k]).sum() + direct)
+                    - c / tau * dtau * self.beta[k];
+                if row == col {
+                    d += p.eps[k];
                 }
-                jr[irr + q] = r2 / tau * t;
+                self.jac[row * dim + col] = d;
             }
-        }
-        for (q, &(a, b)) in SYM.iter().enumerate() {
-            let row = ni + EG + q;
-            let dab = f64::from(u8::from(a == b));
-            self.rhs[row] = -(g[(a, b)] - tau * dab - (p1 - tau) * v[a] * v[b]);
-            let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            for (col, &l) in self.inact.iter().enumerate() {
-                let mut t = 0.0;
-                for &j in p.js(l) {
-                    let (al, mj) = (p.a[l * p.q + j], self.mcol[j]);
-                    t += al[a] * mj[b] + mj[a] * al[b];
-                }
-                jr[col] = r2 * t;
-            }
-            jr[it] = -dab + v[a] * v[b];
-            jr[ip] = -v[a] * v[b];
-            for c in 0..3 {
-                let dv = if a == c { v[b] } else { 0.0 } + if b == c { v[a] } else { 0.0 };
-                jr[vcol[c]] = -(p1 - tau) * dv;
-            }
-        }
-        let row = ni + EV;
-        let sg = v[lead].signum();
-        self.rhs[row] = -sg * (v.norm_squared() - 1.0);
-        for c in 0..3 {
-            self.jac[row * dim + vcol[c]] = sg * 2.0 * v[c];
-        }
-        for a in 0..3 {
-            let row = ni + EN + a;
-            self.rhs[row] = -(n[a] - n1 * v[a]);
-            let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            for (col, &l) in self.inact.iter().enumerate() {
-                jr[col] = p.c[l][a];
-            }
-            jr[in1] = -v[a];
-            jr[vcol[a]] = -n1;
-        }
-        let row = ni;
-        self.rhs[row] = -(alpha * (tau - p1) - tau * n1);
-        let jr = &mut self.jac[row * dim..(row + 1) * dim];
-        (jr[it], jr[ip], jr[in1], jr[ia]) = (alpha - n1, -alpha, -tau, tau - p1);
-        let row = ni + ER;
-        self.rhs[row] = -(v.dot(&rbar) - alpha);
-        let jr = &mut self.jac[row * dim..(row + 1) * dim];
-        for c in 0..3 {
-            jr[vcol[c]] = rbar[c];
-            jr[irb + c] = v[c];
-        }
-        jr[ia] = -1.0;
-        let rv = rr * v;
-        for a in 0..3 {
-            let row = ni + ERV + a;
-            self.rhs[row] = -(rv[a] - alpha * rbar[a]);
-            let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            for c in 0..3 {
-                jr[vcol[c]] = rr[(a, c)];
-            }
-            jr[ia] = -rbar[a];
-            jr[irb + a] = -alpha;
-            for (q, &(b, c)) in SYM.iter().enumerate() {
-                // (Rv)_a = Σ_b R_ab v_b, with R_bc = R_cb one unknown.
-                jr[irr + q] = if a == b { v[c] } else { 0.0 } + if a == c && b != c { v[b] } else { 0.0 };
-            }
-        }
-        let row = ni + ETR;
-        let tr = rr.trace();
-        self.rhs[row] = -(tau * tr - tau * alpha * alpha - tau * tau + alpha * alpha * p1);
-        let jr = &mut self.jac[row * dim..(row + 1) * dim];
-        (jr[it], jr[ip], jr[ia]) = (tr - alpha * alpha - 2.0 * tau, alpha * alpha, 2.0 * alpha * (p1 - tau));
-        for q in 0..3 {
-            jr[irr + q] = tau;
+            let dh = |a: usize, b: usize| de[a].dot(&ge[b]) + inn.e[a].dot(&(gl * inn.e[b])) + ge[a].dot(&de[b]);
+            self.jac[ni * dim + col] = dh(0, 0) - dh(1, 1);
+            self.jac[(ni + 1) * dim + col] = dh(0, 1);
+            self.jac[(ni + 2) * dim + col] = de1.dot(&inn.n) + e1.dot(&cl);
+            self.jac[(ni + 3) * dim + col] = de2.dot(&inn.n) + e2.dot(&cl);
         }
         dim
     }
 
-    /// Apply the solved step (in `rhs`); returns its size relative to the point.
-    fn double_apply(&mut self, p: &Problem) -> f64 {
-        let ni = self.inact.len();
-        let x = &self.rhs[..ni + EXTRA];
-        let mut rel: f64 = 0.0;
-        for (row, &k) in self.inact.iter().enumerate() {
-            rel = rel.max(x[row].abs() / (p.hi[k] - p.lo[k]));
-            self.u[k] += x[row];
-        }
-        let d = &mut self.dbl;
-        let rs = d.rr.trace().abs().sqrt().max(1e-300);
-        let vc = v_cols(&d.v).0;
-        let dv = Vector3::new(x[ni + vc[0]], x[ni + vc[1]], x[ni + vc[2]]);
-        let drb = Vector3::new(x[ni + IRB], x[ni + IRB + 1], x[ni + IRB + 2]);
-        let mut drr = Matrix3::zeros();
-        for (q, &(a, b)) in SYM.iter().enumerate() {
-            drr[(a, b)] = x[ni + IRR + q];
-            drr[(b, a)] = x[ni + IRR + q];
-        }
-        let ts = d.tau.abs().max(1e-300);
-        rel = rel.max(x[ni + IT].abs() / ts).max(x[ni + IP].abs() / ts).max(dv.norm());
-        rel =
-            rel.max(x[ni + IN1].abs() / rs).max(x[ni + IA].abs() / rs).max(drb.norm() / rs).max(drr.amax() / (rs * rs));
-        d.tau += x[ni + IT];
-        d.p1 += x[ni + IP];
-        d.v += dv;
-        d.n1 += x[ni + IN1];
-        d.alpha += x[ni + IA];
-        d.rbar += drb;
-        d.rr += drr;
-        rel
+    /// The state of [`Double`] at the current u from `inn` and the free moments y (for
+    /// [`Self::circle_atoms`] and the next warm start).
+    fn set_double(&mut self, inn: &Inner, y: &[f64; 4]) {
+        let (rbar, rr, _, _) = inn.moments(y);
+        self.dbl = Double { tau: inn.tau, p1: inn.p1, v: inn.v, n1: inn.n1, alpha: inn.alpha, rbar, rr };
     }
 
     /// A measure of at most 3 atoms on the circle with the moments (r̄, R): the worst residuals
@@ -422,10 +411,14 @@ impl Polish {
         Some((atoms, w, na))
     }
 
-    /// Newton on the double structure from its current state, with the active-set changes of
-    /// the k-point method, until the certificate with the atoms of [`Self::circle_atoms`] holds.
+    /// Newton on the double structure's reduced system ([`Self::reduced_system`]) from its
+    /// current state (u and the moments of `dbl`), with the active-set changes of the k-point
+    /// method, until the certificate with the atoms of [`Self::circle_atoms`] holds.
     pub(super) fn newton_double(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
+        let axis = self.dbl.v.iamin();
+        let mut inn = self.double_inner(p, axis)?;
+        let mut y = inn.free_moments(&self.dbl.rbar, &self.dbl.rr);
         let mut changes = 0u32;
         loop {
             self.inact.clear();
@@ -433,24 +426,24 @@ impl Polish {
             if self.inact.len() < 4 || *steps >= MAX_STEPS {
                 return None;
             }
-            let (n, g) = self.eval(p);
-            let dim = self.double_system(p, &n, &g);
-            // Through the Schur complement of the diagonal ∂D/∂u block (per-surface structure).
-            let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
+            let dim = self.reduced_system(p, &inn, &y);
             let ni = self.inact.len();
-            let solved = match schur_solve(jac, rhs, dim, ni + 2, &mut self.schur) {
-                Some(ok) => ok,
-                None => {
-                    // The dense fallback may overwrite the matrix (n > 24).
-                    self.jac_double = 0;
-                    lu_solve(jac, rhs, dim)
-                }
-            };
-            if !solved {
+            if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
                 return None;
             }
             *steps += 1;
-            let rel = self.double_apply(p);
+            // Apply the step; its size relative to the point (u to its box, y to s and s²).
+            let x = &self.rhs[..dim];
+            let s2 = inn.s2.abs().max(1e-300);
+            let mut rel: f64 = 0.0;
+            for (row, &k) in self.inact.iter().enumerate() {
+                rel = rel.max(x[row].abs() / (p.hi[k] - p.lo[k]));
+                self.u[k] += x[row];
+            }
+            for q in 0..4 {
+                rel = rel.max(x[ni + q].abs() / if q < 2 { s2.sqrt() } else { s2 });
+                y[q] += x[ni + q];
+            }
             if !rel.is_finite() {
                 return None;
             }
@@ -458,6 +451,7 @@ impl Polish {
                 if *steps >= DIVERGING && rel > DIVERGING_STEP {
                     return None;
                 }
+                inn = self.double_inner(p, axis)?;
                 continue;
             }
             let mut out = false;
@@ -468,6 +462,7 @@ impl Polish {
                     (self.u[k], self.act[k], out) = (p.hi[k], 1, true);
                 }
             }
+            inn = self.double_inner(p, axis)?;
             if out {
                 changes += 1;
                 if changes > MAX_CHANGES {
@@ -475,6 +470,7 @@ impl Polish {
                 }
                 continue;
             }
+            self.set_double(&inn, &y);
             // The moment point outside the moment set: not this structure (the cold solve).
             let (atoms, w, na) = self.circle_atoms()?;
             let tau = [self.dbl.tau; 3];
@@ -488,6 +484,7 @@ impl Polish {
             if changes > MAX_CHANGES || !self.release_worst_bound(p) {
                 return None;
             }
+            inn = self.double_inner(p, axis)?;
         }
     }
 }
@@ -499,7 +496,7 @@ mod tests {
     use super::*;
     use nalgebra::DVector;
 
-    /// The double system's Jacobian against central differences of its residual, at an
+    /// The reduced system's Jacobian against central differences of its residual, at an
     /// arbitrary point (not a solution), one bound active.
     #[test]
     fn double_jacobian_matches_finite_differences() {
@@ -509,44 +506,49 @@ mod tests {
         let p = problem(&s.ws, s.b_unc.len(), RHO);
         let mut pol = Polish::new(7, 7);
         arbitrary_start(&mut pol, &p);
-        pol.dbl = Double {
-            tau: 2.3,
-            p1: 0.7,
-            v: Vector3::new(0.3, -0.8, 0.5),
-            n1: -0.4,
-            alpha: 1.1,
-            rbar: Vector3::new(0.2, 0.9, -0.6),
-            rr: Matrix3::new(1.3, 0.2, -0.1, 0.2, 0.8, 0.35, -0.1, 0.35, 1.7),
-        };
+        let y0 = [0.3, -0.7, 0.45, 0.2];
+        let inn = pol.double_inner(&p, 0).expect("a simple p₁");
+        assert!(inn.s2.abs() > 1e-3 && inn.lam[2] - inn.lam[1] > 1e-3 * inn.lam[2], "a generic point");
+        let y = std::cell::Cell::new(y0);
         let residual = |pol: &mut Polish| -> (Vec<f64>, Vec<f64>) {
-            let (n, g) = pol.eval(&p);
-            let dim = pol.double_system(&p, &n, &g);
+            let inn = pol.double_inner(&p, 0).expect("a simple p₁");
+            let dim = pol.reduced_system(&p, &inn, &y.get());
             (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].iter().map(|x| -x).collect())
         };
         let (jac, _) = residual(&mut pol);
         let ni = pol.inact.len();
-        let dim = ni + EXTRA;
-        let vc = v_cols(&pol.dbl.v).0;
         let shift = |pol: &mut Polish, c: usize, h: f64| {
-            let d = &mut pol.dbl;
-            match c {
-                c if c < ni => pol.u[pol.inact[c]] += h,
-                c if c == ni + IA => d.alpha += h,
-                c if c == ni + IT => d.tau += h,
-                c if c == ni + IP => d.p1 += h,
-                c if c < ni + IN1 => d.v[vc.iter().position(|&x| x == c - ni).unwrap()] += h,
-                c if c == ni + IN1 => d.n1 += h,
-                c if c < ni + IRR => d.rbar[c - ni - IRB] += h,
-                c => {
-                    let (a, b) = SYM[c - ni - IRR];
-                    d.rr[(a, b)] += h;
-                    if a != b {
-                        d.rr[(b, a)] += h;
-                    }
-                }
+            if c < ni {
+                pol.u[pol.inact[c]] += h;
+            } else {
+                let mut v = y.get();
+                v[c - ni] += h;
+                y.set(v);
             }
         };
-        assert_jacobian(&mut pol, &jac, dim, residual, shift, "double");
+        assert_jacobian(&mut pol, &jac, ni + EXTRA, residual, shift, "double");
+    }
+
+    /// At a point of the double structure (moments from a measure on the circle), the reduced
+    /// system's moments satisfy the moment equations: vᵀr̄ = α, Rv = αr̄, tr R = α² + s², and y
+    /// round-trips through [`Inner::free_moments`].
+    #[test]
+    fn reduced_moments_lie_on_the_circle() {
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[1] = 0.4;
+        let s = solver_for_jacobian_tests(eff);
+        let p = problem(&s.ws, s.b_unc.len(), RHO);
+        let mut pol = Polish::new(7, 7);
+        arbitrary_start(&mut pol, &p);
+        let inn = pol.double_inner(&p, 1).expect("a simple p₁");
+        let y = [0.3, -0.7, 0.45, 0.2];
+        let (rbar, rr, _, _) = inn.moments(&y);
+        let (v, a) = (inn.v, inn.alpha);
+        assert!((v.dot(&rbar) - a).abs() < 1e-12 * (1.0 + a.abs()));
+        assert!((rr * v - rbar * a).amax() < 1e-12 * (1.0 + rr.amax()));
+        assert!((rr.trace() - a * a - inn.s2).abs() < 1e-12 * (1.0 + rr.amax()));
+        let y2 = inn.free_moments(&rbar, &rr);
+        assert!((0..4).all(|q| (y2[q] - y[q]).abs() < 1e-12), "{y2:?} {y:?}");
     }
 
     /// The atoms reproduce the moments they came from, and lie on the circle.

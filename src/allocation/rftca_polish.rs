@@ -174,12 +174,11 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
-    /// The dimension of the double system whose zero pattern `jac` holds (0: none): that
-    /// system writes the same entries at every step, so its zeros need clearing only once.
-    jac_double: usize,
+    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface (the double structure's reduced system).
+    tk: Vec<Matrix3<f64>>,
     rhs: Vec<f64>,
-    /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w), or the
-    /// double structure's 16; [`schur_solve`]).
+    /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w);
+    /// [`schur_solve`]).
     schur: Vec<f64>,
     m: usize,
     pub(super) stats: PolishStats,
@@ -189,7 +188,7 @@ pub(super) struct Polish {
 
 impl Polish {
     pub(super) fn new(m: usize, q: usize) -> Self {
-        let n = m + double::EXTRA;
+        let n = m + SCHUR_MAX;
         Self {
             valid: false,
             free: Vec::with_capacity(m),
@@ -210,9 +209,9 @@ impl Polish {
             h: vec![0.0; 2 * m],
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
-            jac_double: 0,
+            tk: vec![Matrix3::zeros(); m],
             rhs: vec![0.0; n],
-            schur: vec![0.0; (m + 2) * (SCHUR_MAX + 1)],
+            schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -283,7 +282,6 @@ impl Polish {
         let ni = self.inact.len();
         let dim = ni + 4 * self.k + usize::from(self.k == 2);
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
-        self.jac_double = 0;
         let r2 = p.rho * p.rho;
         let m = self.m;
         for (row, &k) in self.inact.iter().enumerate() {
@@ -770,8 +768,10 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
     (t > 0.0 && f.is_finite()).then_some(f)
 }
 
-/// Trailing unknowns [`schur_solve`] takes: the double structure's ([`double::EXTRA`]).
-const SCHUR_MAX: usize = double::EXTRA;
+/// Unknowns beyond u_I of the largest polish system, and the most trailing unknowns
+/// [`schur_solve`] takes: the k = 2 point system's (r₁, τ₁, r₂, τ₂, w).
+const SCHUR_MAX: usize = 9;
+const _: () = assert!(double::EXTRA <= SCHUR_MAX);
 
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
@@ -779,14 +779,12 @@ const SCHUR_MAX: usize = double::EXTRA;
 /// stack, with partial pivoting) for the trailing unknowns, then the leading ones by D⁻¹ (`s`
 /// holds D⁻¹B and D⁻¹b₁). None (b unchanged) when the block is not of that form or S is
 /// singular: the caller then solves densely; Some(false) if the solution is not finite.
-/// Dispatched to a fixed size M ≥ n − ni (5, 9 or 16: the polish's systems) so every inner
+/// Dispatched to a fixed size M ≥ n − ni (5 or 9: the k-point systems) so every inner
 /// loop has a constant trip count the compiler unrolls and vectorises (measured with
 /// callgrind; the padding's unknowns are 0).
 fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> Option<bool> {
     match n - ni {
         m if m <= 5 => schur_fixed::<5>(a, b, n, ni, s),
-        m if m <= 9 => schur_fixed::<9>(a, b, n, ni, s),
-        m if m <= 14 => schur_fixed::<14>(a, b, n, ni, s),
         m if m <= SCHUR_MAX => schur_fixed::<SCHUR_MAX>(a, b, n, ni, s),
         _ => None,
     }
@@ -926,6 +924,7 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     match n {
         n if n <= 5 => return lu_padded::<5>(a, b, n),
         n if n <= 9 => return lu_padded::<9>(a, b, n),
+        n if n <= 12 => return lu_padded::<12>(a, b, n),
         n if n <= 16 => return lu_padded::<16>(a, b, n),
         n if n <= 24 => return lu_padded::<24>(a, b, n),
         _ => {}
