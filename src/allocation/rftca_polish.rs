@@ -438,38 +438,24 @@ impl Polish {
         self.w = 1.0;
     }
 
-    /// The maximisers afresh at the current u (the start of a warm solve). A hard case stays one:
-    /// r₀ ± s v_max at τ = λ_max(G(u)) with the previous weight, labelled as before (at the new
-    /// u, N ⊥ v_max holds only to first order, so the secular τ*(u) would say otherwise). A
-    /// single maximiser is recomputed at τ*(u) = argmin f(u, τ), by the secular equation.
+    /// The maximisers at the start of a warm solve. A hard case (k = 2) keeps the previous
+    /// answer's (r₁, τ₁, r₂, τ₂, w): the previous solution of the system, so the first Newton
+    /// step is the first-order (tangent) predictor for the new data. (Recomputing r₀ ± s v_max
+    /// at τ = λ_max(G(u)) instead, as before, put τI − G singular at the start, and the first
+    /// step changed r and τ by their own size in 2 of 3 warm solves of the paper loop: 4.45
+    /// against 3.28 Newton steps per solve, `loop-warm`.) A single maximiser is recomputed at
+    /// τ*(u) = argmin f(u, τ), by the secular equation.
     fn reinit_inner(&mut self, p: &Problem) {
+        if self.k == 2 {
+            return;
+        }
         let (n, g) = self.eval(p);
         let (a, v) = sym_eigen3(&g);
         let nk = v.transpose() * n;
         let a_max = a[2];
-        if self.k == 1 {
-            let d = a.map(|ak| a_max - ak);
-            let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
-            self.structure_from(&n, &g, a_max + t);
-            return;
-        }
-        if a_max.is_nan() || a_max <= 0.0 {
-            return;
-        }
-        // r₀ and s as in [`Self::structure_from`]; s from the previous one (scaled with √τ) when
-        // the new u is outside the hard case's region (1 − ‖φ₀‖² ≤ 0 there).
-        let tau = a_max;
-        let (r0, phi2) = hard_case_centre(tau, &a, &nk, &v);
-        let s_old = 0.5 * (self.r[0] - self.r[1]).norm();
-        let s_pred = s_old * (tau / self.tau[0]).abs().sqrt();
-        let s2 = tau * tau * (1.0 - phi2) / a_max;
-        let s = if s2 > 0.25 * s_pred * s_pred { s2.sqrt() } else { s_pred };
-        let mut vt: Vector3<f64> = v.column(2).into_owned();
-        if vt.dot(&(self.r[0] - self.r[1])) < 0.0 {
-            vt = -vt;
-        }
-        self.r = [r0 + vt * s, r0 - vt * s];
-        self.tau = [tau, tau];
+        let d = a.map(|ak| a_max - ak);
+        let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
+        self.structure_from(&n, &g, a_max + t);
     }
 
     /// The point `x` of a barrier solve, its surfaces within [`ACTIVE_FRAC`] of a bound put
