@@ -129,6 +129,29 @@ impl Inner {
     }
 }
 
+/// x xᵀ as the 6-vector (x₀², x₁², x₂², x₀x₁, x₀x₂, x₁x₂) of a symmetric matrix's entries.
+fn outer6(x: &Vector3<f64>) -> [f64; 6] {
+    [x[0] * x[0], x[1] * x[1], x[2] * x[2], x[0] * x[1], x[0] * x[2], x[1] * x[2]]
+}
+
+/// x yᵀ + y xᵀ as the 6-vector of [`outer6`].
+fn sym6(x: &Vector3<f64>, y: &Vector3<f64>) -> [f64; 6] {
+    [
+        2.0 * x[0] * y[0],
+        2.0 * x[1] * y[1],
+        2.0 * x[2] * y[2],
+        x[0] * y[1] + x[1] * y[0],
+        x[0] * y[2] + x[2] * y[0],
+        x[1] * y[2] + x[2] * y[1],
+    ]
+}
+
+/// ⟨X, T⟩ = Σ X_ab T_ab for X symmetric as in [`outer6`] and T as (T₀₀, T₁₁, T₂₂, T₀₁ + T₁₀,
+/// T₀₂ + T₂₀, T₁₂ + T₂₁).
+fn dot6(x: &[f64; 6], t: &[f64; 6]) -> f64 {
+    x.iter().zip(t).map(|(a, b)| a * b).sum()
+}
+
 impl Polish {
     /// Dₖ = cₖᵀr̄ + (ρ²/τ)Σⱼ A_{k,j}ᵀ R Mⱼ + εₖ(uₖ − u₀ₖ) at the current M (in `mcol`), and
     /// its part s = Σⱼ A_{k,j}ᵀ R Mⱼ.
@@ -258,25 +281,35 @@ impl Polish {
         let c = r2 / tau;
         let [e1, e2] = inn.e;
         let (rbar, rr, m, z) = inn.moments(y);
+        // T_k as the 6-vector t with ⟨X, T_k⟩ = Σ_q X_q t_q for a symmetric X ([`sym6`]).
         for &k in &self.inact {
             let mut t = Matrix3::zeros();
             for &j in p.js(k) {
                 t += p.a[k * p.q + j] * self.mcol[j].transpose();
             }
-            self.tk[k] = t;
+            self.tk[k] =
+                [t[(0, 0)], t[(1, 1)], t[(2, 2)], t[(0, 1)] + t[(1, 0)], t[(0, 2)] + t[(2, 0)], t[(1, 2)] + t[(2, 1)]];
         }
+        let r6 = [rr[(0, 0)], rr[(1, 1)], rr[(2, 2)], rr[(0, 1)], rr[(0, 2)], rr[(1, 2)]];
+        // ∂R/∂y (m = y₁e₁ + y₂e₂, Z₁₁ − Z₂₂ = y₃, Z₁₂ = y₄).
+        let (e11, e22) = (outer6(&e1), outer6(&e2));
+        let dy = [
+            sym6(&(v * alpha), &e1),
+            sym6(&(v * alpha), &e2),
+            std::array::from_fn(|q| 0.5 * (e11[q] - e22[q])),
+            sym6(&e1, &e2),
+        ];
         // D_I and ∂D_I/∂y; ⟨R, T_k⟩ kept in `beta`.
         for (row, &k) in self.inact.iter().enumerate() {
             let t = &self.tk[k];
-            let s = rr.component_mul(t).sum();
+            let s = dot6(&r6, t);
             self.beta[k] = s;
             self.rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
-            let (te1, te2, tv) = (t * e1, t * e2, t * v);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            jr[ni] = p.c[k].dot(&e1) + c * alpha * (v.dot(&te1) + e1.dot(&tv));
-            jr[ni + 1] = p.c[k].dot(&e2) + c * alpha * (v.dot(&te2) + e2.dot(&tv));
-            jr[ni + 2] = c * 0.5 * (e1.dot(&te1) - e2.dot(&te2));
-            jr[ni + 3] = c * (e1.dot(&te2) + e2.dot(&te1));
+            jr[ni] = p.c[k].dot(&e1) + c * dot6(&dy[0], t);
+            jr[ni + 1] = p.c[k].dot(&e2) + c * dot6(&dy[1], t);
+            jr[ni + 2] = c * dot6(&dy[2], t);
+            jr[ni + 3] = c * dot6(&dy[3], t);
         }
         let ge = [inn.g * e1, inn.g * e2];
         self.rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
@@ -289,9 +322,16 @@ impl Polish {
         let ax = Vector3::ith(inn.axis, 1.0);
         let tp = tau - p1;
         let w = [inn.w.column(1).into_owned(), inn.w.column(2).into_owned()];
+        // The parts of dR that do not depend on l: R = α²vvᵀ + α·sym(v, m) + Σ Z_ab e_a e_bᵀ gives
+        // dR = 2α dα vvᵀ + dα sym(v, m) + ½ds² (e₁e₁ᵀ + e₂e₂ᵀ) + sym(dv, α²v + αm) + sym(dm, αv)
+        // + Σ_a sym(de_a, Σ_b Z_ab e_b), sym(x, y) = xyᵀ + yxᵀ.
+        let (vv, vm) = (outer6(&v), sym6(&v, &m));
+        let ee: [f64; 6] = std::array::from_fn(|q| e11[q] + e22[q]);
+        let (a1, av) = (v * (alpha * alpha) + m * alpha, v * alpha);
+        let ze = [e1 * z[0][0] + e2 * z[0][1], e1 * z[1][0] + e2 * z[1][1]];
         for (col, &l) in self.inact.iter().enumerate() {
             let t = &self.tk[l];
-            let gl = (t + t.transpose()) * r2;
+            let gl = Matrix3::new(2.0 * t[0], t[3], t[4], t[3], 2.0 * t[1], t[5], t[4], t[5], 2.0 * t[2]) * r2;
             let cl = p.c[l];
             let gv = gl * v;
             let dp1 = v.dot(&gv);
@@ -307,17 +347,16 @@ impl Polish {
             let de = [de1, de2];
             let dm = de1 * y[0] + de2 * y[1];
             let drb = v * dalpha + dv * alpha + dm;
-            let sym = |x: &Vector3<f64>, y: &Vector3<f64>| x * y.transpose() + y * x.transpose();
-            let mut dr = v * v.transpose() * (2.0 * alpha * dalpha)
-                + sym(&dv, &v) * (alpha * alpha)
-                + sym(&v, &m) * dalpha
-                + (sym(&dv, &m) + sym(&v, &dm)) * alpha
-                + (e1 * e1.transpose() + e2 * e2.transpose()) * (0.5 * ds2);
-            for x in 0..2 {
-                for q in 0..2 {
-                    dr += (de[x] * inn.e[q].transpose() + inn.e[x] * de[q].transpose()) * z[x][q];
-                }
-            }
+            let parts = [sym6(&dv, &a1), sym6(&dm, &av), sym6(&de1, &ze[0]), sym6(&de2, &ze[1])];
+            let dr: [f64; 6] = std::array::from_fn(|q| {
+                vv[q] * (2.0 * alpha * dalpha)
+                    + vm[q] * dalpha
+                    + ee[q] * (0.5 * ds2)
+                    + parts[0][q]
+                    + parts[1][q]
+                    + parts[2][q]
+                    + parts[3][q]
+            });
             for (row, &k) in self.inact.iter().enumerate() {
                 let mut direct = 0.0;
                 for &j in p.js(k) {
@@ -325,8 +364,7 @@ impl Polish {
                         direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
                     }
                 }
-                let mut d = p.c[k].dot(&drb) + c * (dr.component_mul(&self.tk[k]).sum() + direct)
-                    - c / tau * dtau * self.beta[k];
+                let mut d = p.c[k].dot(&drb) + c * (dot6(&dr, &self.tk[k]) + direct) - c / tau * dtau * self.beta[k];
                 if row == col {
                     d += p.eps[k];
                 }
@@ -474,7 +512,9 @@ impl Polish {
             // The moment point outside the moment set: not this structure (the cold solve).
             let (atoms, w, na) = self.circle_atoms()?;
             let tau = [self.dbl.tau; 3];
-            if let Some(lambda) = self.certify_points(p, &atoms[..na], &tau[..na], &w[..na]) {
+            // G, N and the eigendecomposition at this u are the iterate's (`mcol` too).
+            let eig = (inn.lam, inn.w);
+            if let Some(lambda) = self.certify_at(p, &inn.n, &inn.g, &eig, &atoms[..na], &tau[..na], &w[..na]) {
                 return Some(lambda);
             }
             if rel > 1e-12 {

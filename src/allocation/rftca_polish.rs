@@ -174,8 +174,9 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
-    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface (the double structure's reduced system).
-    tk: Vec<Matrix3<f64>>,
+    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface as the 6-vector of `rftca_double.rs`'s `dot6`
+    /// (the double structure's reduced system).
+    tk: Vec<[f64; 6]>,
     rhs: Vec<f64>,
     /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w);
     /// [`schur_solve`]).
@@ -209,7 +210,7 @@ impl Polish {
             h: vec![0.0; 2 * m],
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
-            tk: vec![Matrix3::zeros(); m],
+            tk: vec![[0.0; 6]; m],
             rhs: vec![0.0; n],
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
@@ -362,9 +363,27 @@ impl Polish {
     /// current u: the Frank–Wolfe lower bound of q = Σ wᵢ g_{φᵢ} + ε-term, φᵢ = ρMᵀrᵢ/τᵢ scaled
     /// into the unit ball, against the S-lemma dual upper bound (module documentation).
     fn certify_points(&mut self, p: &Problem, r: &[Vector3<f64>], tau: &[f64], w: &[f64]) -> Option<f64> {
-        let nf = p.nf();
         let (n, g) = self.eval(p);
-        let r2 = dual_bound(&g, &n)?;
+        let eig = sym_eigen3(&g);
+        self.certify_at(p, &n, &g, &eig, r, tau, w)
+    }
+
+    /// [`Self::certify_points`] with N, G (M in `mcol`) and G's eigendecomposition at the
+    /// current u given (the double structure has them from its iterate).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn certify_at(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        let nf = p.nf();
+        let (n, g) = (*n, *g);
+        let r2 = dual_bound(&g, &n, eig)?;
         let mut reg = 0.0;
         for k in 0..nf {
             let du = self.u[k] - p.u0[k];
@@ -739,12 +758,12 @@ impl RftcaFast {
 /// min over τ > λ_max(G) of the S-lemma dual f(τ) = τ(1 + Nᵀ(τI − G)⁻¹N) ≥ r² (the λ of the
 /// cold path's certificate at μ = 0), in the eigenbasis of G as [`RftcaFast`] evaluates it:
 /// an upper bound on the worst case for any τ, so also where the minimiser is only
-/// approximate. None if it is not finite.
-fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
+/// approximate. None if it is not finite. `eig` is [`sym_eigen3`] of `g`.
+fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>, eig: &(Vector3<f64>, Matrix3<f64>)) -> Option<f64> {
     if g.amax() == 0.0 {
         return Some(n.norm_squared());
     }
-    let (a, v) = sym_eigen3(g);
+    let (a, v) = eig;
     let nk = v.transpose() * n;
     let a_max = a[2];
     let d = a.map(|ak| a_max - ak);
@@ -910,6 +929,9 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     match n {
         n if n <= 5 => return lu_padded::<5>(a, b, n),
         n if n <= 9 => return lu_padded::<9>(a, b, n),
+        // The double structure's reduced system (ni + 4, ni ≤ 7 here) at its own size.
+        10 => return lu_padded::<10>(a, b, n),
+        11 => return lu_padded::<11>(a, b, n),
         n if n <= 12 => return lu_padded::<12>(a, b, n),
         n if n <= 16 => return lu_padded::<16>(a, b, n),
         n if n <= 24 => return lu_padded::<24>(a, b, n),
