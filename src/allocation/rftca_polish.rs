@@ -72,8 +72,10 @@ const DIVERGING_STEP: f64 = 1.0;
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
 /// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
-/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers).
-const STEP_CHECK: f64 = 1e-3;
+/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers; 1e-4 rather
+/// than 1e-3: in `loop-warm` the certificate after a step in [1e-4, 1e-3) failed 415 of 415
+/// times for k ≤ 2 points and 491 of 496 for the double structure, each a wasted evaluation).
+const STEP_CHECK: f64 = 1e-4;
 /// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
 const HARD_GAP: f64 = 1e-4;
 /// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
