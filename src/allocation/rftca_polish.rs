@@ -770,7 +770,7 @@ fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>, eig: &(Vector3<f64>, Matrix3<f
     let a_max = a[2];
     let d = a.map(|ak| a_max - ak);
     let n2 = nk.component_mul(&nk);
-    let t = super::centre_tau(&a, &d, &n2, 0.0, f64::NAN);
+    let t = super::centre_tau(a, &d, &n2, 0.0, f64::NAN);
     let f = (a_max + t) * (1.0 + (0..3).map(|k| n2[k] / (t + d[k])).sum::<f64>());
     (t > 0.0 && f.is_finite()).then_some(f)
 }
