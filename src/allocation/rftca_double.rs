@@ -19,7 +19,7 @@
 //! exact (the S-lemma with one equality), so its feasible set is the convex hull of
 //! {(z, zzᵀ)}. The realisation by at most 3 atoms is [`Polish::circle_atoms`].
 //!
-//! Unknowns (16 + the inactive u): u_I, α, v_c, τ, p₁, the other v (2), n₁, r̄ (3), R (6). Equations:
+//! The optimality conditions, as a polynomial system in (u_I, α, τ, p₁, v, n₁, r̄, R):
 //!
 //! ```text
 //! D_I = 0                                          (QP stationarity, ni)
@@ -32,14 +32,26 @@
 //!
 //! The 10 equations in (τ, p₁, v, n₁) leave 4 conditions on u, the codimension of "a double
 //! eigenvalue (2) with N orthogonal to its plane (2)"; the 6 moment equations leave the 4
-//! degrees of freedom of a measure's (m, Z) on the circle, fixed by D_I. Square and
-//! polynomial; the Jacobian is exact ([`Polish::double_system`], checked against central
-//! differences in the unit test); it is solved through the Schur complement of a diagonal
-//! block — ∂D/∂u (per-surface structure), α in the centre equation and v's largest component
-//! in the norm equation — a 14×14 system. The smaller system of the inner quantities from
-//! the eigendecomposition (u_I and 4 moments) would cut more, but its Jacobian needs the
-//! second-order perturbation of a double eigenvalue; this keeps the polynomial system and its
-//! exact Jacobian and only orders it for the elimination. The certificate is unchanged in kind: the atoms of
+//! degrees of freedom of a measure's (m, Z) on the circle, fixed by D_I.
+//!
+//! # The reduced system Newton solves
+//!
+//! The inner quantities are taken from the eigendecomposition of G(u) at each iterate ([`Inner`]:
+//! p₁ = λ₁ and v its eigenvector, τ = (λ₂ + λ₃)/2, n₁ = vᵀN, α = τn₁/(τ − p₁),
+//! s² = τ − α²p₁/τ, a basis (e₁, e₂) of v^⊥ that is a smooth function of v), and the moments
+//! are parametrised so that the 6 moment equations hold identically: r̄ = αv + m,
+//! R = α²vvᵀ + α(vmᵀ + mvᵀ) + Σ Z_ab e_a e_bᵀ with m = y₁e₁ + y₂e₂, Z = ½[s² + y₃, 2y₄; 2y₄, s² − y₃]
+//! ([`Inner::moments`]). What is left is square in (u_I, y), ni + 4 unknowns: D_I = 0 and the
+//! 4 conditions on u, H₁₁ = H₂₂, H₁₂ = 0 for H = EᵀGE (λ₂ = λ₃) and EᵀN = 0 (N ⊥ the plane);
+//! at a solution the polynomial system above holds. p₁ is a simple eigenvalue (τ − p₁ > 0), so
+//! v and everything built on it are smooth in u, and the Jacobian is exact by first-order
+//! perturbation of p₁ alone ([`Polish::reduced_system`], checked against central differences in
+//! the unit test); the double pair enters only through its mean τ = (tr G − p₁)/2, which is
+//! smooth too. The system is solved by a dense LU (ni + 4 ≤ 11 for the 7 surfaces). Measured
+//! (callgrind, `loop-warm`, this Newton's inclusive instructions averaged over the 2,001 solves):
+//! 44.3k for the 16-unknown polynomial system through its 14×14 Schur complement, 36.5k for this
+//! one as first written, 31.0k with its assembly on symmetric 6-vectors; the same answers, and
+//! 2.67 Newton steps per double warm answer (2.82 before). The certificate is unchanged in kind: the atoms of
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
