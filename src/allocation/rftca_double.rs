@@ -175,12 +175,12 @@ impl Polish {
         (p.c[k].dot(rbar) + p.rho * p.rho / tau * s + p.eps[k] * (self.u[k] - p.u0[k]), s)
     }
 
-    /// The double structure afresh at the current u: τ the mean of the top two eigenvalues of
-    /// G(u), p₁ and v the third eigenpair (v's sign kept from the previous state), n₁ = vᵀN,
-    /// α from its equation; the moments kept (`keep`, the warm path) or fitted to D_I = 0 by
-    /// least squares over the measures' 4 degrees of freedom (the crossover). False if G has no
-    /// separated top pair, or no circle (s² ≤ 0), or too few free surfaces to fix 4 moments.
-    pub(super) fn double_init(&mut self, p: &Problem, keep: bool) -> bool {
+    /// The double structure afresh at the current u for the crossover: τ the mean of the top
+    /// two eigenvalues of G(u), p₁ and v the third eigenpair, n₁ = vᵀN, α from its equation, and
+    /// the moments fitted to D_I = 0 by least squares over the measures' 4 degrees of freedom
+    /// (a warm solve keeps the previous answer's). False if G has no separated top pair, or no
+    /// circle (s² ≤ 0), or too few free surfaces to fix 4 moments.
+    pub(super) fn double_init(&mut self, p: &Problem) -> bool {
         let (n, g) = self.eval(p);
         let (a, vecs) = sym_eigen3(&g);
         let tau = 0.5 * (a[1] + a[2]);
@@ -188,10 +188,7 @@ impl Polish {
         if !(tau > 0.0 && tau - p1 > 1e-9 * tau) {
             return false;
         }
-        let mut v: Vector3<f64> = vecs.column(0).into_owned();
-        if keep && v.dot(&self.dbl.v) < 0.0 {
-            v = -v;
-        }
+        let v: Vector3<f64> = vecs.column(0).into_owned();
         let n1 = v.dot(&n);
         let alpha = tau * n1 / (tau - p1);
         let s2 = tau - alpha * alpha * p1 / tau;
@@ -200,9 +197,6 @@ impl Polish {
         }
         let d = &mut self.dbl;
         (d.tau, d.p1, d.v, d.n1, d.alpha) = (tau, p1, v, n1, alpha);
-        if keep {
-            return true;
-        }
         self.inact.clear();
         self.inact.extend((0..p.nf()).filter(|&k| self.act[k] == 0));
         if self.inact.len() < 4 {
@@ -468,6 +462,10 @@ impl Polish {
         let nf = p.nf();
         let axis = self.dbl.v.iamin();
         let mut inn = self.double_inner(p, axis)?;
+        if inn.s2.is_nan() || inn.s2 <= 0.0 {
+            // No circle at the start (the warm path's new u): the cold solve.
+            return None;
+        }
         let mut y = inn.free_moments(&self.dbl.rbar, &self.dbl.rr);
         let mut changes = 0u32;
         loop {

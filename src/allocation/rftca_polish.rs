@@ -695,7 +695,8 @@ impl RftcaFast {
         }
         let (out, steps) = if pol.double {
             let mut steps = 0;
-            let out = if pol.double_init(&p, true) { pol.newton_double(&p, &mut steps) } else { None };
+            // From the previous answer's moments; the inner quantities from G(u) ([`double`]).
+            let out = pol.newton_double(&p, &mut steps);
             (out, steps)
         } else {
             pol.reinit_inner(&p);
@@ -738,7 +739,7 @@ impl RftcaFast {
             // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
             pol.stats.double_crossovers += 1;
             let mut steps = 0;
-            if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
+            if pol.double_init(&p) { pol.newton_double(&p, &mut steps) } else { None }
         } else {
             pol.structure_from(&n, &g, tau_b);
             pol.newton(&p).0
