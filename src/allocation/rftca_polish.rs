@@ -72,8 +72,10 @@ const DIVERGING_STEP: f64 = 1.0;
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
 /// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
-/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers).
-const STEP_CHECK: f64 = 1e-3;
+/// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers; 1e-4 rather
+/// than 1e-3: in `loop-warm` the certificate after a step in [1e-4, 1e-3) failed 415 of 415
+/// times for k ≤ 2 points and 491 of 496 for the double structure, each a wasted evaluation).
+const STEP_CHECK: f64 = 1e-4;
 /// A barrier point counts as hard case when (τ − λ_max)/τ is below this.
 const HARD_GAP: f64 = 1e-4;
 /// λ_max(G) counts as double when the second eigenvalue is within this fraction of it. Measured
@@ -174,12 +176,12 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
-    /// The dimension of the double system whose zero pattern `jac` holds (0: none): that
-    /// system writes the same entries at every step, so its zeros need clearing only once.
-    jac_double: usize,
+    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface as the 6-vector of `rftca_double.rs`'s `dot6`
+    /// (the double structure's reduced system).
+    tk: Vec<[f64; 6]>,
     rhs: Vec<f64>,
-    /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w), or the
-    /// double structure's 16; [`schur_solve`]).
+    /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w);
+    /// [`schur_solve`]).
     schur: Vec<f64>,
     m: usize,
     pub(super) stats: PolishStats,
@@ -189,7 +191,7 @@ pub(super) struct Polish {
 
 impl Polish {
     pub(super) fn new(m: usize, q: usize) -> Self {
-        let n = m + double::EXTRA;
+        let n = m + SCHUR_MAX;
         Self {
             valid: false,
             free: Vec::with_capacity(m),
@@ -210,9 +212,9 @@ impl Polish {
             h: vec![0.0; 2 * m],
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
-            jac_double: 0,
+            tk: vec![[0.0; 6]; m],
             rhs: vec![0.0; n],
-            schur: vec![0.0; (m + 2) * (SCHUR_MAX + 1)],
+            schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             stats: PolishStats::default(),
             last: None,
@@ -283,7 +285,6 @@ impl Polish {
         let ni = self.inact.len();
         let dim = ni + 4 * self.k + usize::from(self.k == 2);
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
-        self.jac_double = 0;
         let r2 = p.rho * p.rho;
         let m = self.m;
         for (row, &k) in self.inact.iter().enumerate() {
@@ -364,9 +365,27 @@ impl Polish {
     /// current u: the Frank–Wolfe lower bound of q = Σ wᵢ g_{φᵢ} + ε-term, φᵢ = ρMᵀrᵢ/τᵢ scaled
     /// into the unit ball, against the S-lemma dual upper bound (module documentation).
     fn certify_points(&mut self, p: &Problem, r: &[Vector3<f64>], tau: &[f64], w: &[f64]) -> Option<f64> {
-        let nf = p.nf();
         let (n, g) = self.eval(p);
-        let r2 = dual_bound(&g, &n)?;
+        let eig = sym_eigen3(&g);
+        self.certify_at(p, &n, &g, &eig, r, tau, w)
+    }
+
+    /// [`Self::certify_points`] with N, G (M in `mcol`) and G's eigendecomposition at the
+    /// current u given (the double structure has them from its iterate).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn certify_at(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        let nf = p.nf();
+        let (n, g) = (*n, *g);
+        let r2 = dual_bound(&g, &n, eig)?;
         let mut reg = 0.0;
         for k in 0..nf {
             let du = self.u[k] - p.u0[k];
@@ -440,38 +459,24 @@ impl Polish {
         self.w = 1.0;
     }
 
-    /// The maximisers afresh at the current u (the start of a warm solve). A hard case stays one:
-    /// r₀ ± s v_max at τ = λ_max(G(u)) with the previous weight, labelled as before (at the new
-    /// u, N ⊥ v_max holds only to first order, so the secular τ*(u) would say otherwise). A
-    /// single maximiser is recomputed at τ*(u) = argmin f(u, τ), by the secular equation.
+    /// The maximisers at the start of a warm solve. A hard case (k = 2) keeps the previous
+    /// answer's (r₁, τ₁, r₂, τ₂, w): the previous solution of the system, so the first Newton
+    /// step is the first-order (tangent) predictor for the new data. (Recomputing r₀ ± s v_max
+    /// at τ = λ_max(G(u)) instead, as before, put τI − G singular at the start, and the first
+    /// step changed r and τ by their own size in 2 of 3 warm solves of the paper loop: 4.45
+    /// against 3.28 Newton steps per solve, `loop-warm`.) A single maximiser is recomputed at
+    /// τ*(u) = argmin f(u, τ), by the secular equation.
     fn reinit_inner(&mut self, p: &Problem) {
+        if self.k == 2 {
+            return;
+        }
         let (n, g) = self.eval(p);
         let (a, v) = sym_eigen3(&g);
         let nk = v.transpose() * n;
         let a_max = a[2];
-        if self.k == 1 {
-            let d = a.map(|ak| a_max - ak);
-            let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
-            self.structure_from(&n, &g, a_max + t);
-            return;
-        }
-        if a_max.is_nan() || a_max <= 0.0 {
-            return;
-        }
-        // r₀ and s as in [`Self::structure_from`]; s from the previous one (scaled with √τ) when
-        // the new u is outside the hard case's region (1 − ‖φ₀‖² ≤ 0 there).
-        let tau = a_max;
-        let (r0, phi2) = hard_case_centre(tau, &a, &nk, &v);
-        let s_old = 0.5 * (self.r[0] - self.r[1]).norm();
-        let s_pred = s_old * (tau / self.tau[0]).abs().sqrt();
-        let s2 = tau * tau * (1.0 - phi2) / a_max;
-        let s = if s2 > 0.25 * s_pred * s_pred { s2.sqrt() } else { s_pred };
-        let mut vt: Vector3<f64> = v.column(2).into_owned();
-        if vt.dot(&(self.r[0] - self.r[1])) < 0.0 {
-            vt = -vt;
-        }
-        self.r = [r0 + vt * s, r0 - vt * s];
-        self.tau = [tau, tau];
+        let d = a.map(|ak| a_max - ak);
+        let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
+        self.structure_from(&n, &g, a_max + t);
     }
 
     /// The point `x` of a barrier solve, its surfaces within [`ACTIVE_FRAC`] of a bound put
@@ -690,7 +695,8 @@ impl RftcaFast {
         }
         let (out, steps) = if pol.double {
             let mut steps = 0;
-            let out = if pol.double_init(&p, true) { pol.newton_double(&p, &mut steps) } else { None };
+            // From the previous answer's moments; the inner quantities from G(u) ([`double`]).
+            let out = pol.newton_double(&p, &mut steps);
             (out, steps)
         } else {
             pol.reinit_inner(&p);
@@ -733,7 +739,7 @@ impl RftcaFast {
             // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
             pol.stats.double_crossovers += 1;
             let mut steps = 0;
-            if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
+            if pol.double_init(&p) { pol.newton_double(&p, &mut steps) } else { None }
         } else {
             pol.structure_from(&n, &g, tau_b);
             pol.newton(&p).0
@@ -755,23 +761,25 @@ impl RftcaFast {
 /// min over τ > λ_max(G) of the S-lemma dual f(τ) = τ(1 + Nᵀ(τI − G)⁻¹N) ≥ r² (the λ of the
 /// cold path's certificate at μ = 0), in the eigenbasis of G as [`RftcaFast`] evaluates it:
 /// an upper bound on the worst case for any τ, so also where the minimiser is only
-/// approximate. None if it is not finite.
-fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>) -> Option<f64> {
+/// approximate. None if it is not finite. `eig` is [`sym_eigen3`] of `g`.
+fn dual_bound(g: &Matrix3<f64>, n: &Vector3<f64>, eig: &(Vector3<f64>, Matrix3<f64>)) -> Option<f64> {
     if g.amax() == 0.0 {
         return Some(n.norm_squared());
     }
-    let (a, v) = sym_eigen3(g);
+    let (a, v) = eig;
     let nk = v.transpose() * n;
     let a_max = a[2];
     let d = a.map(|ak| a_max - ak);
     let n2 = nk.component_mul(&nk);
-    let t = super::centre_tau(&a, &d, &n2, 0.0, f64::NAN);
+    let t = super::centre_tau(a, &d, &n2, 0.0, f64::NAN);
     let f = (a_max + t) * (1.0 + (0..3).map(|k| n2[k] / (t + d[k])).sum::<f64>());
     (t > 0.0 && f.is_finite()).then_some(f)
 }
 
-/// Trailing unknowns [`schur_solve`] takes: the double structure's ([`double::EXTRA`]).
-const SCHUR_MAX: usize = double::EXTRA;
+/// Unknowns beyond u_I of the largest polish system, and the most trailing unknowns
+/// [`schur_solve`] takes: the k = 2 point system's (r₁, τ₁, r₂, τ₂, w).
+const SCHUR_MAX: usize = 9;
+const _: () = assert!(double::EXTRA <= SCHUR_MAX);
 
 /// Solve A x = b (A n×n row-major, b overwritten by x) through the Schur complement of its
 /// leading ni×ni block when that block is diagonal with positive entries, as ∂D/∂u is for the
@@ -779,14 +787,12 @@ const SCHUR_MAX: usize = double::EXTRA;
 /// stack, with partial pivoting) for the trailing unknowns, then the leading ones by D⁻¹ (`s`
 /// holds D⁻¹B and D⁻¹b₁). None (b unchanged) when the block is not of that form or S is
 /// singular: the caller then solves densely; Some(false) if the solution is not finite.
-/// Dispatched to a fixed size M ≥ n − ni (5, 9 or 16: the polish's systems) so every inner
+/// Dispatched to a fixed size M ≥ n − ni (5 or 9: the k-point systems) so every inner
 /// loop has a constant trip count the compiler unrolls and vectorises (measured with
 /// callgrind; the padding's unknowns are 0).
 fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> Option<bool> {
     match n - ni {
         m if m <= 5 => schur_fixed::<5>(a, b, n, ni, s),
-        m if m <= 9 => schur_fixed::<9>(a, b, n, ni, s),
-        m if m <= 14 => schur_fixed::<14>(a, b, n, ni, s),
         m if m <= SCHUR_MAX => schur_fixed::<SCHUR_MAX>(a, b, n, ni, s),
         _ => None,
     }
@@ -926,6 +932,10 @@ fn lu_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     match n {
         n if n <= 5 => return lu_padded::<5>(a, b, n),
         n if n <= 9 => return lu_padded::<9>(a, b, n),
+        // The double structure's reduced system (ni + 4, ni ≤ 7 here) at its own size.
+        10 => return lu_padded::<10>(a, b, n),
+        11 => return lu_padded::<11>(a, b, n),
+        n if n <= 12 => return lu_padded::<12>(a, b, n),
         n if n <= 16 => return lu_padded::<16>(a, b, n),
         n if n <= 24 => return lu_padded::<24>(a, b, n),
         _ => {}
