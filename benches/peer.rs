@@ -114,6 +114,20 @@ fn main() {
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
+        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate" (0: off).
+        if let Ok(e) = std::env::var("RFTCA_EARLY") {
+            let v: Vec<f64> = e.split(',').map(|x| x.parse().expect("RFTCA_EARLY: numbers")).collect();
+            let early = (v[0] != 0.0).then(|| rftca::allocation::rftca_fast::EarlyCrossover {
+                stages: v[0] as u32,
+                active: v[1],
+                hard: v[2],
+                double: v[3],
+                give_up: v[4] as u32,
+                extrapolate: v[5] != 0.0,
+            });
+            cold = cold.with_early_crossover(early);
+            warm = warm.with_early_crossover(early);
+        }
         let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
         // `lambda`: the λ certificate alone, on the wls answers (computed whatever the count).
         let certificate = rftca::allocation::worst_case::Effectiveness::of(&af);
@@ -144,6 +158,7 @@ fn main() {
         }
         if count > 0 {
             eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
+            eprintln!("polish: {:?}", cold.polish_stats());
         }
         return;
     }

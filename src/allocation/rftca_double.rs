@@ -43,7 +43,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING, DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
+use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve, schur_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -455,7 +455,7 @@ impl Polish {
                 return None;
             }
             if rel > STEP_CHECK {
-                if *steps >= DIVERGING && rel > DIVERGING_STEP {
+                if *steps >= self.give_up && rel > DIVERGING_STEP {
                     return None;
                 }
                 continue;

@@ -257,6 +257,34 @@ pub struct RftcaFast {
     warm_start: bool,
     /// The exact warm path and polish ([`polish`]).
     polish: polish::Polish,
+    /// The crossover from a centred barrier point before the end (None: at the end only).
+    early: Option<EarlyCrossover>,
+}
+
+/// When and how the barrier path tries the exact polish of `rftca_polish.rs` before it has
+/// converged (the early crossover): at the end of each μ stage s (0 = the first μ) with bit s of
+/// `stages` set, from the centred point or (`extrapolate`) the end of the affine step to μ = 0
+/// clipped to the box, with the structure read off by the thresholds active = `active`·νμ/|Φ|
+/// (fraction of the box width), hard case when τ − λ_max ≤ `hard`·μ, double λ_max when
+/// λ₁ − λ₂ ≤ `double`·μ; a run still making relative steps above 1 after `give_up` steps is
+/// abandoned. A certified polish answers, with the same certificate as at the barrier's end
+/// (U − L within the barrier's own gap tolerance); otherwise the barrier goes on from its
+/// centred point, so nothing is lost but the polish's steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EarlyCrossover {
+    pub stages: u32,
+    pub active: f64,
+    pub hard: f64,
+    pub double: f64,
+    pub give_up: u32,
+    pub extrapolate: bool,
+}
+
+impl EarlyCrossover {
+    /// The default, measured on the 400 bench problems (README "The cold path, third round"):
+    /// after the third and fourth μ (νμ/|Φ| = 2.5e-3 and 1.25e-4), from the affine step's end.
+    pub const DEFAULT: EarlyCrossover =
+        EarlyCrossover { stages: 0b1100, active: 0.3, hard: 10.0, double: 0.0, give_up: 2, extrapolate: true };
 }
 
 impl RftcaFast {
@@ -280,7 +308,16 @@ impl RftcaFast {
             fallback: super::pinv::Pinv::new(af),
             warm_start: true,
             polish: polish::Polish::new(m, q),
+            early: Some(EarlyCrossover::DEFAULT),
         }
+    }
+
+    /// When to try the crossover before the barrier has converged (default
+    /// [`EarlyCrossover::DEFAULT`]; None: the barrier to its end, polished there only with the
+    /// warm start on).
+    pub fn with_early_crossover(mut self, early: Option<EarlyCrossover>) -> Self {
+        self.early = early;
+        self
     }
 
     /// Set the uniqueness weight ε of εᵢ(ρ) = wᵢ (ε + κρ²).
@@ -724,6 +761,10 @@ impl RftcaFast {
             }
         }
         let out = self.centre_path(req.rho);
+        if self.polish.last.is_some() {
+            // The early crossover answered (certified).
+            return (out.0, out.1, out.2 + spent);
+        }
         if self.warm_start && out.1 != Status::Fallback {
             // Polish the barrier's answer (also one stopped at the iteration bound: a certified
             // polish is exact) and keep its structure for the next warm solve.
@@ -768,6 +809,7 @@ impl RftcaFast {
         let mut iters = 0u32;
         let mut floored = false;
         let mut mu_prev = mu;
+        let mut stage = 0u32;
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -866,6 +908,48 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
+            if let Some(e) = self.early {
+                if e.stages & (1 << stage.min(31)) != 0 {
+                    // The early crossover (`rftca_polish.rs`): the structure read off this centred
+                    // point with thresholds scaled to μ; if certified it answers, else the barrier
+                    // goes on from the same point (`ws.x` untouched).
+                    let gap = nu * mu / pt.objective.abs().max(1e-300);
+                    let guess = polish::Guess {
+                        active: e.active * gap,
+                        hard: e.hard * mu,
+                        double: e.double * mu,
+                        give_up: e.give_up,
+                    };
+                    // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the
+                    // structure read off its end, the box's points clipped to it.
+                    let extrapolated = e.extrapolate && {
+                        self.derivatives(&pt, rho, 0.0, mu);
+                        self.newton_step()
+                    };
+                    if extrapolated {
+                        iters += 1;
+                        let ws = &mut self.ws;
+                        ws.xt[..n].copy_from_slice(&ws.x[..n]);
+                        for k in 0..n {
+                            ws.x[k] += ws.dx[k];
+                        }
+                        for k in 0..nf {
+                            ws.x[k] = ws.x[k].clamp(ws.lo[k], ws.hi[k]);
+                        }
+                    }
+                    let (out, steps) = self.crossover(rho, guess);
+                    iters += steps;
+                    if let Some(lambda) = out {
+                        self.ws.mu = mu;
+                        return (lambda, Status::Optimal, iters);
+                    }
+                    if extrapolated {
+                        let ws = &mut self.ws;
+                        ws.x[..n].copy_from_slice(&ws.xt[..n]);
+                    }
+                }
+            }
+            stage += 1;
             floored = mu * MU_FACTOR <= tol / nu;
             mu_prev = mu;
             mu = (mu * MU_FACTOR).max(tol / nu);

@@ -85,6 +85,24 @@ const DOUBLE_GAP: f64 = 1e-6;
 /// A free surface within this fraction of its box width of a bound counts as active.
 const ACTIVE_FRAC: f64 = 1e-7;
 
+/// Thresholds for reading a structure off a barrier point (the crossover): a surface within
+/// `active` (a fraction of its box width) of a bound is put on it; the hard case is taken when
+/// τ − λ_max(G) ≤ `hard`, a double λ_max when λ₁ − λ₂ ≤ `double` (each at least the converged
+/// point's [`ACTIVE_FRAC`], [`HARD_GAP`]·τ, [`DOUBLE_GAP`]·λ₁).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Guess {
+    pub active: f64,
+    pub hard: f64,
+    pub double: f64,
+    /// Steps after which a run still making relative steps above [`DIVERGING_STEP`] is given up.
+    pub give_up: u32,
+}
+
+impl Guess {
+    /// At the barrier's converged answer.
+    pub const CONVERGED: Guess = Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING };
+}
+
 /// Counters of the warm path since construction (for measurement).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PolishStats {
@@ -101,6 +119,8 @@ pub struct PolishStats {
     pub double_accepted: u64,
     pub double_crossovers: u64,
     pub double_crossovers_certified: u64,
+    /// Newton steps of the crossovers, certified or not.
+    pub crossover_steps: u64,
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -182,6 +202,8 @@ pub(super) struct Polish {
     /// double structure's 16; [`schur_solve`]).
     schur: Vec<f64>,
     m: usize,
+    /// [`DIVERGING`], or the crossover's [`Guess::give_up`].
+    give_up: u32,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
@@ -214,6 +236,7 @@ impl Polish {
             rhs: vec![0.0; n],
             schur: vec![0.0; (m + 2) * (SCHUR_MAX + 1)],
             m,
+            give_up: DIVERGING,
             stats: PolishStats::default(),
             last: None,
         }
@@ -404,14 +427,14 @@ impl Polish {
     }
 
     /// Maximisers of the inner problem at `u` from a barrier point's τ: the hard case's two
-    /// (r₀ ± s v_max, w from the barrier's worst residual) when (τ − λ_max)/τ < [`HARD_GAP`],
-    /// else the one r = τ(τI − G)⁻¹N.
-    fn structure_from(&mut self, n: &Vector3<f64>, g: &Matrix3<f64>, tau_b: f64) {
+    /// (r₀ ± s v_max, w from the barrier's worst residual) when τ − λ_max ≤ `hard`
+    /// ([`HARD_GAP`]·τ at a converged barrier point), else the one r = τ(τI − G)⁻¹N.
+    fn structure_from(&mut self, n: &Vector3<f64>, g: &Matrix3<f64>, tau_b: f64, hard: f64) {
         let (p, v) = sym_eigen3(g);
         let nk = v.transpose() * n;
         let pmax = p[2];
         let t = tau_b - pmax;
-        if t <= HARD_GAP * tau_b && pmax > 0.0 {
+        if t <= hard && pmax > 0.0 {
             let tau = pmax;
             let (r0, phi2) = hard_case_centre(tau, &p, &nk, &v);
             let s = tau * ((1.0 - phi2).max(0.0) / pmax).sqrt();
@@ -452,7 +475,7 @@ impl Polish {
         if self.k == 1 {
             let d = a.map(|ak| a_max - ak);
             let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
-            self.structure_from(&n, &g, a_max + t);
+            self.structure_from(&n, &g, a_max + t, HARD_GAP * (a_max + t));
             return;
         }
         if a_max.is_nan() || a_max <= 0.0 {
@@ -474,15 +497,15 @@ impl Polish {
         self.tau = [tau, tau];
     }
 
-    /// The point `x` of a barrier solve, its surfaces within [`ACTIVE_FRAC`] of a bound put
-    /// on it and made active.
-    fn classify(&mut self, p: &Problem, x: &[f64]) {
+    /// The point `x` of a barrier solve, its surfaces within `active` (a fraction of the box
+    /// width; [`ACTIVE_FRAC`] at a converged point) of a bound put on it and made active.
+    fn classify(&mut self, p: &Problem, x: &[f64], active: f64) {
         for k in 0..p.nf() {
             let (lo, hi, u) = (p.lo[k], p.hi[k], x[k]);
             let frac = (u - lo) / (hi - lo);
-            (self.u[k], self.act[k]) = if frac < ACTIVE_FRAC {
+            (self.u[k], self.act[k]) = if frac < active {
                 (lo, -1)
-            } else if frac > 1.0 - ACTIVE_FRAC {
+            } else if frac > 1.0 - active {
                 (hi, 1)
             } else {
                 (u, 0)
@@ -578,7 +601,7 @@ impl Polish {
                 return None;
             }
             if rel > STEP_CHECK {
-                if *steps >= DIVERGING && rel > DIVERGING_STEP {
+                if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
                     return None;
                 }
@@ -628,7 +651,7 @@ impl Polish {
             if self.k == 1 {
                 let p_max = sym_eigen3(&g).0[2];
                 if self.tau[0] < p_max {
-                    self.structure_from(&n, &g, p_max);
+                    self.structure_from(&n, &g, p_max, 0.0);
                     continue;
                 }
             }
@@ -715,40 +738,51 @@ impl RftcaFast {
     /// for the next warm solve.
     #[inline(never)]
     pub(super) fn polish_cold(&mut self, rho: f64) -> Option<f64> {
+        self.crossover(rho, Guess::CONVERGED).0
+    }
+
+    /// The crossover from the barrier point (u, τ) in `ws.x`, its structure read off with the
+    /// thresholds `guess`: Some(λ) when certified (the polished u then in `ws.x`, the point
+    /// kept for the next warm solve), and the polish's Newton steps; `ws.x` is untouched when
+    /// it is not certified, so the barrier can go on from it.
+    pub(super) fn crossover(&mut self, rho: f64, guess: Guess) -> (Option<f64>, u32) {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
         pol.valid = false;
         pol.last = None;
         if rho == 0.0 || nf == 0 {
-            return None;
+            return (None, 0);
         }
         let p = problem(&self.ws, self.b_unc.len(), rho);
         let tau_b = self.ws.x[nf];
-        pol.classify(&p, &self.ws.x[..nf]);
+        pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
+        pol.give_up = guess.give_up;
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
-        pol.double = a[2] - a[1] <= DOUBLE_GAP * a[2];
+        pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
         pol.stats.crossovers += 1;
+        let mut steps = 0;
         let out = if pol.double {
             // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
             pol.stats.double_crossovers += 1;
-            let mut steps = 0;
             if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
         } else {
-            pol.structure_from(&n, &g, tau_b);
-            pol.newton(&p).0
+            pol.structure_from(&n, &g, tau_b, (HARD_GAP * tau_b).max(guess.hard));
+            pol.newton_counted(&p, &mut steps)
         };
+        pol.stats.crossover_steps += u64::from(steps);
+        pol.give_up = DIVERGING;
         if out.is_some() {
             pol.stats.crossovers_certified += 1;
             pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
-            return out;
+            return (out, steps);
         }
         pol.last = None;
         // Not certified: the next solve starts cold.
         pol.valid = false;
-        None
+        (None, steps)
     }
 }
 
