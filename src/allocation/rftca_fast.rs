@@ -284,7 +284,7 @@ impl EarlyCrossover {
     /// The default, measured on the 400 bench problems (README "The cold path, third round"):
     /// after the third and fourth μ (νμ/|Φ| = 2.5e-3 and 1.25e-4), from the affine step's end.
     pub const DEFAULT: EarlyCrossover =
-        EarlyCrossover { stages: 0b1100, active: 0.3, hard: 10.0, double: 0.0, give_up: 2, extrapolate: true };
+        EarlyCrossover { stages: 0b1100, active: 0.3, hard: 10.0, double: 30.0, give_up: 2, extrapolate: true };
 }
 
 impl RftcaFast {
@@ -909,7 +909,8 @@ impl RftcaFast {
                 return (lambda, Status::Optimal, iters);
             }
             if let Some(e) = self.early {
-                if e.stages & (1 << stage.min(31)) != 0 {
+                // Only where the polish's steps (and the affine one) fit in the iteration bound.
+                if e.stages & (1 << stage.min(31)) != 0 && iters + 1 + polish::MAX_STEPS <= self.max_iter {
                     // The early crossover (`rftca_polish.rs`): the structure read off this centred
                     // point with thresholds scaled to μ; if certified it answers, else the barrier
                     // goes on from the same point (`ws.x` untouched).

@@ -60,7 +60,7 @@ mod double;
 use double::Double;
 
 /// Newton steps of one warm solve (all active-set and structure changes included).
-const MAX_STEPS: u32 = 10;
+pub(super) const MAX_STEPS: u32 = 10;
 /// Steps after which a Newton run still making relative steps above [`DIVERGING_STEP`] is given up.
 const DIVERGING: u32 = 4;
 /// See [`DIVERGING`]. Measured in the paper loops (`tests/rftca_polish.rs`, callgrind's
