@@ -159,6 +159,7 @@ fn main() {
         if count > 0 {
             eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
             eprintln!("polish: {:?}", cold.polish_stats());
+            eprintln!("warm polish: {:?}", warm.polish_stats());
         }
         return;
     }

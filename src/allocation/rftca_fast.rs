@@ -753,14 +753,22 @@ impl RftcaFast {
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
         let mut spent = 0;
+        let mut early = self.early;
         if self.warm_start {
             // The exact warm path first ([`polish`]); the cold solve answers if it is not certified.
+            let attempts = self.polish.stats.attempts;
             match self.polish_warm(req.rho) {
                 Ok(out) => return out,
                 Err(steps) => spent = steps,
             }
+            if self.polish.stats.attempts > attempts {
+                // Where the polish from the previous answer failed, the early crossover nearly
+                // always does too (measured in the paper loop: 0 of 112 such solves): the barrier
+                // to its end, then the crossover.
+                early = None;
+            }
         }
-        let out = self.centre_path(req.rho);
+        let out = self.centre_path(req.rho, early);
         if self.polish.last.is_some() {
             // The early crossover answered (certified).
             return (out.0, out.1, out.2 + spent);
@@ -775,8 +783,9 @@ impl RftcaFast {
         (out.0, out.1, out.2 + spent)
     }
 
-    /// Path following from the cold start (the nominal minimum-norm point).
-    fn centre_path(&mut self, rho: f64) -> (f64, Status, u32) {
+    /// Path following from the cold start (the nominal minimum-norm point), with the crossover
+    /// tried early as `early` says.
+    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
         {
@@ -908,7 +917,7 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
-            if let Some(e) = self.early {
+            if let Some(e) = early {
                 // Only where the polish's steps (and the affine one) fit in the iteration bound.
                 if e.stages & (1 << stage.min(31)) != 0 && iters + 1 + polish::MAX_STEPS <= self.max_iter {
                     // The early crossover (`rftca_polish.rs`): the structure read off this centred
