@@ -124,6 +124,7 @@ fn main() {
                 double: v[3],
                 give_up: v[4] as u32,
                 extrapolate: v[5] != 0.0,
+                retry: v.get(6).is_none_or(|&r| r != 0.0),
             });
             cold = cold.with_early_crossover(early);
             warm = warm.with_early_crossover(early);

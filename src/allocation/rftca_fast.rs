@@ -278,13 +278,22 @@ pub struct EarlyCrossover {
     pub double: f64,
     pub give_up: u32,
     pub extrapolate: bool,
+    /// A guessed double λ_max that fails is retried as the k ≤ 2 point structure.
+    pub retry: bool,
 }
 
 impl EarlyCrossover {
     /// The default, measured on the 400 bench problems (README "The cold path, third round"):
     /// after the third and fourth μ (νμ/|Φ| = 2.5e-3 and 1.25e-4), from the affine step's end.
-    pub const DEFAULT: EarlyCrossover =
-        EarlyCrossover { stages: 0b1100, active: 0.3, hard: 10.0, double: 30.0, give_up: 2, extrapolate: true };
+    pub const DEFAULT: EarlyCrossover = EarlyCrossover {
+        stages: 0b1100,
+        active: 0.3,
+        hard: 10.0,
+        double: 30.0,
+        give_up: 2,
+        extrapolate: true,
+        retry: true,
+    };
 }
 
 impl RftcaFast {
@@ -929,6 +938,7 @@ impl RftcaFast {
                         hard: e.hard * mu,
                         double: e.double * mu,
                         give_up: e.give_up,
+                        retry: e.retry,
                     };
                     // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the
                     // structure read off its end, the box's points clipped to it.

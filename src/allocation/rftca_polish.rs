@@ -96,11 +96,14 @@ pub(super) struct Guess {
     pub double: f64,
     /// Steps after which a run still making relative steps above [`DIVERGING_STEP`] is given up.
     pub give_up: u32,
+    /// A guessed double λ_max that fails is retried as k ≤ 2 points.
+    pub retry: bool,
 }
 
 impl Guess {
     /// At the barrier's converged answer.
-    pub const CONVERGED: Guess = Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING };
+    pub const CONVERGED: Guess =
+        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false };
 }
 
 /// Counters of the warm path since construction (for measurement).
@@ -762,14 +765,21 @@ impl RftcaFast {
         pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
         pol.stats.crossovers += 1;
         let mut steps = 0;
-        let out = if pol.double {
+        let mut out = None;
+        if pol.double {
             // A double λ_max(G): the maximisers form a circle, the moment system of [`double`].
             pol.stats.double_crossovers += 1;
-            if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None }
-        } else {
+            out = if pol.double_init(&p, false) { pol.newton_double(&p, &mut steps) } else { None };
+            if out.is_none() && guess.double > 0.0 && guess.retry {
+                // Guessed double from a coarse point: the k ≤ 2 points from the same start.
+                pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
+                pol.double = false;
+            }
+        }
+        if !pol.double {
             pol.structure_from(&n, &g, tau_b, (HARD_GAP * tau_b).max(guess.hard));
-            pol.newton_counted(&p, &mut steps)
-        };
+            out = pol.newton_counted(&p, &mut steps);
+        }
         pol.stats.crossover_steps += u64::from(steps);
         pol.give_up = DIVERGING;
         if out.is_some() {
