@@ -114,6 +114,7 @@ fn main() {
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
+        let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
         // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate" (0: off).
         if let Ok(e) = std::env::var("RFTCA_EARLY") {
             let v: Vec<f64> = e.split(',').map(|x| x.parse().expect("RFTCA_EARLY: numbers")).collect();
@@ -143,6 +144,7 @@ fn main() {
             bounds.update(&af, req);
             match method {
                 "rftca" | "loop-cold" => cold.solve_into(req, &bounds, &mut out),
+                "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
                 "loop-warm" => warm.solve_into(req, &bounds, &mut out),
                 "wls" => wls.solve_into(req, &bounds, &mut out),
                 "pinv" => pinv.solve_into(req, &bounds, &mut out),
@@ -165,10 +167,13 @@ fn main() {
         return;
     }
     let repeats = 5;
-    let names = ["rftca", "wls", "pinv", "wls-alloc"];
+    // `rftca-barrier`: the cold barrier to its end, without the early crossover (the cold path
+    // before it), interleaved with the rest for a same-run comparison.
+    let names = ["rftca", "rftca-barrier", "wls", "pinv", "wls-alloc"];
     let mut times: Vec<Vec<(Class, f64)>> = vec![Vec::new(); names.len()];
     let mut out = Allocation::neutral(&af);
     let mut rftca = RftcaFast::new(&af).with_warm_start(false);
+    let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
     let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
     let mut bounds = Bounds::new(&af, &problems[0].1);
     let (mut max_du, mut same_set, mut total) = (0.0f64, 0usize, 0usize);
@@ -180,6 +185,7 @@ fn main() {
                 bounds.update(&af, req);
                 match *name {
                     "rftca" => rftca.solve_into(req, &bounds, &mut out),
+                    "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
                     "wls" => wls.solve_into(req, &bounds, &mut out),
                     "pinv" => pinv.solve_into(req, &bounds, &mut out),
                     _ => {
