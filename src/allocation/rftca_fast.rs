@@ -792,6 +792,55 @@ impl RftcaFast {
         (out.0, out.1, out.2 + spent)
     }
 
+    /// The early crossover ([`EarlyCrossover`]) from the barrier point `pt` at μ: Some(λ) when
+    /// certified (u in `ws.x`); else `ws.x` as it was, so the barrier goes on from it. Tried only
+    /// where its steps (the affine one and the polish's) fit in the iteration bound; they are
+    /// added to `iters`.
+    fn early_crossover(&mut self, pt: &Point, rho: f64, mu: f64, e: &EarlyCrossover, iters: &mut u32) -> Option<f64> {
+        if *iters + 1 + polish::MAX_STEPS > self.max_iter {
+            return None;
+        }
+        let nf = self.ws.free.len();
+        let n = nf + 1;
+        let nu = (3 + 2 * nf) as f64;
+        let gap = nu * mu / pt.objective.abs().max(1e-300);
+        let guess = polish::Guess {
+            active: e.active * gap,
+            hard: e.hard * mu,
+            double: e.double * mu,
+            give_up: e.give_up,
+            retry: e.retry,
+        };
+        // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the structure
+        // read off its end, clipped to the box.
+        let extrapolated = e.extrapolate && {
+            self.derivatives(pt, rho, 0.0, mu);
+            self.newton_step()
+        };
+        if extrapolated {
+            *iters += 1;
+            let ws = &mut self.ws;
+            ws.xt[..n].copy_from_slice(&ws.x[..n]);
+            for k in 0..n {
+                ws.x[k] += ws.dx[k];
+            }
+            for k in 0..nf {
+                ws.x[k] = ws.x[k].clamp(ws.lo[k], ws.hi[k]);
+            }
+        }
+        let (out, steps) = self.crossover(rho, guess);
+        *iters += steps;
+        if out.is_some() {
+            self.ws.mu = mu;
+            return out;
+        }
+        if extrapolated {
+            let ws = &mut self.ws;
+            ws.x[..n].copy_from_slice(&ws.xt[..n]);
+        }
+        None
+    }
+
     /// Path following from the cold start (the nominal minimum-norm point), with the crossover
     /// tried early as `early` says.
     fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>) -> (f64, Status, u32) {
@@ -839,6 +888,12 @@ impl RftcaFast {
             let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
                 return (f64::NAN, Status::Fallback, iters);
             };
+            if let Some(e) = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0) {
+                // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
+                if let Some(lambda) = self.early_crossover(&pt, rho, mu, &e, &mut iters) {
+                    return (lambda, Status::Optimal, iters);
+                }
+            }
             self.ws.t_gap = pt.t;
             let tol = GAP_ABS + GAP_REL * pt.objective.abs();
             // The last μ: at the gap floor, or floored there by the previous update (the
@@ -926,47 +981,9 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
-            if let Some(e) = early {
-                // Only where the polish's steps (and the affine one) fit in the iteration bound.
-                if e.stages & (1 << stage.min(31)) != 0 && iters + 1 + polish::MAX_STEPS <= self.max_iter {
-                    // The early crossover (`rftca_polish.rs`): the structure read off this centred
-                    // point with thresholds scaled to μ; if certified it answers, else the barrier
-                    // goes on from the same point (`ws.x` untouched).
-                    let gap = nu * mu / pt.objective.abs().max(1e-300);
-                    let guess = polish::Guess {
-                        active: e.active * gap,
-                        hard: e.hard * mu,
-                        double: e.double * mu,
-                        give_up: e.give_up,
-                        retry: e.retry,
-                    };
-                    // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the
-                    // structure read off its end, the box's points clipped to it.
-                    let extrapolated = e.extrapolate && {
-                        self.derivatives(&pt, rho, 0.0, mu);
-                        self.newton_step()
-                    };
-                    if extrapolated {
-                        iters += 1;
-                        let ws = &mut self.ws;
-                        ws.xt[..n].copy_from_slice(&ws.x[..n]);
-                        for k in 0..n {
-                            ws.x[k] += ws.dx[k];
-                        }
-                        for k in 0..nf {
-                            ws.x[k] = ws.x[k].clamp(ws.lo[k], ws.hi[k]);
-                        }
-                    }
-                    let (out, steps) = self.crossover(rho, guess);
-                    iters += steps;
-                    if let Some(lambda) = out {
-                        self.ws.mu = mu;
-                        return (lambda, Status::Optimal, iters);
-                    }
-                    if extrapolated {
-                        let ws = &mut self.ws;
-                        ws.x[..n].copy_from_slice(&ws.xt[..n]);
-                    }
+            if let Some(e) = early.filter(|e| e.stages & (1 << stage.min(30)) != 0) {
+                if let Some(lambda) = self.early_crossover(&pt, rho, mu, &e, &mut iters) {
+                    return (lambda, Status::Optimal, iters);
                 }
             }
             stage += 1;
