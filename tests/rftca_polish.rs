@@ -228,7 +228,7 @@ fn measure_crossover_from_coarse_barrier_iterates() {
         let count = |set: &[Request]| {
             let (mut certified, mut total) = (0, 0);
             for req in set {
-                let mut s = RftcaFast::new(&af).with_max_iter(k).with_warm_start(true);
+                let mut s = RftcaFast::new(&af).with_max_iter(k).with_warm_start(true).with_early_crossover(None);
                 let a = s.allocate(&af, req).unwrap();
                 if Bounds::new(&af, req).all_lost() || a.status == Status::Fallback {
                     continue;

@@ -888,11 +888,10 @@ impl RftcaFast {
             let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
                 return (f64::NAN, Status::Fallback, iters);
             };
-            if let Some(e) = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0) {
-                // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
-                if let Some(lambda) = self.early_crossover(&pt, rho, mu, &e, &mut iters) {
-                    return (lambda, Status::Optimal, iters);
-                }
+            // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
+            let start = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0);
+            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+                return (lambda, Status::Optimal, iters);
             }
             self.ws.t_gap = pt.t;
             let tol = GAP_ABS + GAP_REL * pt.objective.abs();
@@ -981,10 +980,9 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
-            if let Some(e) = early.filter(|e| e.stages & (1 << stage.min(30)) != 0) {
-                if let Some(lambda) = self.early_crossover(&pt, rho, mu, &e, &mut iters) {
-                    return (lambda, Status::Optimal, iters);
-                }
+            let now = early.filter(|e| e.stages & (1 << stage.min(30)) != 0);
+            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+                return (lambda, Status::Optimal, iters);
             }
             stage += 1;
             floored = mu * MU_FACTOR <= tol / nu;
