@@ -114,6 +114,22 @@ fn main() {
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
+        let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
+        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate" (0: off).
+        if let Ok(e) = std::env::var("RFTCA_EARLY") {
+            let v: Vec<f64> = e.split(',').map(|x| x.parse().expect("RFTCA_EARLY: numbers")).collect();
+            let early = (v[0] != 0.0).then(|| rftca::allocation::rftca_fast::EarlyCrossover {
+                stages: v[0] as u32,
+                active: v[1],
+                hard: v[2],
+                double: v[3],
+                give_up: v[4] as u32,
+                extrapolate: v[5] != 0.0,
+                retry: v.get(6).is_none_or(|&r| r != 0.0),
+            });
+            cold = cold.with_early_crossover(early);
+            warm = warm.with_early_crossover(early);
+        }
         let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
         // `lambda`: the λ certificate alone, on the wls answers (computed whatever the count).
         let certificate = rftca::allocation::worst_case::Effectiveness::of(&af);
@@ -128,6 +144,7 @@ fn main() {
             bounds.update(&af, req);
             match method {
                 "rftca" | "loop-cold" => cold.solve_into(req, &bounds, &mut out),
+                "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
                 "loop-warm" => warm.solve_into(req, &bounds, &mut out),
                 "wls" => wls.solve_into(req, &bounds, &mut out),
                 "pinv" => pinv.solve_into(req, &bounds, &mut out),
@@ -144,14 +161,19 @@ fn main() {
         }
         if count > 0 {
             eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
+            eprintln!("polish: {:?}", cold.polish_stats());
+            eprintln!("warm polish: {:?}", warm.polish_stats());
         }
         return;
     }
     let repeats = 5;
-    let names = ["rftca", "wls", "pinv", "wls-alloc"];
+    // `rftca-barrier`: the cold barrier to its end, without the early crossover (the cold path
+    // before it), interleaved with the rest for a same-run comparison.
+    let names = ["rftca", "rftca-barrier", "wls", "pinv", "wls-alloc"];
     let mut times: Vec<Vec<(Class, f64)>> = vec![Vec::new(); names.len()];
     let mut out = Allocation::neutral(&af);
     let mut rftca = RftcaFast::new(&af).with_warm_start(false);
+    let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
     let (mut wls, mut pinv) = (Wls::new(&af), Pinv::new(&af));
     let mut bounds = Bounds::new(&af, &problems[0].1);
     let (mut max_du, mut same_set, mut total) = (0.0f64, 0usize, 0usize);
@@ -163,6 +185,7 @@ fn main() {
                 bounds.update(&af, req);
                 match *name {
                     "rftca" => rftca.solve_into(req, &bounds, &mut out),
+                    "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
                     "wls" => wls.solve_into(req, &bounds, &mut out),
                     "pinv" => pinv.solve_into(req, &bounds, &mut out),
                     _ => {

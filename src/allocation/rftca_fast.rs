@@ -257,6 +257,43 @@ pub struct RftcaFast {
     warm_start: bool,
     /// The exact warm path and polish ([`polish`]).
     polish: polish::Polish,
+    /// The crossover from a centred barrier point before the end (None: at the end only).
+    early: Option<EarlyCrossover>,
+}
+
+/// When and how the barrier path tries the exact polish of `rftca_polish.rs` before it has
+/// converged (the early crossover): at the end of each μ stage s (0 = the first μ) with bit s of
+/// `stages` set, from the centred point or (`extrapolate`) the end of the affine step to μ = 0
+/// clipped to the box, with the structure read off by the thresholds active = `active`·νμ/|Φ|
+/// (fraction of the box width), hard case when τ − λ_max ≤ `hard`·μ, double λ_max when
+/// λ₁ − λ₂ ≤ `double`·μ; a run still making relative steps above 1 after `give_up` steps is
+/// abandoned. A certified polish answers, with the same certificate as at the barrier's end
+/// (U − L within the barrier's own gap tolerance); otherwise the barrier goes on from its
+/// centred point, so nothing is lost but the polish's steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EarlyCrossover {
+    pub stages: u32,
+    pub active: f64,
+    pub hard: f64,
+    pub double: f64,
+    pub give_up: u32,
+    pub extrapolate: bool,
+    /// A guessed double λ_max that fails is retried as the k ≤ 2 point structure.
+    pub retry: bool,
+}
+
+impl EarlyCrossover {
+    /// The default, measured on the 400 bench problems (README "The cold path, third round"):
+    /// after the third and fourth μ (νμ/|Φ| = 2.5e-3 and 1.25e-4), from the affine step's end.
+    pub const DEFAULT: EarlyCrossover = EarlyCrossover {
+        stages: 0b1100,
+        active: 0.3,
+        hard: 10.0,
+        double: 30.0,
+        give_up: 2,
+        extrapolate: true,
+        retry: true,
+    };
 }
 
 impl RftcaFast {
@@ -280,7 +317,16 @@ impl RftcaFast {
             fallback: super::pinv::Pinv::new(af),
             warm_start: true,
             polish: polish::Polish::new(m, q),
+            early: Some(EarlyCrossover::DEFAULT),
         }
+    }
+
+    /// When to try the crossover before the barrier has converged (default
+    /// [`EarlyCrossover::DEFAULT`]; None: the barrier to its end, polished there only with the
+    /// warm start on).
+    pub fn with_early_crossover(mut self, early: Option<EarlyCrossover>) -> Self {
+        self.early = early;
+        self
     }
 
     /// Set the uniqueness weight ε of εᵢ(ρ) = wᵢ (ε + κρ²).
@@ -716,14 +762,26 @@ impl RftcaFast {
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
         let mut spent = 0;
+        let mut early = self.early;
         if self.warm_start {
             // The exact warm path first ([`polish`]); the cold solve answers if it is not certified.
+            let attempts = self.polish.stats.attempts;
             match self.polish_warm(req.rho) {
                 Ok(out) => return out,
                 Err(steps) => spent = steps,
             }
+            if self.polish.stats.attempts > attempts {
+                // Where the polish from the previous answer failed, the early crossover nearly
+                // always does too (measured in the paper loop: 0 of 112 such solves): the barrier
+                // to its end, then the crossover.
+                early = None;
+            }
         }
-        let out = self.centre_path(req.rho);
+        let out = self.centre_path(req.rho, early);
+        if self.polish.last.is_some() {
+            // The early crossover answered (certified).
+            return (out.0, out.1, out.2 + spent);
+        }
         if self.warm_start && out.1 != Status::Fallback {
             // Polish the barrier's answer (also one stopped at the iteration bound: a certified
             // polish is exact) and keep its structure for the next warm solve.
@@ -734,8 +792,58 @@ impl RftcaFast {
         (out.0, out.1, out.2 + spent)
     }
 
-    /// Path following from the cold start (the nominal minimum-norm point).
-    fn centre_path(&mut self, rho: f64) -> (f64, Status, u32) {
+    /// The early crossover ([`EarlyCrossover`]) from the barrier point `pt` at μ: Some(λ) when
+    /// certified (u in `ws.x`); else `ws.x` as it was, so the barrier goes on from it. Tried only
+    /// where its steps (the affine one and the polish's) fit in the iteration bound; they are
+    /// added to `iters`.
+    fn early_crossover(&mut self, pt: &Point, rho: f64, mu: f64, e: &EarlyCrossover, iters: &mut u32) -> Option<f64> {
+        if *iters + 1 + polish::MAX_STEPS > self.max_iter {
+            return None;
+        }
+        let nf = self.ws.free.len();
+        let n = nf + 1;
+        let nu = (3 + 2 * nf) as f64;
+        let gap = nu * mu / pt.objective.abs().max(1e-300);
+        let guess = polish::Guess {
+            active: e.active * gap,
+            hard: e.hard * mu,
+            double: e.double * mu,
+            give_up: e.give_up,
+            retry: e.retry,
+        };
+        // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the structure
+        // read off its end, clipped to the box.
+        let extrapolated = e.extrapolate && {
+            self.derivatives(pt, rho, 0.0, mu);
+            self.newton_step()
+        };
+        if extrapolated {
+            *iters += 1;
+            let ws = &mut self.ws;
+            ws.xt[..n].copy_from_slice(&ws.x[..n]);
+            for k in 0..n {
+                ws.x[k] += ws.dx[k];
+            }
+            for k in 0..nf {
+                ws.x[k] = ws.x[k].clamp(ws.lo[k], ws.hi[k]);
+            }
+        }
+        let (out, steps) = self.crossover(rho, guess);
+        *iters += steps;
+        if out.is_some() {
+            self.ws.mu = mu;
+            return out;
+        }
+        if extrapolated {
+            let ws = &mut self.ws;
+            ws.x[..n].copy_from_slice(&ws.xt[..n]);
+        }
+        None
+    }
+
+    /// Path following from the cold start (the nominal minimum-norm point), with the crossover
+    /// tried early as `early` says.
+    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
         {
@@ -768,6 +876,7 @@ impl RftcaFast {
         let mut iters = 0u32;
         let mut floored = false;
         let mut mu_prev = mu;
+        let mut stage = 0u32;
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -779,6 +888,11 @@ impl RftcaFast {
             let Some(mut pt) = self.evaluate(rho, Some(mu), false) else {
                 return (f64::NAN, Status::Fallback, iters);
             };
+            // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
+            let start = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0);
+            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+                return (lambda, Status::Optimal, iters);
+            }
             self.ws.t_gap = pt.t;
             let tol = GAP_ABS + GAP_REL * pt.objective.abs();
             // The last μ: at the gap floor, or floored there by the previous update (the
@@ -866,6 +980,11 @@ impl RftcaFast {
                 self.ws.mu = mu;
                 return (lambda, Status::Optimal, iters);
             }
+            let now = early.filter(|e| e.stages & (1 << stage.min(30)) != 0);
+            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+                return (lambda, Status::Optimal, iters);
+            }
+            stage += 1;
             floored = mu * MU_FACTOR <= tol / nu;
             mu_prev = mu;
             mu = (mu * MU_FACTOR).max(tol / nu);
