@@ -120,16 +120,7 @@ impl Inner {
     /// The moments r̄ = αv + m, R = α²vvᵀ + α(vmᵀ + mvᵀ) + Σ Z_ab e_a e_bᵀ of the free moments
     /// y = (m₁, m₂, Z₁₁ − Z₂₂, Z₁₂) in the basis (v, e₁, e₂), tr Z = s²; and m, Z.
     fn moments(&self, y: &[f64; 4]) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>, [[f64; 2]; 2]) {
-        let (v, [e1, e2], a) = (self.v, self.e, self.alpha);
-        let m = e1 * y[0] + e2 * y[1];
-        let z = [[0.5 * (self.s2 + y[2]), y[3]], [y[3], 0.5 * (self.s2 - y[2])]];
-        let mut rr = v * v.transpose() * (a * a) + (v * m.transpose() + m * v.transpose()) * a;
-        for x in 0..2 {
-            for w in 0..2 {
-                rr += self.e[x] * self.e[w].transpose() * z[x][w];
-            }
-        }
-        (v * a + m, rr, m, z)
+        circle_moments(&self.v, &self.e, self.alpha, self.s2, y)
     }
 
     /// y of the moments (r̄, R) in this basis (the inverse of [`Self::moments`] on the moment
@@ -139,6 +130,26 @@ impl Inner {
         let (z11, z22, z12) = (e1.dot(&(rr * e1)), e2.dot(&(rr * e2)), e1.dot(&(rr * e2)));
         [e1.dot(rbar), e2.dot(rbar), z11 - z22, z12]
     }
+}
+
+/// The moments (r̄, R) of a measure on the circle αv + z, z ∈ span(e₁, e₂), ‖z‖² = s², from its
+/// free moments y = (m₁, m₂, Z₁₁ − Z₂₂, Z₁₂) ([`Inner::moments`]); also m and Z.
+fn circle_moments(
+    v: &Vector3<f64>,
+    e: &[Vector3<f64>; 2],
+    alpha: f64,
+    s2: f64,
+    y: &[f64; 4],
+) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>, [[f64; 2]; 2]) {
+    let m = e[0] * y[0] + e[1] * y[1];
+    let z = [[0.5 * (s2 + y[2]), y[3]], [y[3], 0.5 * (s2 - y[2])]];
+    let mut rr = v * v.transpose() * (alpha * alpha) + (v * m.transpose() + m * v.transpose()) * alpha;
+    for x in 0..2 {
+        for w in 0..2 {
+            rr += e[x] * e[w].transpose() * z[x][w];
+        }
+    }
+    (v * alpha + m, rr, m, z)
 }
 
 /// x xᵀ as the 6-vector (x₀², x₁², x₂², x₀x₁, x₀x₂, x₁x₂) of a symmetric matrix's entries.
@@ -205,16 +216,8 @@ impl Polish {
         // Moments of y = (m₁, m₂, Z₁₁ − Z₂₂, Z₁₂) in the basis (v, e₁, e₂); D_I is affine in y.
         let (e1, e2) = plane_basis(&v);
         let moments = |y: [f64; 4]| {
-            let em = e1 * y[0] + e2 * y[1];
-            let z = [[0.5 * (s2 + y[2]), y[3]], [y[3], 0.5 * (s2 - y[2])]];
-            let e = [e1, e2];
-            let mut rr = v * v.transpose() * (alpha * alpha) + (v * em.transpose() + em * v.transpose()) * alpha;
-            for x in 0..2 {
-                for w in 0..2 {
-                    rr += e[x] * e[w].transpose() * z[x][w];
-                }
-            }
-            (v * alpha + em, rr)
+            let (rbar, rr, _, _) = circle_moments(&v, &[e1, e2], alpha, s2, &y);
+            (rbar, rr)
         };
         let (rb0, rr0) = moments([0.0; 4]);
         let mut ata = [0.0; 16];
