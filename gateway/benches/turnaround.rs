@@ -5,7 +5,7 @@
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
 //!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
-//!         --peer-wait block|spin --period-us N --dump DIR]
+//!         --peer-wait block|spin --period-us N --dump DIR --rt-unthrottle]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -21,6 +21,13 @@
 //! FDI), send = the gateway's write, out = written → decoded by the peer (loopback
 //! and the peer's wake-up). "gateway" = in + compute + send, the turnaround
 //! without the peer's own wake-up; "transport" = total − compute.
+//!
+//! `--rt-unthrottle` sets `kernel.sched_rt_runtime_us` to -1 for the bench's run and
+//! writes the previous value back when it ends, on an error, a panic, SIGINT, SIGTERM
+//! or SIGHUP; it refuses to run when the setting cannot be written (not root). Without
+//! it, two SCHED_FIFO ends that spin are stopped by the kernel for 50 ms of every second
+//! once they have run 950 ms (the default 950,000 of 1,000,000 µs; README, "Gateway",
+//! session 7), which the bench warns about.
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
@@ -36,7 +43,7 @@ use std::net::{TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::{Duration, Instant};
 
 #[path = "../tests/support/mod.rs"]
@@ -61,6 +68,9 @@ enum Wait {
 #[derive(Clone, Copy, Default)]
 struct Sample {
     time_usec: u64,
+    /// When the peer wrote the state, µs since the run's first measured write (`--dump`:
+    /// where the slow samples sit in time, e.g. bunched in the kernel's RT throttling).
+    written: f64,
     total: f64,
     /// total − compute: what the transport and the wake-ups add.
     transport: f64,
@@ -246,11 +256,13 @@ fn run(
         drop(s);
         let gw = read_trace(&trace)?;
         let us = |a: u64, b: u64| (b as f64 - a as f64) * 1e-3;
+        let first = peer.first().map_or(0, |p| p.1);
         peer.iter()
             .map(|&(t, w, d)| {
                 let [rx, enc, sent] = *gw.get(&t).ok_or(format!("state {t} missing from the trace"))?;
                 Ok(Sample {
                     time_usec: t,
+                    written: us(first, w),
                     total: us(w, d),
                     transport: us(w, d) - us(rx, enc),
                     gateway: us(w, sent),
@@ -272,12 +284,12 @@ fn run(
 /// `--dump DIR`: every sample of a run, µs, as DIR/NAME.csv.
 fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
     use std::fmt::Write as _;
-    let mut text = String::from("time_usec,total,in,compute,send,out\n");
+    let mut text = String::from("time_usec,written,total,in,compute,send,out\n");
     for s in samples {
         let _ = writeln!(
             text,
-            "{},{:.3},{:.3},{:.3},{:.3},{:.3}",
-            s.time_usec, s.total, s.inbound, s.compute, s.send, s.outbound
+            "{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            s.time_usec, s.written, s.total, s.inbound, s.compute, s.send, s.outbound
         );
     }
     let path = dir.join(format!("{name}.csv"));
@@ -286,12 +298,76 @@ fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
     }
 }
 
+/// The value `--rt-unthrottle` found in `sched_rt_runtime_us` (i64::MIN: none held),
+/// for the signal handler, which cannot reach the guard.
+static RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
+
+/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the setting: write the previous
+/// value back, then die of the signal as the default action would. Only async-signal-safe
+/// calls (open, write, close, signal, raise) and no allocation.
+extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
+    let v = RT_RUNTIME_BEFORE.load(Ordering::SeqCst);
+    if v != i64::MIN {
+        let mut digits = [0u8; 24];
+        let mut i = digits.len();
+        let mut m = v.unsigned_abs();
+        loop {
+            i -= 1;
+            digits[i] = b'0' + (m % 10) as u8;
+            m /= 10;
+            if m == 0 {
+                break;
+            }
+        }
+        if v < 0 {
+            i -= 1;
+            digits[i] = b'-';
+        }
+        // SAFETY: a NUL-terminated path; the buffer outlives the write.
+        unsafe {
+            let fd = libc::open(c"/proc/sys/kernel/sched_rt_runtime_us".as_ptr(), libc::O_WRONLY);
+            if fd >= 0 {
+                libc::write(fd, digits[i..].as_ptr().cast(), digits.len() - i);
+                libc::close(fd);
+            }
+        }
+    }
+    // SAFETY: the default action for the signal, then the signal itself.
+    unsafe {
+        libc::signal(sig, libc::SIG_DFL);
+        libc::raise(sig);
+    }
+}
+
+/// `--rt-unthrottle`: sched_rt_runtime_us = -1 while the guard lives (and on the signals
+/// above until the process ends).
+fn unthrottle() -> Result<gateway::rt::SettingGuard, String> {
+    let guard = gateway::rt::SettingGuard::set(gateway::rt::SCHED_RT_RUNTIME, -1)?;
+    RT_RUNTIME_BEFORE.store(guard.previous(), Ordering::SeqCst);
+    let handler = restore_rt_runtime_and_die as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+        // SAFETY: installing a handler that only makes async-signal-safe calls.
+        unsafe { libc::signal(sig, handler) };
+    }
+    Ok(guard)
+}
+
 fn loadavg() -> String {
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
+    match bench() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn bench() -> Result<(), String> {
     let mut steps = 3000usize;
     let mut methods = vec!["rftca".to_string(), "pinv".to_string()];
     let mut busy_poll_us = 1000u64;
@@ -300,10 +376,16 @@ fn main() {
     let mut extra: Vec<String> = Vec::new();
     let mut peer = Peer::default();
     let mut dump: Option<std::path::PathBuf> = None;
+    let mut rt_unthrottle = false;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
         let value = args.get(i + 1).cloned();
+        if args[i] == "--rt-unthrottle" {
+            rt_unthrottle = true;
+            i += 1;
+            continue;
+        }
         match (args[i].as_str(), value) {
             ("--steps", Some(v)) => steps = v.parse().unwrap_or(steps),
             ("--methods", Some(v)) => methods = v.split(',').map(String::from).collect(),
@@ -339,6 +421,31 @@ fn main() {
             Some(Wait::Block) => "block",
         }
     );
+    // Held to the end of this function: every return, and unwinding, restores the setting.
+    let _unthrottled = if rt_unthrottle { Some(unthrottle()?) } else { None };
+    match gateway::rt::rt_bandwidth() {
+        Some((runtime, period)) => {
+            let spinning_fifo = waits.iter().any(|w| w == "spin")
+                && (peer.priority.is_some() || extra.iter().any(|a| a == "--rt-priority"));
+            println!(
+                "kernel RT throttling: sched_rt_runtime_us {runtime} of sched_rt_period_us {period}{}",
+                match &_unthrottled {
+                    Some(g) => format!(" (--rt-unthrottle: {} restored at the end)", g.previous()),
+                    None => String::new(),
+                }
+            );
+            if spinning_fifo && runtime >= 0 {
+                println!(
+                    "warning: SCHED_FIFO ends that spin are stopped for {} ms of every {} ms once they have run {} ms \
+                     (long delays bunched in those stalls); --rt-unthrottle lifts it for the run",
+                    (period - runtime) / 1000,
+                    period / 1000,
+                    runtime / 1000
+                );
+            }
+        }
+        None => println!("kernel RT throttling: unknown (no {})", gateway::rt::SCHED_RT_RUNTIME),
+    }
     println!("total = written → decoded; gateway = written → the gateway's write returned; parts as median / p99");
     println!();
     println!(
@@ -391,8 +498,11 @@ fn main() {
                         );
                     }
                     Err(e) => {
-                        eprintln!("{m}: {e}");
-                        std::process::exit(1);
+                        stop.store(true, Ordering::Relaxed);
+                        if let Some(h) = hog {
+                            let _ = h.join();
+                        }
+                        return Err(format!("{m}: {e}"));
                     }
                 }
             }
@@ -403,4 +513,5 @@ fn main() {
         }
         println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
     }
+    Ok(())
 }

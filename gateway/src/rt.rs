@@ -80,7 +80,81 @@ impl RtOptions {
         if !applied.is_empty() {
             info!("real-time: {}", applied.join(", "));
         }
+        if self.fifo_priority.is_some()
+            && !self.busy_poll.is_zero()
+            && let Some((runtime, period)) = rt_bandwidth()
+            && runtime >= 0
+        {
+            // A SCHED_FIFO loop that spins uses its CPU whole; past `runtime` µs of every
+            // `period` the kernel stops it until the period ends (README, "Gateway").
+            warn!(
+                "spinning under SCHED_FIFO with the kernel's RT throttling on ({SCHED_RT_RUNTIME} = {runtime} \
+                 of {period} µs): the loop is stopped for {} ms of every {} ms in which it never sleeps; \
+                 a dedicated core needs {SCHED_RT_RUNTIME} = -1, or a --busy-poll-us bound that leaves \
+                 it asleep for more than that share of each state period",
+                (period - runtime) / 1000,
+                period / 1000
+            );
+        }
         applied
+    }
+}
+
+/// The kernel's real-time bandwidth per CPU, µs: SCHED_FIFO and SCHED_RR threads may
+/// run for `sched_rt_runtime_us` of every `sched_rt_period_us` (-1: no limit).
+pub const SCHED_RT_RUNTIME: &str = "/proc/sys/kernel/sched_rt_runtime_us";
+const SCHED_RT_PERIOD: &str = "/proc/sys/kernel/sched_rt_period_us";
+
+fn read_i64(path: &std::path::Path) -> std::io::Result<i64> {
+    let text = std::fs::read_to_string(path)?;
+    text.trim()
+        .parse()
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: {text:?}", path.display())))
+}
+
+/// (`sched_rt_runtime_us`, `sched_rt_period_us`), when this kernel has them.
+pub fn rt_bandwidth() -> Option<(i64, i64)> {
+    Some((read_i64(SCHED_RT_RUNTIME.as_ref()).ok()?, read_i64(SCHED_RT_PERIOD.as_ref()).ok()?))
+}
+
+/// A value written to a kernel setting (a `/proc/sys` file) for as long as the guard
+/// lives: the previous value is written back when it is dropped, on unwinding too.
+/// The turnaround bench's `--rt-unthrottle` holds one on [`SCHED_RT_RUNTIME`] = -1, so
+/// that two spinning SCHED_FIFO ends are not stopped for 50 ms of every second (the
+/// kernel's default 950,000 of 1,000,000 µs; README, "Gateway", session 7).
+#[derive(Debug)]
+pub struct SettingGuard {
+    path: std::path::PathBuf,
+    previous: i64,
+}
+
+impl SettingGuard {
+    /// Write `value` to `path`, keeping what was there. An error, naming the file and
+    /// what to do, when it cannot be read or written (not root, a read-only /proc).
+    pub fn set(path: impl Into<std::path::PathBuf>, value: i64) -> Result<SettingGuard, String> {
+        let path = path.into();
+        let previous = read_i64(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        std::fs::write(&path, value.to_string()).map_err(|e| {
+            format!(
+                "cannot write {value} to {} ({e}): this needs root (CAP_SYS_ADMIN) and a writable /proc/sys",
+                path.display()
+            )
+        })?;
+        Ok(SettingGuard { path, previous })
+    }
+
+    /// The value that was there before, written back on drop.
+    pub fn previous(&self) -> i64 {
+        self.previous
+    }
+}
+
+impl Drop for SettingGuard {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::write(&self.path, self.previous.to_string()) {
+            // Nothing else can be done from a destructor: say so loudly.
+            eprintln!("could not restore {} to {} ({e}): restore it by hand", self.path.display(), self.previous);
+        }
     }
 }
 
@@ -180,6 +254,42 @@ mod tests {
         let t = std::time::Instant::now();
         while !readable_now(b.as_raw_fd()) {
             assert!(t.elapsed() < Duration::from_secs(10), "end of stream never seen");
+        }
+    }
+
+    #[test]
+    fn a_setting_guard_restores_the_previous_value_on_drop_and_on_unwinding() {
+        let dir = std::env::temp_dir().join(format!("rt-guard-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("sched_rt_runtime_us");
+        std::fs::write(&f, "950000\n").unwrap();
+        {
+            let g = SettingGuard::set(&f, -1).unwrap();
+            assert_eq!(g.previous(), 950000);
+            assert_eq!(std::fs::read_to_string(&f).unwrap(), "-1");
+        }
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "950000");
+        let r = std::panic::catch_unwind(|| {
+            let _g = SettingGuard::set(&f, -1).unwrap();
+            assert_eq!(std::fs::read_to_string(&f).unwrap(), "-1");
+            panic!("the run failed");
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "950000");
+        // Not there, or not a number: refused, and nothing written.
+        let e = SettingGuard::set(dir.join("missing"), -1).unwrap_err();
+        assert!(e.contains("cannot read"), "{e}");
+        assert!(!dir.join("missing").exists());
+        std::fs::write(&f, "x").unwrap();
+        assert!(SettingGuard::set(&f, -1).is_err());
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "x");
+        let _ = std::fs::remove_dir_all(&dir);
+        // Readable but not writable, even for root: a read-only kernel setting.
+        let ro = std::path::Path::new("/proc/sys/kernel/cap_last_cap");
+        if let Ok(before) = std::fs::read_to_string(ro) {
+            let e = SettingGuard::set(ro, 1).unwrap_err();
+            assert!(e.contains("cannot write 1"), "{e}");
+            assert_eq!(std::fs::read_to_string(ro).unwrap(), before);
         }
     }
 
