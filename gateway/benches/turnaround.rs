@@ -5,7 +5,7 @@
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
 //!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
-//!         --peer-wait block|spin --period-us N --dump DIR --rt-unthrottle]
+//!         --peer-wait block|spin --period-us N --peer-sleep-us M --dump DIR --rt-unthrottle]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -22,9 +22,11 @@
 //! and the peer's wake-up). "gateway" = in + compute + send, the turnaround
 //! without the peer's own wake-up; "transport" = total − compute.
 //!
-//! `--rt-unthrottle` sets `kernel.sched_rt_runtime_us` to -1 for the bench's run and
-//! writes the previous value back when it ends, on an error, a panic, SIGINT, SIGTERM
-//! or SIGHUP; it refuses to run when the setting cannot be written (not root). Without
+//! `--rt-unthrottle` sets `kernel.sched_rt_runtime_us` and, with RT group scheduling,
+//! the root cgroup's `cpu.rt_runtime_us` to -1 for the bench's run
+//! ([`gateway::rt::RtUnthrottled`]) and writes the previous values back when it ends, on
+//! an error, a panic, SIGINT, SIGTERM or SIGHUP; it refuses to run when a setting cannot
+//! be written (not root). Without
 //! it, two SCHED_FIFO ends that spin are stopped by the kernel for 50 ms of every second
 //! once they have run 950 ms (the default 950,000 of 1,000,000 µs; README, "Gateway",
 //! session 7), which the bench warns about.
@@ -136,6 +138,11 @@ struct Peer {
     /// work after its answer (the estimator's GLR bank, issue 12) is out of the next
     /// state's way, as at the 10 ms sample; without it, the next state waits for it.
     period_us: u64,
+    /// `--peer-sleep-us M`: with a period, sleep until M µs before each write instead of
+    /// spinning the whole period, so that a SCHED_FIFO peer leaves its CPU to other work
+    /// for part of every period (the kernel's RT throttling and fair server; README,
+    /// "Gateway", session 7).
+    sleep_margin_us: Option<u64>,
 }
 
 /// The gateway's trace: time_usec → (rx, encoded, sent) ns.
@@ -223,6 +230,14 @@ fn run(
             encode_v2(&mut bytes, h, &state(t, &plant.x));
             if peer_sched_opts.period_us > 0 {
                 let due = last_write + peer_sched_opts.period_us * 1000;
+                if let Some(margin) = peer_sched_opts.sleep_margin_us {
+                    // Asleep until `margin` before the write, spinning only for the rest.
+                    let wake = due.saturating_sub(margin * 1000);
+                    let now = monotonic_ns();
+                    if wake > now {
+                        std::thread::sleep(Duration::from_nanos(wake - now));
+                    }
+                }
                 while monotonic_ns() < due {
                     std::hint::spin_loop();
                 }
@@ -298,40 +313,48 @@ fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
     }
 }
 
-/// The value `--rt-unthrottle` found in `sched_rt_runtime_us` (i64::MIN: none held),
-/// for the signal handler, which cannot reach the guard.
+/// The values `--rt-unthrottle` found in `sched_rt_runtime_us` and the root cgroup's
+/// `cpu.rt_runtime_us` (i64::MIN: none held), for the signal handler, which cannot reach
+/// the guard.
 static RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
+static GROUP_RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
 
-/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the setting: write the previous
-/// value back, then die of the signal as the default action would. Only async-signal-safe
-/// calls (open, write, close, signal, raise) and no allocation.
-extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
-    let v = RT_RUNTIME_BEFORE.load(Ordering::SeqCst);
-    if v != i64::MIN {
-        let mut digits = [0u8; 24];
-        let mut i = digits.len();
-        let mut m = v.unsigned_abs();
-        loop {
-            i -= 1;
-            digits[i] = b'0' + (m % 10) as u8;
-            m /= 10;
-            if m == 0 {
-                break;
-            }
-        }
-        if v < 0 {
-            i -= 1;
-            digits[i] = b'-';
-        }
-        // SAFETY: a NUL-terminated path; the buffer outlives the write.
-        unsafe {
-            let fd = libc::open(c"/proc/sys/kernel/sched_rt_runtime_us".as_ptr(), libc::O_WRONLY);
-            if fd >= 0 {
-                libc::write(fd, digits[i..].as_ptr().cast(), digits.len() - i);
-                libc::close(fd);
-            }
+/// Write `v` in decimal to `path` with async-signal-safe calls only, no allocation.
+fn write_setting_from_signal(path: &std::ffi::CStr, v: i64) {
+    if v == i64::MIN {
+        return;
+    }
+    let mut digits = [0u8; 24];
+    let mut i = digits.len();
+    let mut m = v.unsigned_abs();
+    loop {
+        i -= 1;
+        digits[i] = b'0' + (m % 10) as u8;
+        m /= 10;
+        if m == 0 {
+            break;
         }
     }
+    if v < 0 {
+        i -= 1;
+        digits[i] = b'-';
+    }
+    // SAFETY: a NUL-terminated path; the buffer outlives the write.
+    unsafe {
+        let fd = libc::open(path.as_ptr(), libc::O_WRONLY);
+        if fd >= 0 {
+            libc::write(fd, digits[i..].as_ptr().cast(), digits.len() - i);
+            libc::close(fd);
+        }
+    }
+}
+
+/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the settings: write the previous
+/// values back (the group's first, as `RtUnthrottled`'s drop does), then die of the signal
+/// as the default action would.
+extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
+    write_setting_from_signal(c"/sys/fs/cgroup/cpu/cpu.rt_runtime_us", GROUP_RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
+    write_setting_from_signal(c"/proc/sys/kernel/sched_rt_runtime_us", RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
     // SAFETY: the default action for the signal, then the signal itself.
     unsafe {
         libc::signal(sig, libc::SIG_DFL);
@@ -339,17 +362,34 @@ extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
     }
 }
 
-/// `--rt-unthrottle`: sched_rt_runtime_us = -1 while the guard lives (and on the signals
-/// above until the process ends).
-fn unthrottle() -> Result<gateway::rt::SettingGuard, String> {
-    let guard = gateway::rt::SettingGuard::set(gateway::rt::SCHED_RT_RUNTIME, -1)?;
-    RT_RUNTIME_BEFORE.store(guard.previous(), Ordering::SeqCst);
+/// `--rt-unthrottle`: the RT throttling lifted while the guard lives (and written back on
+/// the signals above until the process ends).
+fn unthrottle() -> Result<gateway::rt::RtUnthrottled, String> {
+    let guard = gateway::rt::RtUnthrottled::lift()?;
+    let (global, group) = guard.previous();
+    RT_RUNTIME_BEFORE.store(global, Ordering::SeqCst);
+    GROUP_RT_RUNTIME_BEFORE.store(group.unwrap_or(i64::MIN), Ordering::SeqCst);
     let handler = restore_rt_runtime_and_die as extern "C" fn(libc::c_int) as libc::sighandler_t;
     for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
         // SAFETY: installing a handler that only makes async-signal-safe calls.
         unsafe { libc::signal(sig, handler) };
     }
     Ok(guard)
+}
+
+/// The virtual machine's steal time so far, ms, summed over its CPUs (/proc/stat, in
+/// USER_HZ ticks): time the host ran something else while a CPU here had work.
+fn steal_ms() -> f64 {
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let ticks: f64 = stat
+        .lines()
+        .find(|l| l.starts_with("cpu "))
+        .and_then(|l| l.split_whitespace().nth(8))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    ticks * 1000.0 / hz
 }
 
 fn loadavg() -> String {
@@ -396,6 +436,7 @@ fn bench() -> Result<(), String> {
             ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
             ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
             ("--period-us", Some(v)) => peer.period_us = v.parse().unwrap_or(0),
+            ("--peer-sleep-us", Some(v)) => peer.sleep_margin_us = v.parse().ok(),
             ("--dump", Some(v)) => dump = Some(v.into()),
             ("--peer-wait", Some(v)) => peer.wait = Some(if v == "spin" { Wait::Spin } else { Wait::Block }),
             _ => {
@@ -410,11 +451,12 @@ fn bench() -> Result<(), String> {
     );
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, period {} µs, wait {}",
+        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, period {} µs{}, wait {}",
         loadavg(),
         peer.priority,
         peer.cpu,
         peer.period_us,
+        peer.sleep_margin_us.map_or(String::new(), |m| format!(" (asleep until {m} µs before each write)")),
         match peer.wait {
             None => "as the gateway's",
             Some(Wait::Spin) => "spin",
@@ -428,9 +470,12 @@ fn bench() -> Result<(), String> {
             let spinning_fifo = waits.iter().any(|w| w == "spin")
                 && (peer.priority.is_some() || extra.iter().any(|a| a == "--rt-priority"));
             println!(
-                "kernel RT throttling: sched_rt_runtime_us {runtime} of sched_rt_period_us {period}{}",
-                match &_unthrottled {
-                    Some(g) => format!(" (--rt-unthrottle: {} restored at the end)", g.previous()),
+                "kernel RT throttling: runtime {runtime} of period {period} µs (sched_rt_runtime_us and the root cgroup's cpu.rt_runtime_us){}",
+                match _unthrottled.as_ref().map(|g| g.previous()) {
+                    Some((global, group)) => format!(
+                        " (--rt-unthrottle: {global}{} restored at the end)",
+                        group.map_or(String::new(), |g| format!(" and {g}"))
+                    ),
                     None => String::new(),
                 }
             );
@@ -449,9 +494,9 @@ fn bench() -> Result<(), String> {
     println!("total = written → decoded; gateway = written → the gateway's write returned; parts as median / p99");
     println!();
     println!(
-        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | gateway p99 | transport | in | compute | send | out |"
+        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | > 1 ms | steal ms | gateway p99 | transport | in | compute | send | out |"
     );
-    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for load in &loads {
         let stop = Arc::new(AtomicBool::new(false));
         let hog = (load == "busy").then(|| {
@@ -466,7 +511,10 @@ fn bench() -> Result<(), String> {
         for w in &waits {
             let wait = if w == "spin" { Wait::Spin } else { Wait::Block };
             for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
-                match run(m, fdi, wait, busy_poll_us, &extra, peer, steps) {
+                let steal_before = steal_ms();
+                let result = run(m, fdi, wait, busy_poll_us, &extra, peer, steps);
+                let steal = steal_ms() - steal_before;
+                match result {
                     Ok(samples) => {
                         if let Some(dir) = &dump {
                             write_samples(
@@ -483,12 +531,13 @@ fn bench() -> Result<(), String> {
                         let mp = |v: &[f64]| format!("{:.1} / {:.1}", percentile(v, 0.5), percentile(v, 0.99));
                         let t = col(|s| s.total);
                         println!(
-                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
+                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {steal:.0} | {:.1} | {} | {} | {} | {} | {} |",
                             if fdi { "on" } else { "off" },
                             percentile(&t, 0.5),
                             percentile(&t, 0.99),
                             percentile(&t, 0.999),
                             t[t.len() - 1],
+                            t.iter().filter(|&&x| x > 1000.0).count(),
                             percentile(&col(|s| s.gateway), 0.99),
                             mp(&col(|s| s.transport)),
                             mp(&col(|s| s.inbound)),
@@ -511,7 +560,7 @@ fn bench() -> Result<(), String> {
         if let Some(h) = hog {
             let _ = h.join();
         }
-        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
+        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
     }
     Ok(())
 }

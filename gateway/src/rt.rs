@@ -80,21 +80,27 @@ impl RtOptions {
         if !applied.is_empty() {
             info!("real-time: {}", applied.join(", "));
         }
-        if self.fifo_priority.is_some()
+        if applied.iter().any(|a| a.starts_with("SCHED_FIFO"))
             && !self.busy_poll.is_zero()
             && let Some((runtime, period)) = rt_bandwidth()
-            && runtime >= 0
         {
-            // A SCHED_FIFO loop that spins uses its CPU whole; past `runtime` µs of every
-            // `period` the kernel stops it until the period ends (README, "Gateway").
-            warn!(
-                "spinning under SCHED_FIFO with the kernel's RT throttling on ({SCHED_RT_RUNTIME} = {runtime} \
-                 of {period} µs): the loop is stopped for {} ms of every {} ms in which it never sleeps; \
-                 a dedicated core needs {SCHED_RT_RUNTIME} = -1, or a --busy-poll-us bound that leaves \
-                 it asleep for more than that share of each state period",
-                (period - runtime) / 1000,
-                period / 1000
-            );
+            if runtime >= 0 {
+                // A SCHED_FIFO loop that spins uses its CPU whole; past `runtime` µs of every
+                // `period` the kernel stops it until the period ends (README, "Gateway").
+                warn!(
+                    "spinning under SCHED_FIFO with the kernel's RT throttling on (runtime {runtime} of \
+                     {period} µs, {SCHED_RT_RUNTIME} and {CGROUP_RT_RUNTIME}): the loop is stopped for {} ms \
+                     of every {} ms in which it never sleeps; a dedicated core needs both at -1, or a \
+                     --busy-poll-us bound that leaves it asleep for more than that share of each state period",
+                    (period - runtime) / 1000,
+                    period / 1000
+                );
+            } else {
+                info!(
+                    "spinning under SCHED_FIFO, RT throttling off: since Linux 6.12 the fair server still \
+                     gives SCHED_OTHER tasks waiting on this CPU 50 ms of every second (README, \"Gateway\")"
+                );
+            }
         }
         applied
     }
@@ -104,6 +110,11 @@ impl RtOptions {
 /// run for `sched_rt_runtime_us` of every `sched_rt_period_us` (-1: no limit).
 pub const SCHED_RT_RUNTIME: &str = "/proc/sys/kernel/sched_rt_runtime_us";
 const SCHED_RT_PERIOD: &str = "/proc/sys/kernel/sched_rt_period_us";
+/// With RT group scheduling (`CONFIG_RT_GROUP_SCHED`, cgroup v1's `cpu` controller) the
+/// root group has a bandwidth of its own, set from the sysctl at boot and not changed by
+/// it afterwards: a thread in the root group is throttled by this one (README, "Gateway",
+/// session 7: the sysctl at -1 alone left the 50 ms stall in place).
+pub const CGROUP_RT_RUNTIME: &str = "/sys/fs/cgroup/cpu/cpu.rt_runtime_us";
 
 fn read_i64(path: &std::path::Path) -> std::io::Result<i64> {
     let text = std::fs::read_to_string(path)?;
@@ -112,9 +123,48 @@ fn read_i64(path: &std::path::Path) -> std::io::Result<i64> {
         .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: {text:?}", path.display())))
 }
 
-/// (`sched_rt_runtime_us`, `sched_rt_period_us`), when this kernel has them.
+/// (runtime, period) µs of the RT bandwidth in force for the root group, when this
+/// kernel has the settings: the smaller of `sched_rt_runtime_us` and the root cgroup's
+/// `cpu.rt_runtime_us` where that exists (-1: no limit), and `sched_rt_period_us`.
 pub fn rt_bandwidth() -> Option<(i64, i64)> {
-    Some((read_i64(SCHED_RT_RUNTIME.as_ref()).ok()?, read_i64(SCHED_RT_PERIOD.as_ref()).ok()?))
+    let global = read_i64(SCHED_RT_RUNTIME.as_ref()).ok()?;
+    let period = read_i64(SCHED_RT_PERIOD.as_ref()).ok()?;
+    let runtime = match read_i64(CGROUP_RT_RUNTIME.as_ref()) {
+        Ok(group) if group >= 0 && (global < 0 || group < global) => group,
+        _ => global,
+    };
+    Some((runtime, period))
+}
+
+/// The kernel's RT throttling lifted while this lives: `sched_rt_runtime_us` = -1 and,
+/// where RT group scheduling has one, the root cgroup's `cpu.rt_runtime_us` = -1 (which
+/// the kernel accepts only once the global limit is lifted). Dropped, the group's value
+/// is written back first, then the global one (the reverse order: a group may not have
+/// more than the global limit). The turnaround bench's `--rt-unthrottle`.
+#[derive(Debug)]
+pub struct RtUnthrottled {
+    // Fields drop in declaration order: the group before the global setting.
+    group: Option<SettingGuard>,
+    global: SettingGuard,
+}
+
+impl RtUnthrottled {
+    /// Lift both limits; an error naming the file when either cannot be written, with
+    /// whatever was changed already written back.
+    pub fn lift() -> Result<RtUnthrottled, String> {
+        let global = SettingGuard::set(SCHED_RT_RUNTIME, -1)?;
+        let group = if std::path::Path::new(CGROUP_RT_RUNTIME).exists() {
+            Some(SettingGuard::set(CGROUP_RT_RUNTIME, -1)?)
+        } else {
+            None
+        };
+        Ok(RtUnthrottled { group, global })
+    }
+
+    /// The values written back on drop: (global, root group's if any).
+    pub fn previous(&self) -> (i64, Option<i64>) {
+        (self.global.previous(), self.group.as_ref().map(SettingGuard::previous))
+    }
 }
 
 /// A value written to a kernel setting (a `/proc/sys` file) for as long as the guard

@@ -195,6 +195,30 @@ fn real_time_options_are_applied_or_refused_softly() {
     }
 }
 
+/// Spinning under SCHED_FIFO: the gateway says what the kernel's RT bandwidth will do to
+/// the loop, as read here from /proc and the root cgroup independently of it.
+#[test]
+fn spinning_under_fifo_is_told_about_the_rt_throttling() {
+    let read = |p: &str| std::fs::read_to_string(p).ok().and_then(|t| t.trim().parse::<i64>().ok());
+    let (child, mut peer) = start(&["--busy-poll-us", "2000", "--rt-priority", "10", "--log-level", "info"]);
+    for k in 0..5u64 {
+        let (c, _, _) = peer.step(1 + k * 10_000);
+        assert_eq!(c.time_usec, 1 + k * 10_000);
+    }
+    drop(peer);
+    let log = stop(child);
+    if !log.contains("SCHED_FIFO priority 10") {
+        // Not permitted here: nothing spins under FIFO, nothing to tell.
+        assert!(!log.contains("spinning under SCHED_FIFO"), "{log}");
+        return;
+    }
+    let Some(global) = read("/proc/sys/kernel/sched_rt_runtime_us") else { return };
+    let group = read("/sys/fs/cgroup/cpu/cpu.rt_runtime_us");
+    let throttled = global >= 0 || group.is_some_and(|g| g >= 0);
+    assert_eq!(log.contains("RT throttling on"), throttled, "{log}");
+    assert_eq!(log.contains("RT throttling off"), !throttled, "{log}");
+}
+
 /// Without the privileges (no CAP_SYS_NICE / CAP_IPC_LOCK when root, no RT priority and no
 /// locked memory allowed by the limits) and with a CPU that does not exist, each option is
 /// refused with a warning and the states are still answered.
