@@ -45,7 +45,7 @@ use std::net::{TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicI64, Ordering};
 use std::time::{Duration, Instant};
 
 #[path = "../tests/support/mod.rs"]
@@ -196,6 +196,7 @@ fn run(
         .stderr(Stdio::inherit())
         .spawn()
         .map_err(|e| e.to_string())?;
+    GATEWAY_PID.store(child.id() as i32, Ordering::SeqCst);
     let result = (|| {
         let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
         s.set_nodelay(true).map_err(|e| e.to_string())?;
@@ -292,6 +293,7 @@ fn run(
     normal_sched();
     let _ = child.kill();
     let _ = child.wait();
+    GATEWAY_PID.store(0, Ordering::SeqCst);
     let _ = std::fs::remove_file(&trace);
     result
 }
@@ -318,6 +320,9 @@ fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
 /// the guard.
 static RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
 static GROUP_RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
+/// The gateway of the run under way (0: none), which the signal handler ends first: it
+/// may be spinning under SCHED_FIFO.
+static GATEWAY_PID: AtomicI32 = AtomicI32::new(0);
 
 /// Write `v` in decimal to `path` with async-signal-safe calls only, no allocation.
 fn write_setting_from_signal(path: &std::ffi::CStr, v: i64) {
@@ -349,10 +354,15 @@ fn write_setting_from_signal(path: &std::ffi::CStr, v: i64) {
     }
 }
 
-/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the settings: write the previous
-/// values back (the group's first, as `RtUnthrottled`'s drop does), then die of the signal
-/// as the default action would.
+/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the settings: end the gateway,
+/// write the previous values back (the group's first, as `RtUnthrottled`'s drop does),
+/// then die of the signal as the default action would.
 extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
+    let pid = GATEWAY_PID.load(Ordering::SeqCst);
+    if pid > 0 {
+        // SAFETY: kill is async-signal-safe; the pid is our child's, not yet reaped.
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+    }
     write_setting_from_signal(c"/sys/fs/cgroup/cpu/cpu.rt_runtime_us", GROUP_RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
     write_setting_from_signal(c"/proc/sys/kernel/sched_rt_runtime_us", RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
     // SAFETY: the default action for the signal, then the signal itself.
@@ -446,6 +456,8 @@ fn bench() -> Result<(), String> {
         }
         i += 2;
     }
+    // Held to the end of this function: every return, and unwinding, restores the settings.
+    let _unthrottled = if rt_unthrottle { Some(unthrottle()?) } else { None };
     println!(
         "gateway turnaround, loopback TCP, state written → actuator controls decoded, {steps} steps after {WARMUP} warm-up"
     );
@@ -463,8 +475,6 @@ fn bench() -> Result<(), String> {
             Some(Wait::Block) => "block",
         }
     );
-    // Held to the end of this function: every return, and unwinding, restores the setting.
-    let _unthrottled = if rt_unthrottle { Some(unthrottle()?) } else { None };
     match gateway::rt::rt_bandwidth() {
         Some((runtime, period)) => {
             let spinning_fifo = waits.iter().any(|w| w == "spin")
