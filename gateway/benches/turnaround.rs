@@ -198,7 +198,26 @@ fn run(
         .map_err(|e| e.to_string())?;
     GATEWAY_PID.store(child.id() as i32, Ordering::SeqCst);
     let result = (|| {
-        let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
+        // Wait for the gateway's connection, but not for a gateway that has exited (a bad
+        // argument): the run must end, and `--rt-unthrottle`'s guard with it.
+        listener.set_nonblocking(true).map_err(|e| e.to_string())?;
+        let started = Instant::now();
+        let mut s = loop {
+            match listener.accept() {
+                Ok((s, _)) => break s,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if let Ok(Some(status)) = child.try_wait() {
+                        return Err(format!("the gateway exited before connecting ({status})"));
+                    }
+                    if started.elapsed() > Duration::from_secs(30) {
+                        return Err("the gateway did not connect within 30 s".into());
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+        };
+        s.set_nonblocking(false).map_err(|e| e.to_string())?;
         s.set_nodelay(true).map_err(|e| e.to_string())?;
         if !s.nodelay().map_err(|e| e.to_string())? {
             return Err("TCP_NODELAY not set on the peer's socket".into());
