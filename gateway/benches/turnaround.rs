@@ -5,7 +5,7 @@
 //!     cargo bench -p gateway --bench turnaround [-- --steps N --methods rftca,pinv
 //!         --busy-poll-us 1000 --loads idle,busy --waits block,spin
 //!         --gateway-args "--rt-priority 50 --cpu 1" --peer-rt-priority 50 --peer-cpu 0
-//!         --peer-wait block|spin --period-us N --dump DIR]
+//!         --peer-wait block|spin --period-us N --peer-sleep-us M --dump DIR --rt-unthrottle]
 //!
 //! Every method runs with the gateway's defaults (on-board FDI on) and with
 //! `--no-fdi`; each of them with both ends sleeping in their reads ("block") and
@@ -21,6 +21,15 @@
 //! FDI), send = the gateway's write, out = written → decoded by the peer (loopback
 //! and the peer's wake-up). "gateway" = in + compute + send, the turnaround
 //! without the peer's own wake-up; "transport" = total − compute.
+//!
+//! `--rt-unthrottle` sets `kernel.sched_rt_runtime_us` and, with RT group scheduling,
+//! the root cgroup's `cpu.rt_runtime_us` to -1 for the bench's run
+//! ([`gateway::rt::RtUnthrottled`]) and writes the previous values back when it ends, on
+//! an error, a panic, SIGINT, SIGTERM or SIGHUP; it refuses to run when a setting cannot
+//! be written (not root). Without
+//! it, two SCHED_FIFO ends that spin are stopped by the kernel for 50 ms of every second
+//! once they have run 950 ms (the default 950,000 of 1,000,000 µs; README, "Gateway",
+//! session 7), which the bench warns about.
 
 use gateway::MavMessage;
 use gateway::framing::{Framer, encode_v2};
@@ -36,7 +45,7 @@ use std::net::{TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicI64, Ordering};
 use std::time::{Duration, Instant};
 
 #[path = "../tests/support/mod.rs"]
@@ -61,6 +70,9 @@ enum Wait {
 #[derive(Clone, Copy, Default)]
 struct Sample {
     time_usec: u64,
+    /// When the peer wrote the state, µs since the run's first measured write (`--dump`:
+    /// where the slow samples sit in time, e.g. bunched in the kernel's RT throttling).
+    written: f64,
     total: f64,
     /// total − compute: what the transport and the wake-ups add.
     transport: f64,
@@ -126,6 +138,11 @@ struct Peer {
     /// work after its answer (the estimator's GLR bank, issue 12) is out of the next
     /// state's way, as at the 10 ms sample; without it, the next state waits for it.
     period_us: u64,
+    /// `--peer-sleep-us M`: with a period, sleep until M µs before each write instead of
+    /// spinning the whole period, so that a SCHED_FIFO peer leaves its CPU to other work
+    /// for part of every period (the kernel's RT throttling and fair server; README,
+    /// "Gateway", session 7).
+    sleep_margin_us: Option<u64>,
 }
 
 /// The gateway's trace: time_usec → (rx, encoded, sent) ns.
@@ -179,8 +196,28 @@ fn run(
         .stderr(Stdio::inherit())
         .spawn()
         .map_err(|e| e.to_string())?;
+    GATEWAY_PID.store(child.id() as i32, Ordering::SeqCst);
     let result = (|| {
-        let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
+        // Wait for the gateway's connection, but not for a gateway that has exited (a bad
+        // argument): the run must end, and `--rt-unthrottle`'s guard with it.
+        listener.set_nonblocking(true).map_err(|e| e.to_string())?;
+        let started = Instant::now();
+        let mut s = loop {
+            match listener.accept() {
+                Ok((s, _)) => break s,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if let Ok(Some(status)) = child.try_wait() {
+                        return Err(format!("the gateway exited before connecting ({status})"));
+                    }
+                    if started.elapsed() > Duration::from_secs(30) {
+                        return Err("the gateway did not connect within 30 s".into());
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+        };
+        s.set_nonblocking(false).map_err(|e| e.to_string())?;
         s.set_nodelay(true).map_err(|e| e.to_string())?;
         if !s.nodelay().map_err(|e| e.to_string())? {
             return Err("TCP_NODELAY not set on the peer's socket".into());
@@ -213,6 +250,14 @@ fn run(
             encode_v2(&mut bytes, h, &state(t, &plant.x));
             if peer_sched_opts.period_us > 0 {
                 let due = last_write + peer_sched_opts.period_us * 1000;
+                if let Some(margin) = peer_sched_opts.sleep_margin_us {
+                    // Asleep until `margin` before the write, spinning only for the rest.
+                    let wake = due.saturating_sub(margin * 1000);
+                    let now = monotonic_ns();
+                    if wake > now {
+                        std::thread::sleep(Duration::from_nanos(wake - now));
+                    }
+                }
                 while monotonic_ns() < due {
                     std::hint::spin_loop();
                 }
@@ -246,11 +291,13 @@ fn run(
         drop(s);
         let gw = read_trace(&trace)?;
         let us = |a: u64, b: u64| (b as f64 - a as f64) * 1e-3;
+        let first = peer.first().map_or(0, |p| p.1);
         peer.iter()
             .map(|&(t, w, d)| {
                 let [rx, enc, sent] = *gw.get(&t).ok_or(format!("state {t} missing from the trace"))?;
                 Ok(Sample {
                     time_usec: t,
+                    written: us(first, w),
                     total: us(w, d),
                     transport: us(w, d) - us(rx, enc),
                     gateway: us(w, sent),
@@ -265,6 +312,7 @@ fn run(
     normal_sched();
     let _ = child.kill();
     let _ = child.wait();
+    GATEWAY_PID.store(0, Ordering::SeqCst);
     let _ = std::fs::remove_file(&trace);
     result
 }
@@ -272,12 +320,12 @@ fn run(
 /// `--dump DIR`: every sample of a run, µs, as DIR/NAME.csv.
 fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
     use std::fmt::Write as _;
-    let mut text = String::from("time_usec,total,in,compute,send,out\n");
+    let mut text = String::from("time_usec,written,total,in,compute,send,out\n");
     for s in samples {
         let _ = writeln!(
             text,
-            "{},{:.3},{:.3},{:.3},{:.3},{:.3}",
-            s.time_usec, s.total, s.inbound, s.compute, s.send, s.outbound
+            "{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            s.time_usec, s.written, s.total, s.inbound, s.compute, s.send, s.outbound
         );
     }
     let path = dir.join(format!("{name}.csv"));
@@ -286,12 +334,109 @@ fn write_samples(dir: &std::path::Path, name: &str, samples: &[Sample]) {
     }
 }
 
+/// The values `--rt-unthrottle` found in `sched_rt_runtime_us` and the root cgroup's
+/// `cpu.rt_runtime_us` (i64::MIN: none held), for the signal handler, which cannot reach
+/// the guard.
+static RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
+static GROUP_RT_RUNTIME_BEFORE: AtomicI64 = AtomicI64::new(i64::MIN);
+/// The gateway of the run under way (0: none), which the signal handler ends first: it
+/// may be spinning under SCHED_FIFO.
+static GATEWAY_PID: AtomicI32 = AtomicI32::new(0);
+
+/// Write `v` in decimal to `path` with async-signal-safe calls only, no allocation.
+fn write_setting_from_signal(path: &std::ffi::CStr, v: i64) {
+    if v == i64::MIN {
+        return;
+    }
+    let mut digits = [0u8; 24];
+    let mut i = digits.len();
+    let mut m = v.unsigned_abs();
+    loop {
+        i -= 1;
+        digits[i] = b'0' + (m % 10) as u8;
+        m /= 10;
+        if m == 0 {
+            break;
+        }
+    }
+    if v < 0 {
+        i -= 1;
+        digits[i] = b'-';
+    }
+    // SAFETY: a NUL-terminated path; the buffer outlives the write.
+    unsafe {
+        let fd = libc::open(path.as_ptr(), libc::O_WRONLY);
+        if fd >= 0 {
+            libc::write(fd, digits[i..].as_ptr().cast(), digits.len() - i);
+            libc::close(fd);
+        }
+    }
+}
+
+/// SIGINT, SIGTERM, SIGHUP while `--rt-unthrottle` holds the settings: end the gateway,
+/// write the previous values back (the group's first, as `RtUnthrottled`'s drop does),
+/// then die of the signal as the default action would.
+extern "C" fn restore_rt_runtime_and_die(sig: libc::c_int) {
+    let pid = GATEWAY_PID.load(Ordering::SeqCst);
+    if pid > 0 {
+        // SAFETY: kill is async-signal-safe; the pid is our child's, not yet reaped.
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+    }
+    write_setting_from_signal(c"/sys/fs/cgroup/cpu/cpu.rt_runtime_us", GROUP_RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
+    write_setting_from_signal(c"/proc/sys/kernel/sched_rt_runtime_us", RT_RUNTIME_BEFORE.load(Ordering::SeqCst));
+    // SAFETY: the default action for the signal, then the signal itself.
+    unsafe {
+        libc::signal(sig, libc::SIG_DFL);
+        libc::raise(sig);
+    }
+}
+
+/// `--rt-unthrottle`: the RT throttling lifted while the guard lives (and written back on
+/// the signals above until the process ends).
+fn unthrottle() -> Result<gateway::rt::RtUnthrottled, String> {
+    let guard = gateway::rt::RtUnthrottled::lift()?;
+    let (global, group) = guard.previous();
+    RT_RUNTIME_BEFORE.store(global, Ordering::SeqCst);
+    GROUP_RT_RUNTIME_BEFORE.store(group.unwrap_or(i64::MIN), Ordering::SeqCst);
+    let handler = restore_rt_runtime_and_die as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+        // SAFETY: installing a handler that only makes async-signal-safe calls.
+        unsafe { libc::signal(sig, handler) };
+    }
+    Ok(guard)
+}
+
+/// The virtual machine's steal time so far, ms, summed over its CPUs (/proc/stat, in
+/// USER_HZ ticks): time the host ran something else while a CPU here had work.
+fn steal_ms() -> f64 {
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let ticks: f64 = stat
+        .lines()
+        .find(|l| l.starts_with("cpu "))
+        .and_then(|l| l.split_whitespace().nth(8))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    ticks * 1000.0 / hz
+}
+
 fn loadavg() -> String {
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
+    match bench() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn bench() -> Result<(), String> {
     let mut steps = 3000usize;
     let mut methods = vec!["rftca".to_string(), "pinv".to_string()];
     let mut busy_poll_us = 1000u64;
@@ -300,10 +445,16 @@ fn main() {
     let mut extra: Vec<String> = Vec::new();
     let mut peer = Peer::default();
     let mut dump: Option<std::path::PathBuf> = None;
+    let mut rt_unthrottle = false;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
         let value = args.get(i + 1).cloned();
+        if args[i] == "--rt-unthrottle" {
+            rt_unthrottle = true;
+            i += 1;
+            continue;
+        }
         match (args[i].as_str(), value) {
             ("--steps", Some(v)) => steps = v.parse().unwrap_or(steps),
             ("--methods", Some(v)) => methods = v.split(',').map(String::from).collect(),
@@ -314,6 +465,7 @@ fn main() {
             ("--peer-rt-priority", Some(v)) => peer.priority = v.parse().ok(),
             ("--peer-cpu", Some(v)) => peer.cpu = v.parse().ok(),
             ("--period-us", Some(v)) => peer.period_us = v.parse().unwrap_or(0),
+            ("--peer-sleep-us", Some(v)) => peer.sleep_margin_us = v.parse().ok(),
             ("--dump", Some(v)) => dump = Some(v.into()),
             ("--peer-wait", Some(v)) => peer.wait = Some(if v == "spin" { Wait::Spin } else { Wait::Block }),
             _ => {
@@ -323,28 +475,57 @@ fn main() {
         }
         i += 2;
     }
+    // Held to the end of this function: every return, and unwinding, restores the settings.
+    let _unthrottled = if rt_unthrottle { Some(unthrottle()?) } else { None };
     println!(
         "gateway turnaround, loopback TCP, state written → actuator controls decoded, {steps} steps after {WARMUP} warm-up"
     );
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, period {} µs, wait {}",
+        "{cpus} CPUs, load average at start {}; spin = --busy-poll-us {busy_poll_us} and a spinning peer; gateway args {extra:?}; peer SCHED_FIFO {:?}, CPU {:?}, period {} µs{}, wait {}",
         loadavg(),
         peer.priority,
         peer.cpu,
         peer.period_us,
+        peer.sleep_margin_us.map_or(String::new(), |m| format!(" (asleep until {m} µs before each write)")),
         match peer.wait {
             None => "as the gateway's",
             Some(Wait::Spin) => "spin",
             Some(Wait::Block) => "block",
         }
     );
+    match gateway::rt::rt_bandwidth() {
+        Some((runtime, period)) => {
+            let spinning_fifo = waits.iter().any(|w| w == "spin")
+                && (peer.priority.is_some() || extra.iter().any(|a| a == "--rt-priority"));
+            println!(
+                "kernel RT throttling: runtime {runtime} of period {period} µs (sched_rt_runtime_us and the root cgroup's cpu.rt_runtime_us){}",
+                match _unthrottled.as_ref().map(|g| g.previous()) {
+                    Some((global, group)) => format!(
+                        " (--rt-unthrottle: {global}{} restored at the end)",
+                        group.map_or(String::new(), |g| format!(" and {g}"))
+                    ),
+                    None => String::new(),
+                }
+            );
+            if spinning_fifo && runtime >= 0 {
+                println!(
+                    "warning: SCHED_FIFO ends that spin are stopped for {} ms of every {} ms once they have run {} ms \
+                     (long delays bunched in those stalls); --rt-unthrottle lifts it for the run",
+                    (period - runtime) / 1000,
+                    period / 1000,
+                    runtime / 1000
+                );
+            }
+        }
+        None => println!("kernel RT throttling: unknown (no {})", gateway::rt::SCHED_RT_RUNTIME),
+    }
     println!("total = written → decoded; gateway = written → the gateway's write returned; parts as median / p99");
     println!();
     println!(
-        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | gateway p99 | transport | in | compute | send | out |"
+        "| load | wait | allocator | FDI | median | p99 | p99.9 | max | > 1 ms | steal ms | gateway p99 | transport | in | compute | send | out |"
     );
-    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for load in &loads {
         let stop = Arc::new(AtomicBool::new(false));
         let hog = (load == "busy").then(|| {
@@ -359,7 +540,10 @@ fn main() {
         for w in &waits {
             let wait = if w == "spin" { Wait::Spin } else { Wait::Block };
             for (m, fdi) in methods.iter().flat_map(|m| [(m, true), (m, false)]) {
-                match run(m, fdi, wait, busy_poll_us, &extra, peer, steps) {
+                let steal_before = steal_ms();
+                let result = run(m, fdi, wait, busy_poll_us, &extra, peer, steps);
+                let steal = steal_ms() - steal_before;
+                match result {
                     Ok(samples) => {
                         if let Some(dir) = &dump {
                             write_samples(
@@ -376,12 +560,13 @@ fn main() {
                         let mp = |v: &[f64]| format!("{:.1} / {:.1}", percentile(v, 0.5), percentile(v, 0.99));
                         let t = col(|s| s.total);
                         println!(
-                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
+                            "| {load} | {w} | {m} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {steal:.0} | {:.1} | {} | {} | {} | {} | {} |",
                             if fdi { "on" } else { "off" },
                             percentile(&t, 0.5),
                             percentile(&t, 0.99),
                             percentile(&t, 0.999),
                             t[t.len() - 1],
+                            t.iter().filter(|&&x| x > 1000.0).count(),
                             percentile(&col(|s| s.gateway), 0.99),
                             mp(&col(|s| s.transport)),
                             mp(&col(|s| s.inbound)),
@@ -391,8 +576,11 @@ fn main() {
                         );
                     }
                     Err(e) => {
-                        eprintln!("{m}: {e}");
-                        std::process::exit(1);
+                        stop.store(true, Ordering::Relaxed);
+                        if let Some(h) = hog {
+                            let _ = h.join();
+                        }
+                        return Err(format!("{m}: {e}"));
                     }
                 }
             }
@@ -401,6 +589,7 @@ fn main() {
         if let Some(h) = hog {
             let _ = h.join();
         }
-        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
+        println!("|  | ({load}: load average now {}) |  |  |  |  |  |  |  |  |  |  |  |  |  |  |", loadavg());
     }
+    Ok(())
 }

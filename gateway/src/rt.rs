@@ -80,7 +80,131 @@ impl RtOptions {
         if !applied.is_empty() {
             info!("real-time: {}", applied.join(", "));
         }
+        if applied.iter().any(|a| a.starts_with("SCHED_FIFO"))
+            && !self.busy_poll.is_zero()
+            && let Some((runtime, period)) = rt_bandwidth()
+        {
+            if runtime >= 0 {
+                // A SCHED_FIFO loop that spins uses its CPU whole; past `runtime` µs of every
+                // `period` the kernel stops it until the period ends (README, "Gateway").
+                warn!(
+                    "spinning under SCHED_FIFO with the kernel's RT throttling on (runtime {runtime} of \
+                     {period} µs, {SCHED_RT_RUNTIME} and {CGROUP_RT_RUNTIME}): the loop is stopped for {} ms \
+                     of every {} ms in which it never sleeps; a dedicated core needs both at -1, or a \
+                     --busy-poll-us bound that leaves it asleep for more than that share of each state period",
+                    (period - runtime) / 1000,
+                    period / 1000
+                );
+            } else {
+                info!(
+                    "spinning under SCHED_FIFO, RT throttling off: since Linux 6.12 the fair server still \
+                     gives SCHED_OTHER tasks waiting on this CPU 50 ms of every second (README, \"Gateway\")"
+                );
+            }
+        }
         applied
+    }
+}
+
+/// The kernel's real-time bandwidth per CPU, µs: SCHED_FIFO and SCHED_RR threads may
+/// run for `sched_rt_runtime_us` of every `sched_rt_period_us` (-1: no limit).
+pub const SCHED_RT_RUNTIME: &str = "/proc/sys/kernel/sched_rt_runtime_us";
+const SCHED_RT_PERIOD: &str = "/proc/sys/kernel/sched_rt_period_us";
+/// With RT group scheduling (`CONFIG_RT_GROUP_SCHED`, cgroup v1's `cpu` controller) the
+/// root group has a bandwidth of its own, set from the sysctl at boot and not changed by
+/// it afterwards: a thread in the root group is throttled by this one (README, "Gateway",
+/// session 7: the sysctl at -1 alone left the 50 ms stall in place).
+pub const CGROUP_RT_RUNTIME: &str = "/sys/fs/cgroup/cpu/cpu.rt_runtime_us";
+
+fn read_i64(path: &std::path::Path) -> std::io::Result<i64> {
+    let text = std::fs::read_to_string(path)?;
+    text.trim()
+        .parse()
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: {text:?}", path.display())))
+}
+
+/// (runtime, period) µs of the RT bandwidth in force for the root group, when this
+/// kernel has the settings: the smaller of `sched_rt_runtime_us` and the root cgroup's
+/// `cpu.rt_runtime_us` where that exists (-1: no limit), and `sched_rt_period_us`.
+pub fn rt_bandwidth() -> Option<(i64, i64)> {
+    let global = read_i64(SCHED_RT_RUNTIME.as_ref()).ok()?;
+    let period = read_i64(SCHED_RT_PERIOD.as_ref()).ok()?;
+    let runtime = match read_i64(CGROUP_RT_RUNTIME.as_ref()) {
+        Ok(group) if group >= 0 && (global < 0 || group < global) => group,
+        _ => global,
+    };
+    Some((runtime, period))
+}
+
+/// The kernel's RT throttling lifted while this lives: `sched_rt_runtime_us` = -1 and,
+/// where RT group scheduling has one, the root cgroup's `cpu.rt_runtime_us` = -1 (which
+/// the kernel accepts only once the global limit is lifted). Dropped, the group's value
+/// is written back first, then the global one (the reverse order: a group may not have
+/// more than the global limit). The turnaround bench's `--rt-unthrottle`.
+#[derive(Debug)]
+pub struct RtUnthrottled {
+    // Fields drop in declaration order: the group before the global setting.
+    group: Option<SettingGuard>,
+    global: SettingGuard,
+}
+
+impl RtUnthrottled {
+    /// Lift both limits; an error naming the file when either cannot be written, with
+    /// whatever was changed already written back.
+    pub fn lift() -> Result<RtUnthrottled, String> {
+        let global = SettingGuard::set(SCHED_RT_RUNTIME, -1)?;
+        let group = if std::path::Path::new(CGROUP_RT_RUNTIME).exists() {
+            Some(SettingGuard::set(CGROUP_RT_RUNTIME, -1)?)
+        } else {
+            None
+        };
+        Ok(RtUnthrottled { group, global })
+    }
+
+    /// The values written back on drop: (global, root group's if any).
+    pub fn previous(&self) -> (i64, Option<i64>) {
+        (self.global.previous(), self.group.as_ref().map(SettingGuard::previous))
+    }
+}
+
+/// A value written to a kernel setting (a `/proc/sys` file) for as long as the guard
+/// lives: the previous value is written back when it is dropped, on unwinding too.
+/// The turnaround bench's `--rt-unthrottle` holds one on [`SCHED_RT_RUNTIME`] = -1, so
+/// that two spinning SCHED_FIFO ends are not stopped for 50 ms of every second (the
+/// kernel's default 950,000 of 1,000,000 µs; README, "Gateway", session 7).
+#[derive(Debug)]
+pub struct SettingGuard {
+    path: std::path::PathBuf,
+    previous: i64,
+}
+
+impl SettingGuard {
+    /// Write `value` to `path`, keeping what was there. An error, naming the file and
+    /// what to do, when it cannot be read or written (not root, a read-only /proc).
+    pub fn set(path: impl Into<std::path::PathBuf>, value: i64) -> Result<SettingGuard, String> {
+        let path = path.into();
+        let previous = read_i64(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        std::fs::write(&path, value.to_string()).map_err(|e| {
+            format!(
+                "cannot write {value} to {} ({e}): this needs root (CAP_SYS_ADMIN) and a writable /proc/sys",
+                path.display()
+            )
+        })?;
+        Ok(SettingGuard { path, previous })
+    }
+
+    /// The value that was there before, written back on drop.
+    pub fn previous(&self) -> i64 {
+        self.previous
+    }
+}
+
+impl Drop for SettingGuard {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::write(&self.path, self.previous.to_string()) {
+            // Nothing else can be done from a destructor: say so loudly.
+            eprintln!("could not restore {} to {} ({e}): restore it by hand", self.path.display(), self.previous);
+        }
     }
 }
 
@@ -180,6 +304,42 @@ mod tests {
         let t = std::time::Instant::now();
         while !readable_now(b.as_raw_fd()) {
             assert!(t.elapsed() < Duration::from_secs(10), "end of stream never seen");
+        }
+    }
+
+    #[test]
+    fn a_setting_guard_restores_the_previous_value_on_drop_and_on_unwinding() {
+        let dir = std::env::temp_dir().join(format!("rt-guard-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("sched_rt_runtime_us");
+        std::fs::write(&f, "950000\n").unwrap();
+        {
+            let g = SettingGuard::set(&f, -1).unwrap();
+            assert_eq!(g.previous(), 950000);
+            assert_eq!(std::fs::read_to_string(&f).unwrap(), "-1");
+        }
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "950000");
+        let r = std::panic::catch_unwind(|| {
+            let _g = SettingGuard::set(&f, -1).unwrap();
+            assert_eq!(std::fs::read_to_string(&f).unwrap(), "-1");
+            panic!("the run failed");
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "950000");
+        // Not there, or not a number: refused, and nothing written.
+        let e = SettingGuard::set(dir.join("missing"), -1).unwrap_err();
+        assert!(e.contains("cannot read"), "{e}");
+        assert!(!dir.join("missing").exists());
+        std::fs::write(&f, "x").unwrap();
+        assert!(SettingGuard::set(&f, -1).is_err());
+        assert_eq!(std::fs::read_to_string(&f).unwrap(), "x");
+        let _ = std::fs::remove_dir_all(&dir);
+        // Readable but not writable, even for root: a read-only kernel setting.
+        let ro = std::path::Path::new("/proc/sys/kernel/cap_last_cap");
+        if let Ok(before) = std::fs::read_to_string(ro) {
+            let e = SettingGuard::set(ro, 1).unwrap_err();
+            assert!(e.contains("cannot write 1"), "{e}");
+            assert_eq!(std::fs::read_to_string(ro).unwrap(), before);
         }
     }
 
