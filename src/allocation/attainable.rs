@@ -227,6 +227,15 @@ impl RayCut {
         self.cut(down, -nd);
     }
 
+    /// The full-rank answer of the cut ray: s·d_des at the largest s, or d_des itself (s = 1,
+    /// not preserved) if the ray misses Z.
+    fn scaled(&self, d_des: &Vector3<f64>) -> Scaled {
+        match self.interval() {
+            Some((_, s)) => Scaled { d: d_des * s, s, rank: 3, preserved: true },
+            None => Scaled { d: *d_des, s: 1.0, rank: 3, preserved: false },
+        }
+    }
+
     /// (s_lo, s_hi), or None if the ray misses Z within [0, s_max].
     fn interval(&self) -> Option<(f64, f64)> {
         (self.ok && self.s_lo <= self.s_hi).then(|| (self.s_lo, self.s_hi.max(0.0)))
@@ -283,52 +292,158 @@ impl FacetNormals {
         &self,
         b: &DMatrix<f64>,
         eff: &DVector<f64>,
-        (u_min, u_max): (&DVector<f64>, &DVector<f64>),
+        limits: (&DVector<f64>, &DVector<f64>),
         hold: &DVector<f64>,
         d_des: &Vector3<f64>,
         gens: &mut Vec<Generator>,
     ) -> Scaled {
-        let h = position_generators(b, eff, u_min, u_max, hold, gens);
-        if *d_des == Vector3::zeros() || gens.is_empty() || !full_rank(gens) {
+        let h = position_generators(b, eff, limits.0, limits.1, hold, gens);
+        if *d_des == Vector3::zeros() || gens.is_empty() || !full_rank(gens) || self.m > 64 {
+            // Flat and lower-rank Z, and wider B (the bit mask below: m ≤ 64): uncached.
             return scale_demand(gens, &h, d_des);
         }
-        // Present surfaces as a bit mask over the columns (m ≤ 64 here; wider B: uncached).
-        if self.m > 64 {
-            return scale_demand(gens, &h, d_des);
-        }
-        // eᵢloᵢ and eᵢhiᵢ of the present surfaces, 0 for the others (which then add nothing),
-        // so that the loop over normals has no branch per surface.
-        let mut lo = [0.0; 64];
-        let mut hi = [0.0; 64];
-        let mut mask = 0u64;
-        let mut scale = h.norm();
+        let present = self.present(eff, limits, h);
+        let mut ray = RayCut::new(present.scale, d_des, 1.0);
+        self.each_support(&present, |n, up, down| ray.cut_both(up, down, n.dot(d_des)));
+        ray.scaled(d_des)
+    }
+
+    /// The present surfaces of a full-rank Z (m ≤ 64): eᵢloᵢ and eᵢhiᵢ of the present
+    /// surfaces, 0 for the others (which then add nothing, so that the loop over normals has no
+    /// branch per surface), the mask of the present ones, the held moment h and the roundoff
+    /// scale of [`ray_interval`].
+    fn present(&self, eff: &DVector<f64>, (u_min, u_max): (&DVector<f64>, &DVector<f64>), h: Vector3<f64>) -> Present {
+        let mut p = Present { lo: [0.0; 64], hi: [0.0; 64], mask: 0, h, scale: h.norm() };
         for i in 0..self.m {
             if eff[i] > super::bounds::LOST && u_max[i] > u_min[i] {
-                mask |= 1 << i;
-                (lo[i], hi[i]) = (eff[i] * u_min[i], eff[i] * u_max[i]);
-                scale += eff[i].abs() * self.b_norm[i] * u_min[i].abs().max(u_max[i].abs());
+                p.mask |= 1 << i;
+                (p.lo[i], p.hi[i]) = (eff[i] * u_min[i], eff[i] * u_max[i]);
+                p.scale += eff[i].abs() * self.b_norm[i] * u_min[i].abs().max(u_max[i].abs());
             }
         }
-        let (lo, hi) = (&lo[..self.m], &hi[..self.m]);
-        let mut ray = RayCut::new(scale, d_des, 1.0);
+        p
+    }
+
+    /// Calls `f(n, h_Z(n), h_Z(−n))` for every candidate normal n of the present surfaces (a
+    /// facet normal bᵢ × bⱼ with i or j absent is not one), in the order of `normals`.
+    fn each_support(&self, p: &Present, mut f: impl FnMut(&Vector3<f64>, f64, f64)) {
+        let (lo, hi) = (&p.lo[..self.m], &p.hi[..self.m]);
         for ((n, pair), nb) in self.normals.iter().zip(&self.pairs).zip(self.nb.chunks_exact(self.m)) {
             if let Some((i, j)) = *pair
-                && (mask >> i) & (mask >> j) & 1 == 0
+                && (p.mask >> i) & (p.mask >> j) & 1 == 0
             {
                 continue;
             }
-            let (mut up, mut down) = (n.dot(&h), -n.dot(&h));
+            let (mut up, mut down) = (n.dot(&p.h), -n.dot(&p.h));
             for ((nbi, l), u) in nb.iter().zip(lo).zip(hi) {
                 let (a, b) = (nbi * l, nbi * u);
                 up += a.max(b);
                 down -= a.min(b);
             }
-            ray.cut_both(up, down, n.dot(d_des));
+            f(n, up, down);
         }
-        match ray.interval() {
-            Some((_, s)) => Scaled { d: d_des * s, s, rank: 3, preserved: true },
-            None => Scaled { d: *d_des, s: 1.0, rank: 3, preserved: false },
+    }
+}
+
+/// [`FacetNormals::present`]'s answer.
+struct Present {
+    lo: [f64; 64],
+    hi: [f64; 64],
+    mask: u64,
+    h: Vector3<f64>,
+    scale: f64,
+}
+
+/// The supports h_Z(±n) of [`FacetNormals`]' candidate normals for the last position-limit
+/// AMS seen, kept across calls (issue 12, session 7): Z depends on the effectiveness, the
+/// position limits and the held positions of the absent surfaces only, which in a control loop
+/// stay the same for long stretches while d_des moves. A call whose Z is the one of the last
+/// call (those inputs bit for bit equal) skips the supports (7 surfaces × 24 normals) and only
+/// cuts the ray with the stored ones: the same floating-point operations on the same values as
+/// [`FacetNormals::scale_demand`], so the same answer to the bit (`tests/attainable.rs`).
+#[derive(Debug, Clone)]
+pub struct SupportCache {
+    /// The inputs Z was formed from: eff, u_min, u_max, and hold (read where a surface is absent).
+    eff: Vec<f64>,
+    u_min: Vec<f64>,
+    u_max: Vec<f64>,
+    hold: Vec<f64>,
+    /// A Z is stored (and is full-rank with m ≤ 64: otherwise the uncached route answers).
+    valid: bool,
+    full: bool,
+    scale: f64,
+    /// (n, h_Z(n), h_Z(−n)) in the order of [`FacetNormals::each_support`].
+    supports: Vec<(Vector3<f64>, f64, f64)>,
+}
+
+impl SupportCache {
+    /// An empty cache for `normals` (its buffers sized once: no allocation in [`Self::scale_demand`]).
+    pub fn new(normals: &FacetNormals) -> Self {
+        let m = normals.m;
+        Self {
+            eff: vec![0.0; m],
+            u_min: vec![0.0; m],
+            u_max: vec![0.0; m],
+            hold: vec![0.0; m],
+            valid: false,
+            full: false,
+            scale: 0.0,
+            supports: Vec::with_capacity(normals.normals.len()),
         }
+    }
+
+    /// Z is the stored one: eff and the limits equal, and hold where a surface is absent.
+    fn hit(&self, eff: &DVector<f64>, (u_min, u_max): (&DVector<f64>, &DVector<f64>), hold: &DVector<f64>) -> bool {
+        self.valid
+            && eff.len() == self.eff.len()
+            && (0..self.eff.len()).all(|i| {
+                let present = eff[i] > super::bounds::LOST && u_max[i] > u_min[i];
+                eff[i] == self.eff[i]
+                    && u_min[i] == self.u_min[i]
+                    && u_max[i] == self.u_max[i]
+                    && (present || hold[i] == self.hold[i])
+            })
+    }
+
+    /// [`FacetNormals::scale_demand`]'s answer (the same bits), from the stored supports when
+    /// Z is the last call's. `gens` is filled only when Z is formed anew.
+    #[allow(clippy::too_many_arguments)]
+    pub fn scale_demand(
+        &mut self,
+        normals: &FacetNormals,
+        b: &DMatrix<f64>,
+        eff: &DVector<f64>,
+        limits: (&DVector<f64>, &DVector<f64>),
+        hold: &DVector<f64>,
+        d_des: &Vector3<f64>,
+        gens: &mut Vec<Generator>,
+    ) -> Scaled {
+        if !self.hit(eff, limits, hold) {
+            self.valid = false;
+            let h = position_generators(b, eff, limits.0, limits.1, hold, gens);
+            self.full = !gens.is_empty() && full_rank(gens) && normals.m <= 64;
+            self.supports.clear();
+            if self.full {
+                let present = normals.present(eff, limits, h);
+                self.scale = present.scale;
+                normals.each_support(&present, |n, up, down| self.supports.push((*n, up, down)));
+            }
+            if eff.len() == self.eff.len() {
+                self.eff.copy_from_slice(eff.as_slice());
+                self.u_min.copy_from_slice(limits.0.as_slice());
+                self.u_max.copy_from_slice(limits.1.as_slice());
+                self.hold.copy_from_slice(hold.as_slice());
+                self.valid = true;
+            }
+        }
+        if !self.full || *d_des == Vector3::zeros() {
+            return normals.scale_demand(b, eff, limits, hold, d_des, gens);
+        }
+        let mut ray = RayCut::new(self.scale, d_des, 1.0);
+        for (n, up, down) in &self.supports {
+            ray.cut_both(*up, *down, n.dot(d_des));
+        }
+        ray.scaled(d_des)
     }
 }
 

@@ -68,7 +68,7 @@
 // Index loops mirror the maths over several parallel work arrays (xₖ, cₖ, A_{k,j}, lo/hi).
 #![allow(clippy::needless_range_loop)]
 
-use super::attainable::{FacetNormals, Generator};
+use super::attainable::{FacetNormals, Generator, SupportCache};
 use super::rftca::{DEFAULT_SPEED_WEIGHT, speed_weights};
 use super::sym3::sym_eigen3;
 use super::{Allocation, Allocator, Bounds, Method, Request, Status};
@@ -249,6 +249,8 @@ pub struct RftcaFast {
     gens: Vec<Generator>,
     /// The AMS facet normals of B, for the scaling of d_des (computed once).
     normals: FacetNormals,
+    /// The supports of the last AMS seen (bit-exact reuse while eff and the limits stay).
+    supports: SupportCache,
     max_iter: u32,
     ws: Workspace,
     /// The bounded pseudo-inverse, answering when the Newton method cannot.
@@ -312,6 +314,7 @@ impl RftcaFast {
             preserve: true,
             gens: Vec::with_capacity(m),
             normals: FacetNormals::new(&af.b),
+            supports: SupportCache::new(&FacetNormals::new(&af.b)),
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),
@@ -1172,9 +1175,8 @@ impl RftcaFast {
     pub fn solve_into(&mut self, req: &Request, bounds: &Bounds, out: &mut Allocation) {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         let d = if self.preserve {
-            self.normals
-                .scale_demand(&self.b, &req.eff, (&self.u_min, &self.u_max), &bounds.hold, &d_des, &mut self.gens)
-                .d
+            let limits = (&self.u_min, &self.u_max);
+            self.supports.scale_demand(&self.normals, &self.b, &req.eff, limits, &bounds.hold, &d_des, &mut self.gens).d
         } else {
             d_des
         };
