@@ -419,14 +419,22 @@ impl SupportCache {
         gens: &mut Vec<Generator>,
     ) -> Scaled {
         if !self.hit(eff, limits, hold) {
+            // Z anew: the supports stored and the ray cut in the same pass (no dearer than the
+            // fresh route for a Z seen once, as in the bench problems).
             self.valid = false;
             let h = position_generators(b, eff, limits.0, limits.1, hold, gens);
             self.full = !gens.is_empty() && full_rank(gens) && normals.m <= 64;
             self.supports.clear();
+            let mut ray = None;
             if self.full {
                 let present = normals.present(eff, limits, h);
                 self.scale = present.scale;
-                normals.each_support(&present, |n, up, down| self.supports.push((*n, up, down)));
+                let cut = ray.insert(RayCut::new(self.scale, d_des, 1.0));
+                let supports = &mut self.supports;
+                normals.each_support(&present, |n, up, down| {
+                    supports.push((*n, up, down));
+                    cut.cut_both(up, down, n.dot(d_des));
+                });
             }
             if eff.len() == self.eff.len() {
                 self.eff.copy_from_slice(eff.as_slice());
@@ -435,6 +443,11 @@ impl SupportCache {
                 self.hold.copy_from_slice(hold.as_slice());
                 self.valid = true;
             }
+            return match ray {
+                Some(ray) if *d_des != Vector3::zeros() => ray.scaled(d_des),
+                // [`FacetNormals::scale_demand`]'s uncached cases, from the same generators.
+                _ => scale_demand(gens, &h, d_des),
+            };
         }
         if !self.full || *d_des == Vector3::zeros() {
             return normals.scale_demand(b, eff, limits, hold, d_des, gens);
