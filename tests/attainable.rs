@@ -80,7 +80,8 @@ fn support_cache_gives_the_fresh_scaled_demand_to_the_bit() {
                 req = common::random_request(&af, &mut rng);
                 if rng.random_bool(0.3) {
                     for _ in 0..rng.random_range(0..6) {
-                        req.eff[rng.random_range(0..m)] = 0.0;
+                        // Lost: 0, or a trace below LOST (then its hold moves Z, a little).
+                        req.eff[rng.random_range(0..m)] = if rng.random_bool(0.5) { 0.0 } else { 1e-10 };
                     }
                 }
             }
@@ -97,6 +98,9 @@ fn support_cache_gives_the_fresh_scaled_demand_to_the_bit() {
         if rng.random_bool(0.2) {
             let i = rng.random_range(0..m);
             bounds.hold[i] = rng.random_range(af.surfaces[i].min..af.surfaces[i].max);
+            if let Some(j) = (0..m).find(|&j| req.eff[j] > 0.0 && req.eff[j] <= 1e-9) {
+                bounds.hold[j] = rng.random_range(af.surfaces[j].min..af.surfaces[j].max);
+            }
         }
         let far = if rng.random_bool(0.2) { rng.random_range(5.0..50.0) } else { 1.0 };
         for (k, s) in [60.0, 40.0, 20.0].into_iter().enumerate() {
