@@ -280,6 +280,9 @@ pub struct EarlyCrossover {
     pub extrapolate: bool,
     /// A guessed double λ_max that fails is retried as the k ≤ 2 point structure.
     pub retry: bool,
+    /// The k ≤ 2 point polish damped by a line search on its residual (README "The cold
+    /// path, fourth round").
+    pub damped: bool,
 }
 
 impl EarlyCrossover {
@@ -293,6 +296,7 @@ impl EarlyCrossover {
         give_up: 2,
         extrapolate: true,
         retry: true,
+        damped: false,
     };
 }
 
@@ -810,6 +814,7 @@ impl RftcaFast {
             double: e.double * mu,
             give_up: e.give_up,
             retry: e.retry,
+            damped: e.damped,
         };
         // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the structure
         // read off its end, clipped to the box.

@@ -68,6 +68,22 @@ const DIVERGING: u32 = 4;
 /// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
 /// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
 const DIVERGING_STEP: f64 = 1.0;
+// TEMP knobs for measurement.
+pub(super) fn knob(i: usize) -> f64 {
+    static K: std::sync::OnceLock<[f64; 6]> = std::sync::OnceLock::new();
+    K.get_or_init(|| {
+        let mut k = [0.0; 6];
+        if let Ok(s) = std::env::var("RFTCA_KNOB") {
+            for (i, x) in s.split(',').enumerate() {
+                k[i] = x.parse().unwrap();
+            }
+        }
+        k
+    })[i]
+}
+
+/// The shortest step length of a damped polish ([`Polish::damp`]).
+const MIN_ALPHA: f64 = 1e-3;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
@@ -100,12 +116,14 @@ pub(super) struct Guess {
     pub give_up: u32,
     /// A guessed double λ_max that fails is retried as k ≤ 2 points.
     pub retry: bool,
+    /// Damp the k ≤ 2 point Newton by a backtracking line search on ½‖F‖² ([`Polish::damp`]).
+    pub damped: bool,
 }
 
 impl Guess {
     /// At the barrier's converged answer.
     pub const CONVERGED: Guess =
-        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false };
+        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false, damped: false };
 }
 
 /// Counters of the warm path since construction (for measurement).
@@ -126,6 +144,7 @@ pub struct PolishStats {
     pub double_crossovers_certified: u64,
     /// Newton steps of the crossovers, certified or not.
     pub crossover_steps: u64,
+    pub why: [u64; 8],
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -209,6 +228,16 @@ pub(super) struct Polish {
     m: usize,
     /// [`DIVERGING`], or the crossover's [`Guess::give_up`].
     give_up: u32,
+    /// The crossover's [`Guess::damped`] (false on the warm path, whose steps are undamped).
+    damped: bool,
+    /// The point before a damped trial step: u (free surfaces), r, τ, w.
+    save_u: Vec<f64>,
+    save_r: [Vector3<f64>; 2],
+    save_tau: [f64; 2],
+    save_w: f64,
+    /// The Newton step of a damped iteration.
+    step: Vec<f64>,
+    why: usize,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
@@ -242,6 +271,13 @@ impl Polish {
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             give_up: DIVERGING,
+            damped: false,
+            save_u: vec![0.0; m],
+            save_r: [Vector3::zeros(); 2],
+            save_tau: [0.0; 2],
+            save_w: 1.0,
+            step: vec![0.0; n],
+            why: 0,
             stats: PolishStats::default(),
             last: None,
         }
@@ -552,6 +588,52 @@ impl Polish {
         true
     }
 
+    /// The step length along the Newton step Δ in `rhs[..dim]` (at the current point, whose
+    /// residual F has ‖F‖² = `f0`): the first of 1, then backtracked, with Armijo's decrease
+    /// ‖F(x + αΔ)‖² ≤ (1 − 2cα)‖F(x)‖², c = 1e-4 (Δ = −J⁻¹F is a descent direction of ½‖F‖²,
+    /// slope −‖F‖²; Nocedal & Wright 2006, §11.2), backtracking to the minimiser of the
+    /// interpolating quadratic within [α/10, α/2]. The point is left as it was and Δ in `rhs`;
+    /// None when no length down to [`MIN_ALPHA`] decreases ‖F‖ (the cold solve).
+    fn damp(&mut self, p: &Problem, dim: usize, f0: f64) -> Option<f64> {
+        let (nf, ni, k) = (p.nf(), self.inact.len(), self.k);
+        self.step[..dim].copy_from_slice(&self.rhs[..dim]);
+        self.save_u[..nf].copy_from_slice(&self.u[..nf]);
+        (self.save_r, self.save_tau, self.save_w) = (self.r, self.tau, self.w);
+        let mut alpha = 1.0;
+        let mut out = None;
+        while alpha >= MIN_ALPHA {
+            for (row, &j) in self.inact.iter().enumerate() {
+                self.u[j] = self.save_u[j] + alpha * self.step[row];
+            }
+            for i in 0..k {
+                let c0 = ni + 4 * i;
+                let dr = Vector3::new(self.step[c0], self.step[c0 + 1], self.step[c0 + 2]);
+                self.r[i] = self.save_r[i] + dr * alpha;
+                self.tau[i] = self.save_tau[i] + alpha * self.step[c0 + 3];
+            }
+            if k == 2 {
+                self.w = self.save_w + alpha * self.step[dim - 1];
+            }
+            let (n, g) = self.eval(p);
+            self.per_surface(p);
+            let d1 = self.newton_system(p, &n, &g);
+            debug_assert_eq!(d1, dim);
+            let f1: f64 = self.rhs[..dim].iter().map(|x| x * x).sum();
+            let kappa = if alpha == 1.0 { knob(2).max(1.0) } else { 1.0 };
+            if f1 <= kappa * (1.0 - 2e-4 * alpha) * f0 {
+                out = Some(alpha);
+                break;
+            }
+            let curv = f1 - f0 + 2.0 * alpha * f0;
+            let next = if curv > 0.0 && curv.is_finite() { f0 * alpha * alpha / curv } else { 0.5 * alpha };
+            alpha = next.clamp(0.1 * alpha, 0.5 * alpha);
+        }
+        self.u[..nf].copy_from_slice(&self.save_u[..nf]);
+        (self.r, self.tau, self.w) = (self.save_r, self.save_tau, self.save_w);
+        self.rhs[..dim].copy_from_slice(&self.step[..dim]);
+        out
+    }
+
     /// Newton with active-set and structure changes from the current state until the
     /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
     fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
@@ -568,49 +650,76 @@ impl Polish {
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
             if self.k == 2 && self.inact.is_empty() {
                 // No free direction along which the weight is determined: the cold solve.
+                self.why = 2;
                 return None;
             }
             if *steps >= MAX_STEPS {
+                self.why = 3;
                 return None;
             }
             let (n, g) = self.eval(p);
             self.per_surface(p);
             let dim = self.newton_system(p, &n, &g);
             let ni = self.inact.len();
+            let f0: f64 = if self.damped { self.rhs[..dim].iter().map(|x| x * x).sum() } else { 0.0 };
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
                 None => lu_solve(jac, rhs, dim),
             };
             if !solved {
+                self.why = 4;
                 return None;
             }
             *steps += 1;
-            // Apply the step; its size relative to the point decides when to check.
+            let alpha = if self.damped {
+                match self.damp(p, dim, f0) {
+                    Some(a) => a,
+                    None if knob(0) != 0.0 => 1.0,
+                    None => {
+                        self.why = 1;
+                        return None;
+                    }
+                }
+            } else {
+                1.0
+            };
+            // Apply the step; its full size relative to the point decides when to check.
             let mut rel: f64 = 0.0;
             for (row, &k) in self.inact.iter().enumerate() {
                 let du = self.rhs[row];
                 rel = rel.max(du.abs() / (p.hi[k] - p.lo[k]));
-                self.u[k] += du;
+                self.u[k] += alpha * du;
             }
             for i in 0..self.k {
                 let c0 = ni + 4 * i;
                 let dr = Vector3::new(self.rhs[c0], self.rhs[c0 + 1], self.rhs[c0 + 2]);
                 rel = rel.max(dr.norm() / self.r[i].norm().max(1e-300));
-                self.r[i] += dr;
+                self.r[i] += dr * alpha;
                 rel = rel.max(self.rhs[c0 + 3].abs() / self.tau[i].abs().max(1e-300));
-                self.tau[i] += self.rhs[c0 + 3];
+                self.tau[i] += alpha * self.rhs[c0 + 3];
             }
             if self.k == 2 {
                 rel = rel.max(self.rhs[dim - 1].abs());
-                self.w += self.rhs[dim - 1];
+                self.w += alpha * self.rhs[dim - 1];
             }
             if !rel.is_finite() {
+                self.why = 5;
                 return None;
+            }
+            if self.damped && knob(1) != 0.0 {
+                for &k in &self.inact {
+                    if self.u[k] < p.lo[k] {
+                        (self.u[k], self.act[k]) = (p.lo[k], -1);
+                    } else if self.u[k] > p.hi[k] {
+                        (self.u[k], self.act[k]) = (p.hi[k], 1);
+                    }
+                }
             }
             if rel > STEP_CHECK {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
+                    self.why = 6;
                     return None;
                 }
                 continue;
@@ -636,6 +745,7 @@ impl Polish {
             if out {
                 changes += 1;
                 if changes > MAX_CHANGES {
+                    self.why = 7;
                     return None;
                 }
                 continue;
@@ -649,6 +759,7 @@ impl Polish {
             }
             changes += 1;
             if changes > MAX_CHANGES {
+                self.why = 7;
                 return None;
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
@@ -663,6 +774,7 @@ impl Polish {
                     continue;
                 }
             }
+            self.why = 0;
             return None;
         }
     }
@@ -766,6 +878,7 @@ impl RftcaFast {
         let tau_b = self.ws.x[nf];
         pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
         pol.give_up = guess.give_up;
+        pol.damped = guess.damped;
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
         pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
@@ -788,12 +901,16 @@ impl RftcaFast {
         }
         pol.stats.crossover_steps += u64::from(steps);
         pol.give_up = DIVERGING;
+        pol.damped = false;
         if out.is_some() {
             pol.stats.crossovers_certified += 1;
             pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
             return (out, steps);
+        }
+        if !pol.double {
+            pol.stats.why[pol.why] += 1;
         }
         pol.last = None;
         // Not certified: the next solve starts cold.
