@@ -70,9 +70,9 @@ const DIVERGING: u32 = 4;
 const DIVERGING_STEP: f64 = 1.0;
 // TEMP knobs for measurement.
 pub(super) fn knob(i: usize) -> f64 {
-    static K: std::sync::OnceLock<[f64; 6]> = std::sync::OnceLock::new();
+    static K: std::sync::OnceLock<[f64; 10]> = std::sync::OnceLock::new();
     K.get_or_init(|| {
-        let mut k = [0.0; 6];
+        let mut k = [0.0; 10];
         if let Ok(s) = std::env::var("RFTCA_KNOB") {
             for (i, x) in s.split(',').enumerate() {
                 k[i] = x.parse().unwrap();
@@ -588,6 +588,42 @@ impl Polish {
         true
     }
 
+    /// Fix at its bound every inactive surface that the Newton step in `rhs` would carry out of
+    /// its box (beyond `knob(7)`·box width... TEMP); true if there was one.
+    fn join_blocking(&mut self, p: &Problem) -> bool {
+        let mut any = false;
+        let tol = knob(7).max(0.0);
+        for (row, &k) in self.inact.iter().enumerate() {
+            let (u, w) = (self.u[k] + self.rhs[row], p.hi[k] - p.lo[k]);
+            if u < p.lo[k] - tol * w {
+                (self.u[k], self.act[k], any) = (p.lo[k], -1, true);
+            } else if u > p.hi[k] + tol * w {
+                (self.u[k], self.act[k], any) = (p.hi[k], 1, true);
+            }
+        }
+        any
+    }
+
+    /// The relative size of the Newton step in `rhs[..dim]` (u to its box width, r and τ to
+    /// their own size, w absolute), as the step loop of [`Self::newton_counted`] measures it.
+    fn step_size(&self, p: &Problem, dim: usize) -> f64 {
+        let ni = self.inact.len();
+        let mut rel: f64 = 0.0;
+        for (row, &k) in self.inact.iter().enumerate() {
+            rel = rel.max(self.rhs[row].abs() / (p.hi[k] - p.lo[k]));
+        }
+        for i in 0..self.k {
+            let c0 = ni + 4 * i;
+            let dr = Vector3::new(self.rhs[c0], self.rhs[c0 + 1], self.rhs[c0 + 2]);
+            rel = rel.max(dr.norm() / self.r[i].norm().max(1e-300));
+            rel = rel.max(self.rhs[c0 + 3].abs() / self.tau[i].abs().max(1e-300));
+        }
+        if self.k == 2 {
+            rel = rel.max(self.rhs[dim - 1].abs());
+        }
+        rel
+    }
+
     /// The step length along the Newton step Δ in `rhs[..dim]` (at the current point, whose
     /// residual F has ‖F‖² = `f0`): the first of 1, then backtracked, with Armijo's decrease
     /// ‖F(x + αΔ)‖² ≤ (1 − 2cα)‖F(x)‖², c = 1e-4 (Δ = −J⁻¹F is a descent direction of ½‖F‖²,
@@ -645,6 +681,7 @@ impl Polish {
     fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut changes = 0u32;
+        let max_changes = if self.damped && knob(9) > 0.0 { knob(9) as u32 } else { MAX_CHANGES };
         loop {
             self.inact.clear();
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
@@ -653,7 +690,8 @@ impl Polish {
                 self.why = 2;
                 return None;
             }
-            if *steps >= MAX_STEPS {
+            let budget = if self.damped && knob(3) > 0.0 { knob(3) as u32 } else { MAX_STEPS };
+            if *steps >= budget {
                 self.why = 3;
                 return None;
             }
@@ -672,7 +710,7 @@ impl Polish {
                 return None;
             }
             *steps += 1;
-            let alpha = if self.damped {
+            let alpha = if self.damped && knob(2) < 1e300 {
                 match self.damp(p, dim, f0) {
                     Some(a) => a,
                     None if knob(0) != 0.0 => 1.0,
@@ -684,6 +722,20 @@ impl Polish {
             } else {
                 1.0
             };
+            if self.damped && knob(7) != 0.0 && self.join_blocking(p) {
+                // Surfaces the step would carry out of the box join the active set; the step
+                // is recomputed from the same point.
+                if self.k == 1 && knob(8) != 0.0 {
+                    self.reinit_inner(p);
+                }
+                changes += 1;
+                if changes > max_changes {
+                    self.why = 7;
+                    return None;
+                }
+                continue;
+            }
+            let alpha = if self.damped && knob(6) > 0.0 { alpha.min(knob(6) / self.step_size(p, dim)) } else { alpha };
             // Apply the step; its full size relative to the point decides when to check.
             let mut rel: f64 = 0.0;
             for (row, &k) in self.inact.iter().enumerate() {
@@ -702,6 +754,13 @@ impl Polish {
             if self.k == 2 {
                 rel = rel.max(self.rhs[dim - 1].abs());
                 self.w += alpha * self.rhs[dim - 1];
+            }
+            if knob(5) != 0.0 {
+                let f: f64 = if self.damped { f0 } else { 0.0 };
+                eprintln!(
+                    "  step {} k={} ni={} rel={:.3e} w={:.3} tau={:.4e} F2={:.3e} alpha={}",
+                    *steps, self.k, ni, rel, self.w, self.tau[0], f, alpha
+                );
             }
             if !rel.is_finite() {
                 self.why = 5;
@@ -744,7 +803,7 @@ impl Polish {
             }
             if out {
                 changes += 1;
-                if changes > MAX_CHANGES {
+                if changes > max_changes {
                     self.why = 7;
                     return None;
                 }
@@ -758,7 +817,7 @@ impl Polish {
                 continue;
             }
             changes += 1;
-            if changes > MAX_CHANGES {
+            if changes > max_changes {
                 self.why = 7;
                 return None;
             }
@@ -896,13 +955,25 @@ impl RftcaFast {
             }
         }
         if !pol.double {
-            pol.structure_from(&n, &g, tau_b, (HARD_GAP * tau_b).max(guess.hard));
+            let hard = (HARD_GAP * tau_b).max(guess.hard);
+            pol.structure_from(&n, &g, tau_b, hard);
             out = pol.newton_counted(&p, &mut steps);
+            if out.is_none() && pol.damped && pol.why == 6 && knob(4) != 0.0 {
+                // Diverging: the other inner structure (hard case or not) from the same start.
+                pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
+                let flip = if tau_b - a[2] <= hard { f64::NEG_INFINITY } else { f64::INFINITY };
+                pol.structure_from(&n, &g, tau_b, flip);
+                pol.stats.why[0] += 1000;
+                out = pol.newton_counted(&p, &mut steps);
+            }
         }
         pol.stats.crossover_steps += u64::from(steps);
         pol.give_up = DIVERGING;
         pol.damped = false;
         if out.is_some() {
+            if knob(5) != 0.0 {
+                eprintln!("OK steps={steps}");
+            }
             pol.stats.crossovers_certified += 1;
             pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
@@ -911,6 +982,9 @@ impl RftcaFast {
         }
         if !pol.double {
             pol.stats.why[pol.why] += 1;
+        }
+        if knob(5) != 0.0 {
+            eprintln!("FAIL why={} double={}", pol.why, pol.double);
         }
         pol.last = None;
         // Not certified: the next solve starts cold.
