@@ -115,7 +115,7 @@ fn main() {
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
         let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
-        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate,retry,damped" (0: off).
+        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate,retry,active_set" (0: off).
         if let Ok(e) = std::env::var("RFTCA_EARLY") {
             let v: Vec<f64> = e.split(',').map(|x| x.parse().expect("RFTCA_EARLY: numbers")).collect();
             let early = (v[0] != 0.0).then(|| rftca::allocation::rftca_fast::EarlyCrossover {
@@ -126,7 +126,7 @@ fn main() {
                 give_up: v[4] as u32,
                 extrapolate: v[5] != 0.0,
                 retry: v.get(6).is_none_or(|&r| r != 0.0),
-                damped: v.get(7).is_some_and(|&r| r != 0.0),
+                active_set: v.get(7).is_none_or(|&r| r != 0.0),
             });
             cold = cold.with_early_crossover(early);
             warm = warm.with_early_crossover(early);

@@ -280,23 +280,26 @@ pub struct EarlyCrossover {
     pub extrapolate: bool,
     /// A guessed double λ_max that fails is retried as the k ≤ 2 point structure.
     pub retry: bool,
-    /// The k ≤ 2 point polish damped by a line search on its residual (README "The cold
-    /// path, fourth round").
-    pub damped: bool,
+    /// The k ≤ 2 point polish as a primal active-set method (surfaces a step would carry out
+    /// of the box join the active set first, a single maximiser re-centred; a budget of
+    /// 20 steps and 10 changes), which certifies from coarser points (README "The cold path,
+    /// fourth round").
+    pub active_set: bool,
 }
 
 impl EarlyCrossover {
-    /// The default, measured on the 400 bench problems (README "The cold path, third round"):
-    /// after the third and fourth μ (νμ/|Φ| = 2.5e-3 and 1.25e-4), from the affine step's end.
+    /// The default, measured on the 400 bench problems and the paper loop (README "The cold
+    /// path, fourth round"): after the second, third and fourth μ (νμ/|Φ| = 5e-2, 2.5e-3 and
+    /// 1.25e-4), from the affine step's end, with the active-set polish.
     pub const DEFAULT: EarlyCrossover = EarlyCrossover {
-        stages: 0b1100,
-        active: 0.3,
+        stages: 0b1110,
+        active: 0.03,
         hard: 10.0,
-        double: 30.0,
+        double: 3.0,
         give_up: 2,
         extrapolate: true,
         retry: true,
-        damped: false,
+        active_set: true,
     };
 }
 
@@ -801,7 +804,8 @@ impl RftcaFast {
     /// where its steps (the affine one and the polish's) fit in the iteration bound; they are
     /// added to `iters`.
     fn early_crossover(&mut self, pt: &Point, rho: f64, mu: f64, e: &EarlyCrossover, iters: &mut u32) -> Option<f64> {
-        if *iters + 1 + polish::MAX_STEPS > self.max_iter {
+        let budget = if e.active_set { polish::ACTIVE_SET_STEPS } else { polish::MAX_STEPS };
+        if *iters + 1 + budget > self.max_iter {
             return None;
         }
         let nf = self.ws.free.len();
@@ -814,7 +818,7 @@ impl RftcaFast {
             double: e.double * mu,
             give_up: e.give_up,
             retry: e.retry,
-            damped: e.damped,
+            active_set: e.active_set,
         };
         // The affine step to μ = 0 (gradient without the barrier, Hessian at μ): the structure
         // read off its end, clipped to the box.

@@ -68,24 +68,19 @@ const DIVERGING: u32 = 4;
 /// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
 /// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
 const DIVERGING_STEP: f64 = 1.0;
-// TEMP knobs for measurement.
-pub(super) fn knob(i: usize) -> f64 {
-    static K: std::sync::OnceLock<[f64; 10]> = std::sync::OnceLock::new();
-    K.get_or_init(|| {
-        let mut k = [0.0; 10];
-        if let Ok(s) = std::env::var("RFTCA_KNOB") {
-            for (i, x) in s.split(',').enumerate() {
-                k[i] = x.parse().unwrap();
-            }
-        }
-        k
-    })[i]
-}
-
-/// The shortest step length of a damped polish ([`Polish::damp`]).
-const MIN_ALPHA: f64 = 1e-3;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
+/// Newton steps and changes of an early crossover's polish with the primal active-set steps
+/// ([`Guess::active_set`]). Measured on the 400 bench problems from the point after μ stage 1
+/// (README "The cold path, fourth round"): 10 steps and 6 changes certify 311 and run out in 55
+/// and 0 runs, 20 and 6 certify 367 (2 and 19), 20 and 10 certify 385 (2 and 1).
+pub(super) const ACTIVE_SET_STEPS: u32 = 20;
+const ACTIVE_SET_CHANGES: u32 = 10;
+/// A Newton step that would carry a free surface more than this fraction of its box width out
+/// of the box is not taken: the surface joins the active set first ([`Polish::join_blocking`]).
+/// A smaller overshoot is taken and clipped ([`Polish::clip_to_box`]). (0.1 against 1e-12 or 1:
+/// within 0.1 certified runs from stage 1.)
+const JOIN_FRAC: f64 = 0.1;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
 /// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
 /// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers; 1e-4 rather
@@ -116,14 +111,17 @@ pub(super) struct Guess {
     pub give_up: u32,
     /// A guessed double λ_max that fails is retried as k ≤ 2 points.
     pub retry: bool,
-    /// Damp the k ≤ 2 point Newton by a backtracking line search on ½‖F‖² ([`Polish::damp`]).
-    pub damped: bool,
+    /// The k ≤ 2 point Newton as a primal active-set method from a coarse point: surfaces a
+    /// step would carry out of the box join the active set before it is taken, a single
+    /// maximiser is re-centred at the new u, and the budget is [`ACTIVE_SET_STEPS`] steps and
+    /// [`ACTIVE_SET_CHANGES`] changes.
+    pub active_set: bool,
 }
 
 impl Guess {
     /// At the barrier's converged answer.
     pub const CONVERGED: Guess =
-        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false, damped: false };
+        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false, active_set: false };
 }
 
 /// Counters of the warm path since construction (for measurement).
@@ -144,7 +142,6 @@ pub struct PolishStats {
     pub double_crossovers_certified: u64,
     /// Newton steps of the crossovers, certified or not.
     pub crossover_steps: u64,
-    pub why: [u64; 8],
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -228,16 +225,8 @@ pub(super) struct Polish {
     m: usize,
     /// [`DIVERGING`], or the crossover's [`Guess::give_up`].
     give_up: u32,
-    /// The crossover's [`Guess::damped`] (false on the warm path, whose steps are undamped).
-    damped: bool,
-    /// The point before a damped trial step: u (free surfaces), r, τ, w.
-    save_u: Vec<f64>,
-    save_r: [Vector3<f64>; 2],
-    save_tau: [f64; 2],
-    save_w: f64,
-    /// The Newton step of a damped iteration.
-    step: Vec<f64>,
-    why: usize,
+    /// The crossover's [`Guess::active_set`] (false on the warm path and at the barrier's end).
+    active_set: bool,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
@@ -271,13 +260,7 @@ impl Polish {
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             give_up: DIVERGING,
-            damped: false,
-            save_u: vec![0.0; m],
-            save_r: [Vector3::zeros(); 2],
-            save_tau: [0.0; 2],
-            save_w: 1.0,
-            step: vec![0.0; n],
-            why: 0,
+            active_set: false,
             stats: PolishStats::default(),
             last: None,
         }
@@ -588,86 +571,35 @@ impl Polish {
         true
     }
 
-    /// Fix at its bound every inactive surface that the Newton step in `rhs` would carry out of
-    /// its box (beyond `knob(7)`·box width... TEMP); true if there was one.
+    /// Fix at its bound every free surface that the Newton step in `rhs` (u_I first) would carry
+    /// more than [`JOIN_FRAC`] of its box width out of its box, and make it active; true if
+    /// there was one (the step is then to be recomputed from the same point). From a coarse
+    /// point the k = 1 system's u-Hessian is nearly singular off the 3 moment directions (only
+    /// ε and the box hold u), so its first step may cross the box many times over (measured
+    /// after μ stage 1: up to 130 box widths); taken and clipped, it leaves r and τ to follow a
+    /// u that is not there.
     fn join_blocking(&mut self, p: &Problem) -> bool {
         let mut any = false;
-        let tol = knob(7).max(0.0);
         for (row, &k) in self.inact.iter().enumerate() {
-            let (u, w) = (self.u[k] + self.rhs[row], p.hi[k] - p.lo[k]);
-            if u < p.lo[k] - tol * w {
+            let (u, tol) = (self.u[k] + self.rhs[row], JOIN_FRAC * (p.hi[k] - p.lo[k]));
+            if u < p.lo[k] - tol {
                 (self.u[k], self.act[k], any) = (p.lo[k], -1, true);
-            } else if u > p.hi[k] + tol * w {
+            } else if u > p.hi[k] + tol {
                 (self.u[k], self.act[k], any) = (p.hi[k], 1, true);
             }
         }
         any
     }
 
-    /// The relative size of the Newton step in `rhs[..dim]` (u to its box width, r and τ to
-    /// their own size, w absolute), as the step loop of [`Self::newton_counted`] measures it.
-    fn step_size(&self, p: &Problem, dim: usize) -> f64 {
-        let ni = self.inact.len();
-        let mut rel: f64 = 0.0;
-        for (row, &k) in self.inact.iter().enumerate() {
-            rel = rel.max(self.rhs[row].abs() / (p.hi[k] - p.lo[k]));
-        }
-        for i in 0..self.k {
-            let c0 = ni + 4 * i;
-            let dr = Vector3::new(self.rhs[c0], self.rhs[c0 + 1], self.rhs[c0 + 2]);
-            rel = rel.max(dr.norm() / self.r[i].norm().max(1e-300));
-            rel = rel.max(self.rhs[c0 + 3].abs() / self.tau[i].abs().max(1e-300));
-        }
-        if self.k == 2 {
-            rel = rel.max(self.rhs[dim - 1].abs());
-        }
-        rel
-    }
-
-    /// The step length along the Newton step Δ in `rhs[..dim]` (at the current point, whose
-    /// residual F has ‖F‖² = `f0`): the first of 1, then backtracked, with Armijo's decrease
-    /// ‖F(x + αΔ)‖² ≤ (1 − 2cα)‖F(x)‖², c = 1e-4 (Δ = −J⁻¹F is a descent direction of ½‖F‖²,
-    /// slope −‖F‖²; Nocedal & Wright 2006, §11.2), backtracking to the minimiser of the
-    /// interpolating quadratic within [α/10, α/2]. The point is left as it was and Δ in `rhs`;
-    /// None when no length down to [`MIN_ALPHA`] decreases ‖F‖ (the cold solve).
-    fn damp(&mut self, p: &Problem, dim: usize, f0: f64) -> Option<f64> {
-        let (nf, ni, k) = (p.nf(), self.inact.len(), self.k);
-        self.step[..dim].copy_from_slice(&self.rhs[..dim]);
-        self.save_u[..nf].copy_from_slice(&self.u[..nf]);
-        (self.save_r, self.save_tau, self.save_w) = (self.r, self.tau, self.w);
-        let mut alpha = 1.0;
-        let mut out = None;
-        while alpha >= MIN_ALPHA {
-            for (row, &j) in self.inact.iter().enumerate() {
-                self.u[j] = self.save_u[j] + alpha * self.step[row];
+    /// Clip the free surfaces that left their box to the bound, made active.
+    fn clip_to_box(&mut self, p: &Problem) {
+        for &k in &self.inact {
+            if self.u[k] < p.lo[k] {
+                (self.u[k], self.act[k]) = (p.lo[k], -1);
+            } else if self.u[k] > p.hi[k] {
+                (self.u[k], self.act[k]) = (p.hi[k], 1);
             }
-            for i in 0..k {
-                let c0 = ni + 4 * i;
-                let dr = Vector3::new(self.step[c0], self.step[c0 + 1], self.step[c0 + 2]);
-                self.r[i] = self.save_r[i] + dr * alpha;
-                self.tau[i] = self.save_tau[i] + alpha * self.step[c0 + 3];
-            }
-            if k == 2 {
-                self.w = self.save_w + alpha * self.step[dim - 1];
-            }
-            let (n, g) = self.eval(p);
-            self.per_surface(p);
-            let d1 = self.newton_system(p, &n, &g);
-            debug_assert_eq!(d1, dim);
-            let f1: f64 = self.rhs[..dim].iter().map(|x| x * x).sum();
-            let kappa = if alpha == 1.0 { knob(2).max(1.0) } else { 1.0 };
-            if f1 <= kappa * (1.0 - 2e-4 * alpha) * f0 {
-                out = Some(alpha);
-                break;
-            }
-            let curv = f1 - f0 + 2.0 * alpha * f0;
-            let next = if curv > 0.0 && curv.is_finite() { f0 * alpha * alpha / curv } else { 0.5 * alpha };
-            alpha = next.clamp(0.1 * alpha, 0.5 * alpha);
         }
-        self.u[..nf].copy_from_slice(&self.save_u[..nf]);
-        (self.r, self.tau, self.w) = (self.save_r, self.save_tau, self.save_w);
-        self.rhs[..dim].copy_from_slice(&self.step[..dim]);
-        out
     }
 
     /// Newton with active-set and structure changes from the current state until the
@@ -681,104 +613,72 @@ impl Polish {
     fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut changes = 0u32;
-        let max_changes = if self.damped && knob(9) > 0.0 { knob(9) as u32 } else { MAX_CHANGES };
+        let (max_steps, max_changes) =
+            if self.active_set { (ACTIVE_SET_STEPS, ACTIVE_SET_CHANGES) } else { (MAX_STEPS, MAX_CHANGES) };
         loop {
             self.inact.clear();
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
             if self.k == 2 && self.inact.is_empty() {
                 // No free direction along which the weight is determined: the cold solve.
-                self.why = 2;
                 return None;
             }
-            let budget = if self.damped && knob(3) > 0.0 { knob(3) as u32 } else { MAX_STEPS };
-            if *steps >= budget {
-                self.why = 3;
+            if *steps >= max_steps {
                 return None;
             }
             let (n, g) = self.eval(p);
             self.per_surface(p);
             let dim = self.newton_system(p, &n, &g);
             let ni = self.inact.len();
-            let f0: f64 = if self.damped { self.rhs[..dim].iter().map(|x| x * x).sum() } else { 0.0 };
             let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
             let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
                 Some(ok) => ok,
                 None => lu_solve(jac, rhs, dim),
             };
             if !solved {
-                self.why = 4;
                 return None;
             }
             *steps += 1;
-            let alpha = if self.damped && knob(2) < 1e300 {
-                match self.damp(p, dim, f0) {
-                    Some(a) => a,
-                    None if knob(0) != 0.0 => 1.0,
-                    None => {
-                        self.why = 1;
-                        return None;
-                    }
-                }
-            } else {
-                1.0
-            };
-            if self.damped && knob(7) != 0.0 && self.join_blocking(p) {
-                // Surfaces the step would carry out of the box join the active set; the step
-                // is recomputed from the same point.
-                if self.k == 1 && knob(8) != 0.0 {
+            if self.active_set && self.join_blocking(p) {
+                // The step again with those surfaces on their bounds; a single maximiser
+                // re-centred at the new u (the secular equation), which may make it the hard
+                // case's two (measured after μ stage 1: 311 → 353 certified of 400).
+                if self.k == 1 {
                     self.reinit_inner(p);
                 }
                 changes += 1;
                 if changes > max_changes {
-                    self.why = 7;
                     return None;
                 }
                 continue;
             }
-            let alpha = if self.damped && knob(6) > 0.0 { alpha.min(knob(6) / self.step_size(p, dim)) } else { alpha };
-            // Apply the step; its full size relative to the point decides when to check.
+            // Apply the step; its size relative to the point decides when to check.
             let mut rel: f64 = 0.0;
             for (row, &k) in self.inact.iter().enumerate() {
                 let du = self.rhs[row];
                 rel = rel.max(du.abs() / (p.hi[k] - p.lo[k]));
-                self.u[k] += alpha * du;
+                self.u[k] += du;
             }
             for i in 0..self.k {
                 let c0 = ni + 4 * i;
                 let dr = Vector3::new(self.rhs[c0], self.rhs[c0 + 1], self.rhs[c0 + 2]);
                 rel = rel.max(dr.norm() / self.r[i].norm().max(1e-300));
-                self.r[i] += dr * alpha;
+                self.r[i] += dr;
                 rel = rel.max(self.rhs[c0 + 3].abs() / self.tau[i].abs().max(1e-300));
-                self.tau[i] += alpha * self.rhs[c0 + 3];
+                self.tau[i] += self.rhs[c0 + 3];
             }
             if self.k == 2 {
                 rel = rel.max(self.rhs[dim - 1].abs());
-                self.w += alpha * self.rhs[dim - 1];
-            }
-            if knob(5) != 0.0 {
-                let f: f64 = if self.damped { f0 } else { 0.0 };
-                eprintln!(
-                    "  step {} k={} ni={} rel={:.3e} w={:.3} tau={:.4e} F2={:.3e} alpha={}",
-                    *steps, self.k, ni, rel, self.w, self.tau[0], f, alpha
-                );
+                self.w += self.rhs[dim - 1];
             }
             if !rel.is_finite() {
-                self.why = 5;
                 return None;
             }
-            if self.damped && knob(1) != 0.0 {
-                for &k in &self.inact {
-                    if self.u[k] < p.lo[k] {
-                        (self.u[k], self.act[k]) = (p.lo[k], -1);
-                    } else if self.u[k] > p.hi[k] {
-                        (self.u[k], self.act[k]) = (p.hi[k], 1);
-                    }
-                }
+            if self.active_set {
+                self.clip_to_box(p);
             }
             if rel > STEP_CHECK {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
-                    self.why = 6;
                     return None;
                 }
                 continue;
@@ -804,7 +704,6 @@ impl Polish {
             if out {
                 changes += 1;
                 if changes > max_changes {
-                    self.why = 7;
                     return None;
                 }
                 continue;
@@ -818,7 +717,6 @@ impl Polish {
             }
             changes += 1;
             if changes > max_changes {
-                self.why = 7;
                 return None;
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
@@ -833,7 +731,6 @@ impl Polish {
                     continue;
                 }
             }
-            self.why = 0;
             return None;
         }
     }
@@ -937,7 +834,7 @@ impl RftcaFast {
         let tau_b = self.ws.x[nf];
         pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
         pol.give_up = guess.give_up;
-        pol.damped = guess.damped;
+        pol.active_set = guess.active_set;
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
         pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
@@ -955,36 +852,18 @@ impl RftcaFast {
             }
         }
         if !pol.double {
-            let hard = (HARD_GAP * tau_b).max(guess.hard);
-            pol.structure_from(&n, &g, tau_b, hard);
+            pol.structure_from(&n, &g, tau_b, (HARD_GAP * tau_b).max(guess.hard));
             out = pol.newton_counted(&p, &mut steps);
-            if out.is_none() && pol.damped && pol.why == 6 && knob(4) != 0.0 {
-                // Diverging: the other inner structure (hard case or not) from the same start.
-                pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
-                let flip = if tau_b - a[2] <= hard { f64::NEG_INFINITY } else { f64::INFINITY };
-                pol.structure_from(&n, &g, tau_b, flip);
-                pol.stats.why[0] += 1000;
-                out = pol.newton_counted(&p, &mut steps);
-            }
         }
         pol.stats.crossover_steps += u64::from(steps);
         pol.give_up = DIVERGING;
-        pol.damped = false;
+        pol.active_set = false;
         if out.is_some() {
-            if knob(5) != 0.0 {
-                eprintln!("OK steps={steps}");
-            }
             pol.stats.crossovers_certified += 1;
             pol.stats.double_crossovers_certified += u64::from(pol.double);
             pol.keep(&p, &self.ws.free, self.ws.sigma);
             self.ws.x[..nf].copy_from_slice(&self.polish.u[..nf]);
             return (out, steps);
-        }
-        if !pol.double {
-            pol.stats.why[pol.why] += 1;
-        }
-        if knob(5) != 0.0 {
-            eprintln!("FAIL why={} double={}", pol.why, pol.double);
         }
         pol.last = None;
         // Not certified: the next solve starts cold.
