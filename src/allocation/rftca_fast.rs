@@ -82,6 +82,13 @@ pub use polish::{Certificate, PolishStats};
 /// Default uniqueness weight ε, the same as the SDP's.
 pub use super::rftca::DEFAULT_EPSILON;
 
+/// Steps (affine and polish) of uncertified early crossovers after which a cold solve tries no
+/// more of them: bounds the worst case, where all three attempts of the active-set polish fail
+/// after up to 21 steps each (measured in the paper loop, cold: 73 Newton steps at most without
+/// the bound, 42 with it, against 49 before the active-set polish; the mean 8.35 → 8.33; over the
+/// 400 bench problems 10.02 → 10.05 steps per solve, 136,658 → 136,814 instructions).
+const EARLY_SPENT: u32 = 20;
+
 /// Newton steps after which the solver stops with [`Status::Inaccurate`].
 pub const DEFAULT_MAX_ITER: u32 = 150;
 
@@ -803,9 +810,18 @@ impl RftcaFast {
     /// certified (u in `ws.x`); else `ws.x` as it was, so the barrier goes on from it. Tried only
     /// where its steps (the affine one and the polish's) fit in the iteration bound; they are
     /// added to `iters`.
-    fn early_crossover(&mut self, pt: &Point, rho: f64, mu: f64, e: &EarlyCrossover, iters: &mut u32) -> Option<f64> {
+    #[allow(clippy::too_many_arguments)]
+    fn early_crossover(
+        &mut self,
+        pt: &Point,
+        rho: f64,
+        mu: f64,
+        e: &EarlyCrossover,
+        iters: &mut u32,
+        spent: &mut u32,
+    ) -> Option<f64> {
         let budget = if e.active_set { polish::ACTIVE_SET_STEPS } else { polish::MAX_STEPS };
-        if *iters + 1 + budget > self.max_iter {
+        if *iters + 1 + budget > self.max_iter || *spent >= EARLY_SPENT {
             return None;
         }
         let nf = self.ws.free.len();
@@ -843,6 +859,7 @@ impl RftcaFast {
             self.ws.mu = mu;
             return out;
         }
+        *spent += steps + u32::from(extrapolated);
         if extrapolated {
             let ws = &mut self.ws;
             ws.x[..n].copy_from_slice(&ws.xt[..n]);
@@ -883,6 +900,8 @@ impl RftcaFast {
         };
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
+        // Steps spent in early crossovers that were not certified ([`EARLY_SPENT`]).
+        let mut spent = 0u32;
         let mut floored = false;
         let mut mu_prev = mu;
         let mut stage = 0u32;
@@ -899,7 +918,7 @@ impl RftcaFast {
             };
             // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
             let start = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0);
-            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
                 return (lambda, Status::Optimal, iters);
             }
             self.ws.t_gap = pt.t;
@@ -990,7 +1009,7 @@ impl RftcaFast {
                 return (lambda, Status::Optimal, iters);
             }
             let now = early.filter(|e| e.stages & (1 << stage.min(30)) != 0);
-            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters)) {
+            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
                 return (lambda, Status::Optimal, iters);
             }
             stage += 1;
