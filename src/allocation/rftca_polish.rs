@@ -72,14 +72,15 @@ const DIVERGING_STEP: f64 = 1.0;
 const MAX_CHANGES: u32 = 6;
 /// Newton steps and changes of an early crossover's polish with the primal active-set steps
 /// ([`Guess::active_set`]). Measured on the 400 bench problems from the point after μ stage 1
-/// (README "The cold path, fourth round"): 10 steps and 6 changes certify 311 and run out in 55
-/// and 0 runs, 20 and 6 certify 367 (2 and 19), 20 and 10 certify 385 (2 and 1).
+/// (README "The cold path, fourth round"): 10 steps and 6 changes certify 311 (55 runs out of
+/// steps; before the re-centring), 20 and 6 certify 367 (2 out of steps, 19 out of changes), 20
+/// and 10 certify 385 (2 and 1).
 pub(super) const ACTIVE_SET_STEPS: u32 = 20;
 const ACTIVE_SET_CHANGES: u32 = 10;
 /// A Newton step that would carry a free surface more than this fraction of its box width out
 /// of the box is not taken: the surface joins the active set first ([`Polish::join_blocking`]).
-/// A smaller overshoot is taken and clipped ([`Polish::clip_to_box`]). (0.1 against 1e-12 or 1:
-/// within 0.1 certified runs from stage 1.)
+/// A smaller overshoot is taken and clipped ([`Polish::clip_to_box`]). (0.1, 1e-12 and 1: 311,
+/// 311 and 310 of 400 certified from μ stage 1, before the re-centring.)
 const JOIN_FRAC: f64 = 0.1;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
 /// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
@@ -576,8 +577,8 @@ impl Polish {
     /// there was one (the step is then to be recomputed from the same point). From a coarse
     /// point the k = 1 system's u-Hessian is nearly singular off the 3 moment directions (only
     /// ε and the box hold u), so its first step may cross the box many times over (measured
-    /// after μ stage 1: up to 130 box widths); taken and clipped, it leaves r and τ to follow a
-    /// u that is not there.
+    /// after μ stage 1: relative steps of 26–134); taken and clipped, it leaves r and τ to
+    /// follow a u that is not there.
     fn join_blocking(&mut self, p: &Problem) -> bool {
         let mut any = false;
         for (row, &k) in self.inact.iter().enumerate() {
@@ -641,7 +642,7 @@ impl Polish {
             if self.active_set && self.join_blocking(p) {
                 // The step again with those surfaces on their bounds; a single maximiser
                 // re-centred at the new u (the secular equation), which may make it the hard
-                // case's two (measured after μ stage 1: 311 → 353 certified of 400).
+                // case's two (measured after μ stage 1: 353 → 367 certified of 400).
                 if self.k == 1 {
                     self.reinit_inner(p);
                 }
