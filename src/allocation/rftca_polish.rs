@@ -70,6 +70,18 @@ const DIVERGING: u32 = 4;
 const DIVERGING_STEP: f64 = 1.0;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
+/// Newton steps and changes of an early crossover's polish with the primal active-set steps
+/// ([`Guess::active_set`]). Measured on the 400 bench problems from the point after μ stage 1
+/// (README "The cold path, fourth round"): 10 steps and 6 changes certify 311 (55 runs out of
+/// steps; before the re-centring), 20 and 6 certify 367 (2 out of steps, 19 out of changes), 20
+/// and 10 certify 385 (2 and 1).
+pub(super) const ACTIVE_SET_STEPS: u32 = 20;
+const ACTIVE_SET_CHANGES: u32 = 10;
+/// A Newton step that would carry a free surface more than this fraction of its box width out
+/// of the box is not taken: the surface joins the active set first ([`Polish::join_blocking`]).
+/// A smaller overshoot is taken and clipped ([`Polish::clip_to_box`]). (0.1, 1e-12 and 1: 311,
+/// 311 and 310 of 400 certified from μ stage 1, before the re-centring.)
+const JOIN_FRAC: f64 = 0.1;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
 /// J near the optimum: time to check the certificate (measured in the paper loops: from 1e-3
 /// rather than 1e-5, 0.1 fewer Newton steps per warm answer, the same answers; 1e-4 rather
@@ -100,12 +112,17 @@ pub(super) struct Guess {
     pub give_up: u32,
     /// A guessed double λ_max that fails is retried as k ≤ 2 points.
     pub retry: bool,
+    /// The k ≤ 2 point Newton as a primal active-set method from a coarse point: surfaces a
+    /// step would carry out of the box join the active set before it is taken, a single
+    /// maximiser is re-centred at the new u, and the budget is [`ACTIVE_SET_STEPS`] steps and
+    /// [`ACTIVE_SET_CHANGES`] changes.
+    pub active_set: bool,
 }
 
 impl Guess {
     /// At the barrier's converged answer.
     pub const CONVERGED: Guess =
-        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false };
+        Guess { active: ACTIVE_FRAC, hard: 0.0, double: 0.0, give_up: DIVERGING, retry: false, active_set: false };
 }
 
 /// Counters of the warm path since construction (for measurement).
@@ -209,6 +226,8 @@ pub(super) struct Polish {
     m: usize,
     /// [`DIVERGING`], or the crossover's [`Guess::give_up`].
     give_up: u32,
+    /// The crossover's [`Guess::active_set`] (false on the warm path and at the barrier's end).
+    active_set: bool,
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
@@ -242,6 +261,7 @@ impl Polish {
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
             give_up: DIVERGING,
+            active_set: false,
             stats: PolishStats::default(),
             last: None,
         }
@@ -552,6 +572,37 @@ impl Polish {
         true
     }
 
+    /// Fix at its bound every free surface that the Newton step in `rhs` (u_I first) would carry
+    /// more than [`JOIN_FRAC`] of its box width out of its box, and make it active; true if
+    /// there was one (the step is then to be recomputed from the same point). From a coarse
+    /// point the k = 1 system's u-Hessian is nearly singular off the 3 moment directions (only
+    /// ε and the box hold u), so its first step may cross the box many times over (measured
+    /// after μ stage 1: relative steps of 26–134); taken and clipped, it leaves r and τ to
+    /// follow a u that is not there.
+    fn join_blocking(&mut self, p: &Problem) -> bool {
+        let mut any = false;
+        for (row, &k) in self.inact.iter().enumerate() {
+            let (u, tol) = (self.u[k] + self.rhs[row], JOIN_FRAC * (p.hi[k] - p.lo[k]));
+            if u < p.lo[k] - tol {
+                (self.u[k], self.act[k], any) = (p.lo[k], -1, true);
+            } else if u > p.hi[k] + tol {
+                (self.u[k], self.act[k], any) = (p.hi[k], 1, true);
+            }
+        }
+        any
+    }
+
+    /// Clip the free surfaces that left their box to the bound, made active.
+    fn clip_to_box(&mut self, p: &Problem) {
+        for &k in &self.inact {
+            if self.u[k] < p.lo[k] {
+                (self.u[k], self.act[k]) = (p.lo[k], -1);
+            } else if self.u[k] > p.hi[k] {
+                (self.u[k], self.act[k]) = (p.hi[k], 1);
+            }
+        }
+    }
+
     /// Newton with active-set and structure changes from the current state until the
     /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
     fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
@@ -563,6 +614,8 @@ impl Polish {
     fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut changes = 0u32;
+        let (max_steps, max_changes) =
+            if self.active_set { (ACTIVE_SET_STEPS, ACTIVE_SET_CHANGES) } else { (MAX_STEPS, MAX_CHANGES) };
         loop {
             self.inact.clear();
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
@@ -570,7 +623,7 @@ impl Polish {
                 // No free direction along which the weight is determined: the cold solve.
                 return None;
             }
-            if *steps >= MAX_STEPS {
+            if *steps >= max_steps {
                 return None;
             }
             let (n, g) = self.eval(p);
@@ -586,6 +639,19 @@ impl Polish {
                 return None;
             }
             *steps += 1;
+            if self.active_set && self.join_blocking(p) {
+                // The step again with those surfaces on their bounds; a single maximiser
+                // re-centred at the new u (the secular equation), which may make it the hard
+                // case's two (measured after μ stage 1: 353 → 367 certified of 400).
+                if self.k == 1 {
+                    self.reinit_inner(p);
+                }
+                changes += 1;
+                if changes > max_changes {
+                    return None;
+                }
+                continue;
+            }
             // Apply the step; its size relative to the point decides when to check.
             let mut rel: f64 = 0.0;
             for (row, &k) in self.inact.iter().enumerate() {
@@ -607,6 +673,9 @@ impl Polish {
             }
             if !rel.is_finite() {
                 return None;
+            }
+            if self.active_set {
+                self.clip_to_box(p);
             }
             if rel > STEP_CHECK {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
@@ -635,7 +704,7 @@ impl Polish {
             }
             if out {
                 changes += 1;
-                if changes > MAX_CHANGES {
+                if changes > max_changes {
                     return None;
                 }
                 continue;
@@ -648,7 +717,7 @@ impl Polish {
                 continue;
             }
             changes += 1;
-            if changes > MAX_CHANGES {
+            if changes > max_changes {
                 return None;
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
@@ -766,6 +835,7 @@ impl RftcaFast {
         let tau_b = self.ws.x[nf];
         pol.classify(&p, &self.ws.x[..nf], guess.active.max(ACTIVE_FRAC));
         pol.give_up = guess.give_up;
+        pol.active_set = guess.active_set;
         let (n, g) = pol.eval(&p);
         let a = sym_eigen3(&g).0;
         pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
@@ -788,6 +858,7 @@ impl RftcaFast {
         }
         pol.stats.crossover_steps += u64::from(steps);
         pol.give_up = DIVERGING;
+        pol.active_set = false;
         if out.is_some() {
             pol.stats.crossovers_certified += 1;
             pol.stats.double_crossovers_certified += u64::from(pol.double);
