@@ -306,3 +306,63 @@ fn measure_warm_path_time_in_the_paper_loop() {
         }
     }
 }
+
+/// Why the warm path's fallbacks fall back (issue 12, the loop's p99): in each paper loop, every
+/// solve the warm path did not answer, by [`WarmFailure`], with the structure it started from
+/// and the one the cold solve's crossover ended in (double λ_max / k maximisers, how many bounds
+/// entered or left the active set), and the Newton steps per solve (mean, p99, max); reported,
+/// not asserted.
+#[test]
+#[ignore = "measurement: cargo test --release --test rftca_polish classify -- --ignored --nocapture"]
+fn classify_warm_failures_in_the_paper_loop() {
+    use std::collections::BTreeMap;
+    let af = Airframe::admire();
+    for case in [FaultCase::None, FaultCase::Case1, FaultCase::Case2] {
+        let reqs = paper_requests(&af, case).0;
+        let mut s = RftcaFast::new(&af);
+        let mut out = Allocation::neutral(&af);
+        let mut bounds = Bounds::new(&af, &reqs[0]);
+        let mut classes: BTreeMap<String, usize> = BTreeMap::new();
+        let mut steps = Vec::new();
+        let mut fails = Vec::new();
+        for (t, req) in reqs.iter().enumerate() {
+            let prev = s.warm_structure();
+            let before = s.polish_stats();
+            bounds.update(&af, req);
+            s.solve_into(req, &bounds, &mut out);
+            steps.push(out.iterations);
+            let after = s.polish_stats();
+            if after.accepted > before.accepted {
+                continue;
+            }
+            let why = s.last_warm_failure();
+            let now = s.warm_structure();
+            let shape = |x: Option<(bool, usize, u32, u32)>| match x {
+                None => "none".to_string(),
+                Some((true, _, _, _)) => "double".to_string(),
+                Some((false, k, _, _)) => format!("k={k}"),
+            };
+            let moved = match (prev, now) {
+                (Some(a), Some(b)) => ((a.2 ^ b.2) | (a.3 ^ b.3)).count_ones().to_string(),
+                _ => "?".to_string(),
+            };
+            let key = format!("{why:?}: {} -> {}, {moved} bounds changed", shape(prev), shape(now));
+            *classes.entry(key).or_default() += 1;
+            fails.push((t, out.iterations));
+        }
+        let n = steps.len();
+        let mean = steps.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
+        let mut sorted = steps.clone();
+        sorted.sort_unstable();
+        eprintln!(
+            "paper loop {case:?}: {} of {n} not answered warm; Newton steps per solve mean {mean:.2}, p99 {}, max {}",
+            fails.len(),
+            sorted[(n - 1) * 99 / 100],
+            sorted[n - 1]
+        );
+        for (k, v) in &classes {
+            eprintln!("  {v:4}  {k}");
+        }
+        eprintln!("  at steps (step: Newton steps): {fails:?}");
+    }
+}

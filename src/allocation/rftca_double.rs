@@ -55,7 +55,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, lu_solve};
+use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, WarmFailure, lu_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -464,23 +464,28 @@ impl Polish {
     pub(super) fn newton_double(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let axis = self.dbl.v.iamin();
-        let mut inn = self.double_inner(p, axis)?;
+        let Some(mut inn) = self.double_inner(p, axis) else {
+            return self.failed(WarmFailure::NoCircle);
+        };
         if inn.s2.is_nan() || inn.s2 <= 0.0 {
             // No circle at the start (the warm path's new u): the cold solve.
-            return None;
+            return self.failed(WarmFailure::NoCircle);
         }
         let mut y = inn.free_moments(&self.dbl.rbar, &self.dbl.rr);
         let mut changes = 0u32;
         loop {
             self.inact.clear();
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
-            if self.inact.len() < 4 || *steps >= MAX_STEPS {
-                return None;
+            if self.inact.len() < 4 {
+                return self.failed(WarmFailure::TooFewInactive);
+            }
+            if *steps >= MAX_STEPS {
+                return self.failed(WarmFailure::Budget);
             }
             let dim = self.reduced_system(p, &inn, &y);
             let ni = self.inact.len();
             if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             *steps += 1;
             // Apply the step; its size relative to the point (u to its box, y to s and s²).
@@ -496,13 +501,16 @@ impl Polish {
                 y[q] += x[ni + q];
             }
             if !rel.is_finite() {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             if rel > STEP_CHECK {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
-                    return None;
+                    return self.failed(WarmFailure::Diverging);
                 }
-                inn = self.double_inner(p, axis)?;
+                let Some(next) = self.double_inner(p, axis) else {
+                    return self.failed(WarmFailure::NoCircle);
+                };
+                inn = next;
                 continue;
             }
             let mut out = false;
@@ -513,17 +521,22 @@ impl Polish {
                     (self.u[k], self.act[k], out) = (p.hi[k], 1, true);
                 }
             }
-            inn = self.double_inner(p, axis)?;
+            let Some(next) = self.double_inner(p, axis) else {
+                return self.failed(WarmFailure::NoCircle);
+            };
+            inn = next;
             if out {
                 changes += 1;
                 if changes > MAX_CHANGES {
-                    return None;
+                    return self.failed(WarmFailure::Changes);
                 }
                 continue;
             }
             self.set_double(&inn, &y);
             // The moment point outside the moment set: not this structure (the cold solve).
-            let (atoms, w, na) = self.circle_atoms()?;
+            let Some((atoms, w, na)) = self.circle_atoms() else {
+                return self.failed(WarmFailure::MomentSet);
+            };
             let tau = [self.dbl.tau; 3];
             // G, N and the eigendecomposition at this u are the iterate's (`mcol` too).
             let eig = (inn.lam, inn.w);
@@ -534,10 +547,16 @@ impl Polish {
                 continue;
             }
             changes += 1;
-            if changes > MAX_CHANGES || !self.release_worst_bound(p) {
-                return None;
+            if changes > MAX_CHANGES {
+                return self.failed(WarmFailure::Changes);
             }
-            inn = self.double_inner(p, axis)?;
+            if !self.release_worst_bound(p) {
+                return self.failed(WarmFailure::NotCertified);
+            }
+            let Some(next) = self.double_inner(p, axis) else {
+                return self.failed(WarmFailure::NoCircle);
+            };
+            inn = next;
         }
     }
 }

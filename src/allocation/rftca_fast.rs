@@ -77,7 +77,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 #[path = "rftca_polish.rs"]
 mod polish;
-pub use polish::{Certificate, PolishStats};
+pub use polish::{Certificate, PolishStats, WarmFailure};
 
 /// Default uniqueness weight ε, the same as the SDP's.
 pub use super::rftca::DEFAULT_EPSILON;

@@ -128,6 +128,35 @@ pub struct PolishStats {
     pub crossover_steps: u64,
 }
 
+/// Why the last warm solve did not answer (measurement: `RftcaFast::last_warm_failure`, the
+/// classification of the paper loops' fallbacks in `tests/rftca_polish.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarmFailure {
+    /// No certified previous answer to start from (first solve, or the last cold one's polish
+    /// was not certified).
+    NoPrevious,
+    /// The free set changed (a surface lost or recovered, or pinned by lo = hi).
+    FreeSet,
+    /// The demand's scale σ changed.
+    Scale,
+    /// Still making relative steps above [`DIVERGING_STEP`] after the give-up count.
+    Diverging,
+    /// [`MAX_STEPS`] spent.
+    Budget,
+    /// More than [`MAX_CHANGES`] active-set or structure changes.
+    Changes,
+    /// The Newton system singular or not finite.
+    Singular,
+    /// Double structure: G has no separated simple p₁ below a top pair, or no circle (s² ≤ 0).
+    NoCircle,
+    /// Double structure: the moments outside the moment set (no atoms on the circle).
+    MomentSet,
+    /// Too few inactive surfaces for the structure (k = 2: none; double: fewer than 4).
+    TooFewInactive,
+    /// Converged, not certified, and no bound or structure change left to try.
+    NotCertified,
+}
+
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
 /// allocated for (d_des scaled into the attainable set): lower ≤ min_box F ≤ F(u) ≤ upper,
 /// F(u) = r²(u; d) + Σ εₖ(uₖ − u₀ₖ)².
@@ -212,6 +241,10 @@ pub(super) struct Polish {
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
+    /// Why the last Newton run gave up (set where it returns None).
+    pub(super) fail: WarmFailure,
+    /// Why the last warm solve did not answer (None: it answered, or no warm solve yet).
+    pub(super) warm_fail: Option<WarmFailure>,
 }
 
 impl Polish {
@@ -244,6 +277,8 @@ impl Polish {
             give_up: DIVERGING,
             stats: PolishStats::default(),
             last: None,
+            fail: WarmFailure::NoPrevious,
+            warm_fail: None,
         }
     }
 
@@ -568,10 +603,10 @@ impl Polish {
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
             if self.k == 2 && self.inact.is_empty() {
                 // No free direction along which the weight is determined: the cold solve.
-                return None;
+                return self.failed(WarmFailure::TooFewInactive);
             }
             if *steps >= MAX_STEPS {
-                return None;
+                return self.failed(WarmFailure::Budget);
             }
             let (n, g) = self.eval(p);
             self.per_surface(p);
@@ -583,7 +618,7 @@ impl Polish {
                 None => lu_solve(jac, rhs, dim),
             };
             if !solved {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             *steps += 1;
             // Apply the step; its size relative to the point decides when to check.
@@ -606,12 +641,12 @@ impl Polish {
                 self.w += self.rhs[dim - 1];
             }
             if !rel.is_finite() {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             if rel > STEP_CHECK {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
-                    return None;
+                    return self.failed(WarmFailure::Diverging);
                 }
                 continue;
             }
@@ -636,7 +671,7 @@ impl Polish {
             if out {
                 changes += 1;
                 if changes > MAX_CHANGES {
-                    return None;
+                    return self.failed(WarmFailure::Changes);
                 }
                 continue;
             }
@@ -649,7 +684,7 @@ impl Polish {
             }
             changes += 1;
             if changes > MAX_CHANGES {
-                return None;
+                return self.failed(WarmFailure::Changes);
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
             // single maximiser that is not the global one.
@@ -663,8 +698,14 @@ impl Polish {
                     continue;
                 }
             }
-            return None;
+            return self.failed(WarmFailure::NotCertified);
         }
+    }
+
+    /// Record why a Newton run gave up ([`WarmFailure`]); None.
+    pub(super) fn failed(&mut self, why: WarmFailure) -> Option<f64> {
+        self.fail = why;
+        None
     }
 }
 
@@ -695,6 +736,20 @@ impl RftcaFast {
         self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2, ..c })
     }
 
+    /// Why the last solve's warm path did not answer ([`WarmFailure`]; None when it answered).
+    pub fn last_warm_failure(&self) -> Option<WarmFailure> {
+        self.polish.warm_fail
+    }
+
+    /// The structure the next warm solve starts from, if any: (double λ_max, number of
+    /// maximisers k, surfaces at their lower bound, at their upper bound, as bit masks over the
+    /// free surfaces).
+    pub fn warm_structure(&self) -> Option<(bool, usize, u32, u32)> {
+        let pol = &self.polish;
+        let mask = |side: i8| (0..pol.free.len()).filter(|&k| pol.act[k] == side).fold(0u32, |m, k| m | 1 << k);
+        pol.valid.then(|| (pol.double, pol.k, mask(-1), mask(1)))
+    }
+
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
     /// Newton on the minimax optimality system; Some((λ, Optimal, steps)) with u in `ws.x`
     /// when the certificate holds; else None, the previous point forgotten, and the steps spent.
@@ -703,7 +758,16 @@ impl RftcaFast {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
         pol.last = None;
-        if !pol.valid || pol.sigma != self.ws.sigma || pol.free.as_slice() != self.ws.free.as_slice() || rho == 0.0 {
+        pol.warm_fail = if !pol.valid || rho == 0.0 {
+            Some(WarmFailure::NoPrevious)
+        } else if pol.free.as_slice() != self.ws.free.as_slice() {
+            Some(WarmFailure::FreeSet)
+        } else if pol.sigma != self.ws.sigma {
+            Some(WarmFailure::Scale)
+        } else {
+            None
+        };
+        if pol.warm_fail.is_some() {
             pol.valid = false;
             return Err(0);
         }
@@ -732,6 +796,7 @@ impl RftcaFast {
         let Some(lambda) = out else {
             pol.valid = false;
             pol.last = None;
+            pol.warm_fail = Some(pol.fail);
             return Err(steps);
         };
         pol.stats.accepted += 1;
