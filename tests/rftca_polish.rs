@@ -324,7 +324,7 @@ fn classify_warm_failures_in_the_paper_loop() {
         let mut bounds = Bounds::new(&af, &reqs[0]);
         let mut classes: BTreeMap<String, usize> = BTreeMap::new();
         let mut steps = Vec::new();
-        let mut fails = Vec::new();
+        let (mut fails, mut homotopy) = (Vec::new(), Vec::new());
         for (t, req) in reqs.iter().enumerate() {
             let prev = s.warm_structure();
             let before = s.polish_stats();
@@ -332,6 +332,9 @@ fn classify_warm_failures_in_the_paper_loop() {
             s.solve_into(req, &bounds, &mut out);
             steps.push(out.iterations);
             let after = s.polish_stats();
+            if after.homotopies_certified > before.homotopies_certified {
+                homotopy.push((t, out.iterations));
+            }
             if after.accepted > before.accepted {
                 continue;
             }
@@ -354,15 +357,20 @@ fn classify_warm_failures_in_the_paper_loop() {
         let mean = steps.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
         let mut sorted = steps.clone();
         sorted.sort_unstable();
+        let st = s.polish_stats();
         eprintln!(
-            "paper loop {case:?}: {} of {n} not answered warm; Newton steps per solve mean {mean:.2}, p99 {}, max {}",
+            "paper loop {case:?}: {} of {n} not answered warm; Newton steps per solve mean {mean:.2}, p99 {}, max {}; \
+             homotopies certified {} of {}",
             fails.len(),
             sorted[(n - 1) * 99 / 100],
-            sorted[n - 1]
+            sorted[n - 1],
+            st.homotopies_certified,
+            st.homotopies
         );
         for (k, v) in &classes {
             eprintln!("  {v:4}  {k}");
         }
         eprintln!("  at steps (step: Newton steps): {fails:?}");
+        eprintln!("  answered by the homotopy (step: Newton steps): {homotopy:?}");
     }
 }

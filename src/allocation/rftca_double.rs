@@ -55,7 +55,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, STEP_CHECK, WarmFailure, lu_solve};
+use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, WarmFailure, lu_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -503,7 +503,7 @@ impl Polish {
             if !rel.is_finite() {
                 return self.failed(WarmFailure::Singular);
             }
-            if rel > STEP_CHECK {
+            if rel > self.step_check() {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     return self.failed(WarmFailure::Diverging);
                 }
@@ -533,6 +533,10 @@ impl Polish {
                 continue;
             }
             self.set_double(&inn, &y);
+            if self.stage {
+                // An intermediate homotopy stage (see [`Polish::homotopy`]).
+                return Some(f64::NAN);
+            }
             // The moment point outside the moment set: not this structure (the cold solve).
             let Some((atoms, w, na)) = self.circle_atoms() else {
                 return self.failed(WarmFailure::MomentSet);

@@ -68,6 +68,13 @@ const DIVERGING: u32 = 4;
 /// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
 /// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
 const DIVERGING_STEP: f64 = 1.0;
+/// The warm solve's data homotopy ([`Polish::homotopy`]): its Newton steps in all (the first
+/// run's included), and the smallest step in s.
+const HOMOTOPY_STEPS: u32 = 30;
+const HOMOTOPY_MIN_STEP: f64 = 1.0 / 16.0;
+/// An intermediate stage of the homotopy is solved to this relative step (its solution only
+/// starts the next stage; the last one is solved to the certificate).
+const STAGE_STEP: f64 = 1e-2;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
@@ -126,6 +133,11 @@ pub struct PolishStats {
     pub double_crossovers_certified: u64,
     /// Newton steps of the crossovers, certified or not.
     pub crossover_steps: u64,
+    /// Warm solves whose first Newton run (from the previous answer on the new problem) failed,
+    /// so that the data homotopy went on ([`Polish::homotopy`]), and those it answered (counted
+    /// in `accepted` too).
+    pub homotopies: u64,
+    pub homotopies_certified: u64,
 }
 
 /// Why the last warm solve did not answer (measurement: `RftcaFast::last_warm_failure`, the
@@ -245,6 +257,38 @@ pub(super) struct Polish {
     pub(super) fail: WarmFailure,
     /// Why the last warm solve did not answer (None: it answered, or no warm solve yet).
     pub(super) warm_fail: Option<WarmFailure>,
+    /// The homotopy's data ([`Homotopy`]).
+    hom: Homotopy,
+    /// Solving an intermediate homotopy stage: converged at a relative step of [`STAGE_STEP`],
+    /// structure checked, no certificate.
+    stage: bool,
+}
+
+/// The data homotopy of a warm solve whose Newton run from the previous answer fails
+/// ([`Polish::homotopy`]): the previous solve's N₀ and box, the state it was solved in, and the
+/// stage box (work arrays; taken out of the struct while a stage's [`Problem`] borrows them).
+#[derive(Default)]
+struct Homotopy {
+    /// N₀ and the box of the problem of the kept point (the previous answer).
+    n0: Vector3<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// The kept point's u and active set, and the stage box.
+    u: Vec<f64>,
+    act: Vec<i8>,
+    stage_lo: Vec<f64>,
+    stage_hi: Vec<f64>,
+}
+
+/// The inner state of a point (k maximisers or the double structure), saved across a homotopy stage.
+#[derive(Clone, Copy)]
+struct Inner {
+    k: usize,
+    r: [Vector3<f64>; 2],
+    tau: [f64; 2],
+    w: f64,
+    double: bool,
+    dbl: Double,
 }
 
 impl Polish {
@@ -279,6 +323,16 @@ impl Polish {
             last: None,
             fail: WarmFailure::NoPrevious,
             warm_fail: None,
+            hom: Homotopy {
+                n0: Vector3::zeros(),
+                lo: vec![0.0; m],
+                hi: vec![0.0; m],
+                u: vec![0.0; m],
+                act: vec![0; m],
+                stage_lo: vec![0.0; m],
+                stage_hi: vec![0.0; m],
+            },
+            stage: false,
         }
     }
 
@@ -556,15 +610,148 @@ impl Polish {
         }
     }
 
-    /// Keep the point as the start of the next warm solve.
+    /// Keep the point as the start of the next warm solve, with its problem's N₀ and box (the
+    /// start of a [`Polish::homotopy`]).
     fn keep(&mut self, p: &Problem, free: &[usize], sigma: f64) {
         self.free.clear();
         self.free.extend_from_slice(free);
         self.sigma = sigma;
-        for k in 0..p.nf() {
+        let nf = p.nf();
+        for k in 0..nf {
             self.frac[k] = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
         }
+        self.hom.n0 = p.n0;
+        self.hom.lo[..nf].copy_from_slice(p.lo);
+        self.hom.hi[..nf].copy_from_slice(p.hi);
         self.valid = true;
+    }
+
+    /// The relative step below which a Newton run checks its structure (and the certificate).
+    pub(super) fn step_check(&self) -> f64 {
+        if self.stage { STAGE_STEP } else { STEP_CHECK }
+    }
+
+    fn inner_state(&self) -> Inner {
+        Inner { k: self.k, r: self.r, tau: self.tau, w: self.w, double: self.double, dbl: self.dbl }
+    }
+
+    fn set_inner_state(&mut self, s: &Inner) {
+        (self.k, self.r, self.tau, self.w, self.double, self.dbl) = (s.k, s.r, s.tau, s.w, s.double, s.dbl);
+    }
+
+    /// Newton in the structure of the current state (the double one or k ≤ 2 points) from it.
+    fn newton_structure(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
+        if self.double {
+            self.newton_double(p, steps)
+        } else {
+            self.reinit_inner(p);
+            self.newton_counted(p, steps)
+        }
+    }
+
+    /// The warm solve of the new problem p from the kept point (`hom.u`, `hom.act`, `inner`), a
+    /// solution of the previous problem: Newton from it on p first; where that fails, a
+    /// homotopy in the data. N₀ and the box (the data that move between control steps) go along
+    /// the segment (1 − s)·previous + s·p, the rest of the data is p's; each stage is solved by
+    /// the same Newton run (with its certificate for that stage's problem as the convergence
+    /// test) from the last stage's solution, placed in the stage's box as [`Polish::keep`]'s
+    /// fractions say. A stage that fails in a way that says its structure is wrong
+    /// ([`structural`]) is tried once more in the other one (k ≤ 2 points ↔ the double
+    /// λ_max); otherwise the step in s is halved, down to [`HOMOTOPY_MIN_STEP`], within
+    /// [`HOMOTOPY_STEPS`] Newton steps in all. Only the last stage, s = 1, answers, with p's own
+    /// certificate: the homotopy only finds the start. `self.fail` is left at the first run's
+    /// failure (for [`WarmFailure`]).
+    fn homotopy(&mut self, p: &Problem, inner: &Inner, steps: &mut u32) -> Option<f64> {
+        let nf = p.nf();
+        let mut lo_s = std::mem::take(&mut self.hom.stage_lo);
+        let mut hi_s = std::mem::take(&mut self.hom.stage_hi);
+        // The stage box starts as the previous one, its state as the kept point.
+        lo_s[..nf].copy_from_slice(&self.hom.lo[..nf]);
+        hi_s[..nf].copy_from_slice(&self.hom.hi[..nf]);
+        self.u[..nf].copy_from_slice(&self.hom.u[..nf]);
+        self.act[..nf].copy_from_slice(&self.hom.act[..nf]);
+        self.set_inner_state(inner);
+        let mut saved = *inner;
+        let (mut s, mut h) = (0.0f64, 1.0f64);
+        let (mut out, mut first, mut switched, mut init_double) = (None, None, false, false);
+        while *steps < HOMOTOPY_STEPS {
+            let t = (s + h).min(1.0);
+            // The state's place in its stage box, the same fraction in the next stage's box.
+            for k in 0..nf {
+                self.frac[k] = (self.u[k] - lo_s[k]) / (hi_s[k] - lo_s[k]);
+            }
+            let n0 = self.hom.n0 + (p.n0 - self.hom.n0) * t;
+            for k in 0..nf {
+                lo_s[k] = self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * t;
+                hi_s[k] = self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * t;
+                let (lo, hi) = (lo_s[k], hi_s[k]);
+                self.u[k] = match self.act[k] {
+                    -1 => lo,
+                    1 => hi,
+                    _ => lo + self.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
+                };
+            }
+            let ps = Problem { n0, lo: &lo_s[..nf], hi: &hi_s[..nf], ..*p };
+            let mut st = 0;
+            self.stage = t < 1.0;
+            let stage = if init_double && !self.double_init(&ps) {
+                self.failed(WarmFailure::NoCircle)
+            } else {
+                self.newton_structure(&ps, &mut st)
+            };
+            *steps += st;
+            self.stage = false;
+            if stage.is_none() && first.is_none() {
+                first = Some(self.fail);
+                self.stats.homotopies += 1;
+            }
+            if stage.is_some() {
+                if t == 1.0 {
+                    out = stage;
+                    self.stats.homotopies_certified += u64::from(first.is_some());
+                    break;
+                }
+                // The stage's solution is the next start.
+                (s, switched, init_double) = (t, false, false);
+                saved = self.inner_state();
+                self.hom.u[..nf].copy_from_slice(&self.u[..nf]);
+                self.hom.act[..nf].copy_from_slice(&self.act[..nf]);
+                continue;
+            }
+            // Back to the last stage's solution: in the other structure, or with half the step.
+            if structural(self.fail) && !switched {
+                switched = true;
+            } else {
+                (h, switched) = (h * 0.5, false);
+                if h < HOMOTOPY_MIN_STEP {
+                    break;
+                }
+            }
+            for k in 0..nf {
+                lo_s[k] = self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * s;
+                hi_s[k] = self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * s;
+            }
+            self.u[..nf].copy_from_slice(&self.hom.u[..nf]);
+            self.act[..nf].copy_from_slice(&self.hom.act[..nf]);
+            self.set_inner_state(&saved);
+            init_double = false;
+            if switched {
+                // The double structure from moments fitted at the stage's start
+                // ([`Polish::double_init`]); k ≤ 2 points recomputed there ([`Polish::reinit_inner`]).
+                self.double = !self.double;
+                init_double = self.double;
+                self.k = 1;
+            }
+        }
+        self.hom.stage_lo = lo_s;
+        self.hom.stage_hi = hi_s;
+        if let Some(f) = first {
+            self.fail = f;
+        }
+        if std::env::var("HOM_TRACE").is_ok() {
+            eprintln!("    homotopy: s {s} h {h} steps {steps} ok {} fail {:?}", out.is_some(), self.fail);
+        }
+        out
     }
 
     /// Release the active bound whose multiplier (from the certificate's gradient in `grad`)
@@ -588,13 +775,8 @@ impl Polish {
     }
 
     /// Newton with active-set and structure changes from the current state until the
-    /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
-    fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
-        let mut steps = 0;
-        let out = self.newton_counted(p, &mut steps);
-        (out, steps)
-    }
-
+    /// certificate holds (Some(λ)) or the step budget is spent (None); the steps taken are
+    /// added to `steps`.
     fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut changes = 0u32;
@@ -643,7 +825,7 @@ impl Polish {
             if !rel.is_finite() {
                 return self.failed(WarmFailure::Singular);
             }
-            if rel > STEP_CHECK {
+            if rel > self.step_check() {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
                     return self.failed(WarmFailure::Diverging);
@@ -674,6 +856,10 @@ impl Polish {
                     return self.failed(WarmFailure::Changes);
                 }
                 continue;
+            }
+            if self.stage {
+                // An intermediate homotopy stage: close enough to start the next one from.
+                return Some(f64::NAN);
             }
             if let Some(lambda) = self.certify(p) {
                 return Some(lambda);
@@ -707,6 +893,12 @@ impl Polish {
         self.fail = why;
         None
     }
+}
+
+/// A failure that says the structure is wrong rather than the start too far: converged without
+/// a certificate, the moments outside the moment set, no circle, too few inactive surfaces.
+fn structural(f: WarmFailure) -> bool {
+    matches!(f, WarmFailure::NotCertified | WarmFailure::MomentSet | WarmFailure::NoCircle | WarmFailure::TooFewInactive)
 }
 
 /// The free-surface view of the workspace `ws` of [`RftcaFast`] (q uncertainty directions).
@@ -773,25 +965,12 @@ impl RftcaFast {
         }
         pol.stats.attempts += 1;
         let p = problem(&self.ws, self.b_unc.len(), rho);
-        // The same place in the new box: an active bound stays active, and in a rate window
-        // u_prev ± rate·Ts centred on the last answer an inactive surface moves on by its last step.
-        for k in 0..nf {
-            let (lo, hi) = (p.lo[k], p.hi[k]);
-            pol.u[k] = match pol.act[k] {
-                -1 => lo,
-                1 => hi,
-                _ => lo + pol.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
-            };
-        }
-        let (out, steps) = if pol.double {
-            let mut steps = 0;
-            // From the previous answer's moments; the inner quantities from G(u) ([`double`]).
-            let out = pol.newton_double(&p, &mut steps);
-            (out, steps)
-        } else {
-            pol.reinit_inner(&p);
-            pol.newton(&p)
-        };
+        // The kept point, the start of the homotopy (first Newton from it on the new problem).
+        pol.hom.u[..nf].copy_from_slice(&pol.u[..nf]);
+        pol.hom.act[..nf].copy_from_slice(&pol.act[..nf]);
+        let inner = pol.inner_state();
+        let mut steps = 0;
+        let out = pol.homotopy(&p, &inner, &mut steps);
         pol.stats.steps += u64::from(steps);
         let Some(lambda) = out else {
             pol.valid = false;
