@@ -748,9 +748,6 @@ impl Polish {
         if let Some(f) = first {
             self.fail = f;
         }
-        if std::env::var("HOM_TRACE").is_ok() {
-            eprintln!("    homotopy: s {s} h {h} steps {steps} ok {} fail {:?}", out.is_some(), self.fail);
-        }
         out
     }
 
