@@ -70,7 +70,7 @@ const DIVERGING: u32 = 4;
 const DIVERGING_STEP: f64 = 1.0;
 /// The warm solve's data homotopy ([`Polish::homotopy`]): its Newton steps in all (the first
 /// run's included), and the smallest step in s.
-const HOMOTOPY_STEPS: u32 = 30;
+const HOMOTOPY_STEPS: u32 = 20;
 const HOMOTOPY_MIN_STEP: f64 = 1.0 / 16.0;
 /// An intermediate stage of the homotopy is solved to this relative step (its solution only
 /// starts the next stage; the last one is solved to the certificate).
@@ -680,10 +680,14 @@ impl Polish {
             for k in 0..nf {
                 self.frac[k] = (self.u[k] - lo_s[k]) / (hi_s[k] - lo_s[k]);
             }
-            let n0 = self.hom.n0 + (p.n0 - self.hom.n0) * t;
+            // The last stage is p itself, not the segment's end point (equal but for rounding).
+            let n0 = if t < 1.0 { self.hom.n0 + (p.n0 - self.hom.n0) * t } else { p.n0 };
             for k in 0..nf {
-                lo_s[k] = self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * t;
-                hi_s[k] = self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * t;
+                (lo_s[k], hi_s[k]) = if t < 1.0 {
+                    (self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * t, self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * t)
+                } else {
+                    (p.lo[k], p.hi[k])
+                };
                 let (lo, hi) = (lo_s[k], hi_s[k]);
                 self.u[k] = match self.act[k] {
                     -1 => lo,
