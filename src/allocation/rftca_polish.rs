@@ -72,6 +72,11 @@ const DIVERGING_STEP: f64 = 1.0;
 /// run's included), and the smallest step in s.
 const HOMOTOPY_STEPS: u32 = 20;
 const HOMOTOPY_MIN_STEP: f64 = 1.0 / 16.0;
+/// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
+/// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
+/// (measured in the paper loops: p99 of the Newton steps per solve 16 → 14–15, `loop-warm`
+/// 73,821 → 73,694 instructions per solve, the same fallbacks).
+const FIRST_GIVE_UP: u32 = 2;
 /// An intermediate stage of the homotopy is solved to this relative step (its solution only
 /// starts the next stage; the last one is solved to the certificate).
 const STAGE_STEP: f64 = 1e-2;
@@ -676,7 +681,9 @@ impl Polish {
         let (mut out, mut first, mut switched, mut init_double) = (None, None, false, false);
         while *steps < HOMOTOPY_STEPS {
             let t = (s + h).min(1.0);
-            // The state's place in its stage box, the same fraction in the next stage's box.
+            // The state's place in its stage box, the same fraction in the next stage's box: an
+            // active bound stays active, and in a rate window u_prev ± rate·Ts centred on the
+            // last answer an inactive surface moves on by its last step.
             for k in 0..nf {
                 self.frac[k] = (self.u[k] - lo_s[k]) / (hi_s[k] - lo_s[k]);
             }
@@ -698,6 +705,7 @@ impl Polish {
             let ps = Problem { n0, lo: &lo_s[..nf], hi: &hi_s[..nf], ..*p };
             let mut st = 0;
             self.stage = t < 1.0;
+            self.give_up = if h == 1.0 { FIRST_GIVE_UP } else { DIVERGING };
             let stage = if init_double && !self.double_init(&ps) {
                 self.failed(WarmFailure::NoCircle)
             } else {
@@ -705,6 +713,7 @@ impl Polish {
             };
             *steps += st;
             self.stage = false;
+            self.give_up = DIVERGING;
             if stage.is_none() && first.is_none() {
                 first = Some(self.fail);
                 self.stats.homotopies += 1;
@@ -899,7 +908,10 @@ impl Polish {
 /// A failure that says the structure is wrong rather than the start too far: converged without
 /// a certificate, the moments outside the moment set, no circle, too few inactive surfaces.
 fn structural(f: WarmFailure) -> bool {
-    matches!(f, WarmFailure::NotCertified | WarmFailure::MomentSet | WarmFailure::NoCircle | WarmFailure::TooFewInactive)
+    matches!(
+        f,
+        WarmFailure::NotCertified | WarmFailure::MomentSet | WarmFailure::NoCircle | WarmFailure::TooFewInactive
+    )
 }
 
 /// The free-surface view of the workspace `ws` of [`RftcaFast`] (q uncertainty directions).
