@@ -79,7 +79,7 @@ const HOMOTOPY_MIN_STEP: f64 = 1.0 / 16.0;
 const FIRST_GIVE_UP: u32 = 2;
 /// An intermediate stage of the homotopy is solved to this relative step (its solution only
 /// starts the next stage; the last one is solved to the certificate).
-const STAGE_STEP: f64 = 1e-2;
+const STAGE_STEP: f64 = 1e-1;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
 /// A step this small (relative) leaves an error of about its square in u and its fourth power in
