@@ -71,7 +71,7 @@ const DIVERGING_STEP: f64 = 1.0;
 /// The warm solve's data homotopy ([`Polish::homotopy`]): its Newton steps in all (the first
 /// run's included), and the smallest step in s.
 const HOMOTOPY_STEPS: u32 = 20;
-const HOMOTOPY_MIN_STEP: f64 = 1.0 / 16.0;
+const HOMOTOPY_MIN_STEP: f64 = 1.0 / 8.0;
 /// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
 /// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
 /// (measured in the paper loops: p99 of the Newton steps per solve 16 → 14–15, `loop-warm`
@@ -631,6 +631,29 @@ impl Polish {
         self.valid = true;
     }
 
+    /// The k ≤ 2 points of a hard case from the double structure's state: its two heaviest atoms
+    /// on the circle ([`Polish::circle_atoms`]) at τ, weights renormalised; else (no atoms, or
+    /// one) k = 1, recomputed by [`Polish::reinit_inner`].
+    fn points_from_atoms(&mut self) {
+        self.k = 1;
+        let Some((atoms, w, na)) = self.circle_atoms() else {
+            return;
+        };
+        if na < 2 {
+            return;
+        }
+        let mut idx = [0, 1, 2];
+        idx[..na].sort_by(|&a, &b| w[b].total_cmp(&w[a]));
+        let (i, j) = (idx[0], idx[1]);
+        if !(w[i] + w[j] > 0.0) {
+            return;
+        }
+        self.k = 2;
+        self.r = [atoms[i], atoms[j]];
+        self.tau = [self.dbl.tau; 2];
+        self.w = w[i] / (w[i] + w[j]);
+    }
+
     /// The relative step below which a Newton run checks its structure (and the certificate).
     pub(super) fn step_check(&self) -> f64 {
         if self.stage { STAGE_STEP } else { STEP_CHECK }
@@ -750,10 +773,12 @@ impl Polish {
             init_double = false;
             if switched {
                 // The double structure from moments fitted at the stage's start
-                // ([`Polish::double_init`]); k ≤ 2 points recomputed there ([`Polish::reinit_inner`]).
+                // ([`Polish::double_init`]); k ≤ 2 points from the double's two heaviest atoms.
                 self.double = !self.double;
                 init_double = self.double;
-                self.k = 1;
+                if !self.double {
+                    self.points_from_atoms();
+                }
             }
         }
         self.hom.stage_lo = lo_s;
