@@ -139,7 +139,7 @@ pub struct PolishStats {
     /// Newton steps of the crossovers, certified or not.
     pub crossover_steps: u64,
     /// Warm solves whose first Newton run (from the previous answer on the new problem) failed,
-    /// so that the data homotopy went on ([`Polish::homotopy`]), and those it answered (counted
+    /// so that the data homotopy went on (`Polish::homotopy`), and those it answered (counted
     /// in `accepted` too).
     pub homotopies: u64,
     pub homotopies_certified: u64,
@@ -156,11 +156,11 @@ pub enum WarmFailure {
     FreeSet,
     /// The demand's scale σ changed.
     Scale,
-    /// Still making relative steps above [`DIVERGING_STEP`] after the give-up count.
+    /// Still making relative steps above 1 after the give-up count (2 in the first run, 4 after).
     Diverging,
-    /// [`MAX_STEPS`] spent.
+    /// The step budget of one Newton run (10) spent.
     Budget,
-    /// More than [`MAX_CHANGES`] active-set or structure changes.
+    /// More than 6 active-set or structure changes in one Newton run.
     Changes,
     /// The Newton system singular or not finite.
     Singular,
@@ -645,7 +645,7 @@ impl Polish {
         let mut idx = [0, 1, 2];
         idx[..na].sort_by(|&a, &b| w[b].total_cmp(&w[a]));
         let (i, j) = (idx[0], idx[1]);
-        if !(w[i] + w[j] > 0.0) {
+        if w[i] + w[j] <= 0.0 || (w[i] + w[j]).is_nan() {
             return;
         }
         self.k = 2;
