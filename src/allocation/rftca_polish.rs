@@ -68,6 +68,18 @@ const DIVERGING: u32 = 4;
 /// certificate decides, so no less exact) at 123,504 instructions per solve against 130,006;
 /// no limit (MAX_STEPS alone) answers 3 more but costs 130,556.
 const DIVERGING_STEP: f64 = 1.0;
+/// The warm solve's data homotopy ([`Polish::homotopy`]): its Newton steps in all (the first
+/// run's included), and the smallest step in s.
+const HOMOTOPY_STEPS: u32 = 20;
+const HOMOTOPY_MIN_STEP: f64 = 1.0 / 8.0;
+/// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
+/// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
+/// (measured in the paper loops: p99 of the Newton steps per solve 16 → 14–15, `loop-warm`
+/// 73,821 → 73,694 instructions per solve, the same fallbacks).
+const FIRST_GIVE_UP: u32 = 2;
+/// An intermediate stage of the homotopy is solved to this relative step (its solution only
+/// starts the next stage; the last one is solved to the certificate).
+const STAGE_STEP: f64 = 1e-1;
 /// Active-set and structure changes of one warm solve.
 const MAX_CHANGES: u32 = 6;
 /// Newton steps and changes of an early crossover's polish with the primal active-set steps
@@ -143,6 +155,40 @@ pub struct PolishStats {
     pub double_crossovers_certified: u64,
     /// Newton steps of the crossovers, certified or not.
     pub crossover_steps: u64,
+    /// Warm solves whose first Newton run (from the previous answer on the new problem) failed,
+    /// so that the data homotopy went on (`Polish::homotopy`), and those it answered (counted
+    /// in `accepted` too).
+    pub homotopies: u64,
+    pub homotopies_certified: u64,
+}
+
+/// Why the last warm solve did not answer (measurement: `RftcaFast::last_warm_failure`, the
+/// classification of the paper loops' fallbacks in `tests/rftca_polish.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarmFailure {
+    /// No certified previous answer to start from (first solve, or the last cold one's polish
+    /// was not certified).
+    NoPrevious,
+    /// The free set changed (a surface lost or recovered, or pinned by lo = hi).
+    FreeSet,
+    /// The demand's scale σ changed.
+    Scale,
+    /// Still making relative steps above 1 after the give-up count (2 in the first run, 4 after).
+    Diverging,
+    /// The step budget of one Newton run (10) spent.
+    Budget,
+    /// More than 6 active-set or structure changes in one Newton run.
+    Changes,
+    /// The Newton system singular or not finite.
+    Singular,
+    /// Double structure: G has no separated simple p₁ below a top pair, or no circle (s² ≤ 0).
+    NoCircle,
+    /// Double structure: the moments outside the moment set (no atoms on the circle).
+    MomentSet,
+    /// Too few inactive surfaces for the structure (k = 2: none; double: fewer than 4).
+    TooFewInactive,
+    /// Converged, not certified, and no bound or structure change left to try.
+    NotCertified,
 }
 
 /// The certificate of a polished answer, in the units of λ, for the demand d the solver
@@ -231,6 +277,42 @@ pub(super) struct Polish {
     pub(super) stats: PolishStats,
     /// The certificate of the last solve, when the polish answered it (σ-scaled).
     pub(super) last: Option<Certificate>,
+    /// Why the last Newton run gave up (set where it returns None).
+    pub(super) fail: WarmFailure,
+    /// Why the last warm solve did not answer (None: it answered, or no warm solve yet).
+    pub(super) warm_fail: Option<WarmFailure>,
+    /// The homotopy's data ([`Homotopy`]).
+    hom: Homotopy,
+    /// Solving an intermediate homotopy stage: converged at a relative step of [`STAGE_STEP`],
+    /// structure checked, no certificate.
+    stage: bool,
+}
+
+/// The data homotopy of a warm solve whose Newton run from the previous answer fails
+/// ([`Polish::homotopy`]): the previous solve's N₀ and box, the state it was solved in, and the
+/// stage box (work arrays; taken out of the struct while a stage's [`Problem`] borrows them).
+#[derive(Default)]
+struct Homotopy {
+    /// N₀ and the box of the problem of the kept point (the previous answer).
+    n0: Vector3<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// The kept point's u and active set, and the stage box.
+    u: Vec<f64>,
+    act: Vec<i8>,
+    stage_lo: Vec<f64>,
+    stage_hi: Vec<f64>,
+}
+
+/// The inner state of a point (k maximisers or the double structure), saved across a homotopy stage.
+#[derive(Clone, Copy)]
+struct Inner {
+    k: usize,
+    r: [Vector3<f64>; 2],
+    tau: [f64; 2],
+    w: f64,
+    double: bool,
+    dbl: Double,
 }
 
 impl Polish {
@@ -264,6 +346,18 @@ impl Polish {
             active_set: false,
             stats: PolishStats::default(),
             last: None,
+            fail: WarmFailure::NoPrevious,
+            warm_fail: None,
+            hom: Homotopy {
+                n0: Vector3::zeros(),
+                lo: vec![0.0; m],
+                hi: vec![0.0; m],
+                u: vec![0.0; m],
+                act: vec![0; m],
+                stage_lo: vec![0.0; m],
+                stage_hi: vec![0.0; m],
+            },
+            stage: false,
         }
     }
 
@@ -541,15 +635,178 @@ impl Polish {
         }
     }
 
-    /// Keep the point as the start of the next warm solve.
+    /// Keep the point as the start of the next warm solve, with its problem's N₀ and box (the
+    /// start of a [`Polish::homotopy`]).
     fn keep(&mut self, p: &Problem, free: &[usize], sigma: f64) {
         self.free.clear();
         self.free.extend_from_slice(free);
         self.sigma = sigma;
-        for k in 0..p.nf() {
+        let nf = p.nf();
+        for k in 0..nf {
             self.frac[k] = (self.u[k] - p.lo[k]) / (p.hi[k] - p.lo[k]);
         }
+        self.hom.n0 = p.n0;
+        self.hom.lo[..nf].copy_from_slice(p.lo);
+        self.hom.hi[..nf].copy_from_slice(p.hi);
         self.valid = true;
+    }
+
+    /// The k ≤ 2 points of a hard case from the double structure's state: its two heaviest atoms
+    /// on the circle ([`Polish::circle_atoms`]) at τ, weights renormalised; else (no atoms, or
+    /// one) k = 1, recomputed by [`Polish::reinit_inner`].
+    fn points_from_atoms(&mut self) {
+        self.k = 1;
+        let Some((atoms, w, na)) = self.circle_atoms() else {
+            return;
+        };
+        if na < 2 {
+            return;
+        }
+        let mut idx = [0, 1, 2];
+        idx[..na].sort_by(|&a, &b| w[b].total_cmp(&w[a]));
+        let (i, j) = (idx[0], idx[1]);
+        if w[i] + w[j] <= 0.0 || (w[i] + w[j]).is_nan() {
+            return;
+        }
+        self.k = 2;
+        self.r = [atoms[i], atoms[j]];
+        self.tau = [self.dbl.tau; 2];
+        self.w = w[i] / (w[i] + w[j]);
+    }
+
+    /// The relative step below which a Newton run checks its structure (and the certificate).
+    pub(super) fn step_check(&self) -> f64 {
+        if self.stage { STAGE_STEP } else { STEP_CHECK }
+    }
+
+    fn inner_state(&self) -> Inner {
+        Inner { k: self.k, r: self.r, tau: self.tau, w: self.w, double: self.double, dbl: self.dbl }
+    }
+
+    fn set_inner_state(&mut self, s: &Inner) {
+        (self.k, self.r, self.tau, self.w, self.double, self.dbl) = (s.k, s.r, s.tau, s.w, s.double, s.dbl);
+    }
+
+    /// Newton in the structure of the current state (the double one or k ≤ 2 points) from it.
+    fn newton_structure(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
+        if self.double {
+            self.newton_double(p, steps)
+        } else {
+            self.reinit_inner(p);
+            self.newton_counted(p, steps)
+        }
+    }
+
+    /// The warm solve of the new problem p from the kept point (`hom.u`, `hom.act`, `inner`), a
+    /// solution of the previous problem: Newton from it on p first; where that fails, a
+    /// homotopy in the data. N₀ and the box (the data that move between control steps) go along
+    /// the segment (1 − s)·previous + s·p, the rest of the data is p's; each stage is solved by
+    /// the same Newton run (with its certificate for that stage's problem as the convergence
+    /// test) from the last stage's solution, placed in the stage's box as [`Polish::keep`]'s
+    /// fractions say. A stage that fails in a way that says its structure is wrong
+    /// ([`structural`]) is tried once more in the other one (k ≤ 2 points ↔ the double
+    /// λ_max); otherwise the step in s is halved, down to [`HOMOTOPY_MIN_STEP`], within
+    /// [`HOMOTOPY_STEPS`] Newton steps in all. Only the last stage, s = 1, answers, with p's own
+    /// certificate: the homotopy only finds the start. `self.fail` is left at the first run's
+    /// failure (for [`WarmFailure`]).
+    fn homotopy(&mut self, p: &Problem, inner: &Inner, steps: &mut u32) -> Option<f64> {
+        let nf = p.nf();
+        let mut lo_s = std::mem::take(&mut self.hom.stage_lo);
+        let mut hi_s = std::mem::take(&mut self.hom.stage_hi);
+        // The stage box starts as the previous one, its state as the kept point.
+        lo_s[..nf].copy_from_slice(&self.hom.lo[..nf]);
+        hi_s[..nf].copy_from_slice(&self.hom.hi[..nf]);
+        self.u[..nf].copy_from_slice(&self.hom.u[..nf]);
+        self.act[..nf].copy_from_slice(&self.hom.act[..nf]);
+        self.set_inner_state(inner);
+        let mut saved = *inner;
+        let (mut s, mut h) = (0.0f64, 1.0f64);
+        let (mut out, mut first, mut switched, mut init_double) = (None, None, false, false);
+        while *steps < HOMOTOPY_STEPS {
+            let t = (s + h).min(1.0);
+            // The state's place in its stage box, the same fraction in the next stage's box: an
+            // active bound stays active, and in a rate window u_prev ± rate·Ts centred on the
+            // last answer an inactive surface moves on by its last step.
+            for k in 0..nf {
+                self.frac[k] = (self.u[k] - lo_s[k]) / (hi_s[k] - lo_s[k]);
+            }
+            // The last stage is p itself, not the segment's end point (equal but for rounding).
+            let n0 = if t < 1.0 { self.hom.n0 + (p.n0 - self.hom.n0) * t } else { p.n0 };
+            for k in 0..nf {
+                (lo_s[k], hi_s[k]) = if t < 1.0 {
+                    (self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * t, self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * t)
+                } else {
+                    (p.lo[k], p.hi[k])
+                };
+                let (lo, hi) = (lo_s[k], hi_s[k]);
+                self.u[k] = match self.act[k] {
+                    -1 => lo,
+                    1 => hi,
+                    _ => lo + self.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
+                };
+            }
+            let ps = Problem { n0, lo: &lo_s[..nf], hi: &hi_s[..nf], ..*p };
+            let mut st = 0;
+            self.stage = t < 1.0;
+            self.give_up = if h == 1.0 { FIRST_GIVE_UP } else { DIVERGING };
+            let stage = if init_double && !self.double_init(&ps) {
+                self.failed(WarmFailure::NoCircle)
+            } else {
+                self.newton_structure(&ps, &mut st)
+            };
+            *steps += st;
+            self.stage = false;
+            self.give_up = DIVERGING;
+            if stage.is_none() && first.is_none() {
+                first = Some(self.fail);
+                self.stats.homotopies += 1;
+            }
+            if stage.is_some() {
+                if t == 1.0 {
+                    out = stage;
+                    self.stats.homotopies_certified += u64::from(first.is_some());
+                    break;
+                }
+                // The stage's solution is the next start.
+                (s, switched, init_double) = (t, false, false);
+                saved = self.inner_state();
+                self.hom.u[..nf].copy_from_slice(&self.u[..nf]);
+                self.hom.act[..nf].copy_from_slice(&self.act[..nf]);
+                continue;
+            }
+            // Back to the last stage's solution: in the other structure, or with half the step.
+            if structural(self.fail) && !switched {
+                switched = true;
+            } else {
+                (h, switched) = (h * 0.5, false);
+                if h < HOMOTOPY_MIN_STEP {
+                    break;
+                }
+            }
+            for k in 0..nf {
+                lo_s[k] = self.hom.lo[k] + (p.lo[k] - self.hom.lo[k]) * s;
+                hi_s[k] = self.hom.hi[k] + (p.hi[k] - self.hom.hi[k]) * s;
+            }
+            self.u[..nf].copy_from_slice(&self.hom.u[..nf]);
+            self.act[..nf].copy_from_slice(&self.hom.act[..nf]);
+            self.set_inner_state(&saved);
+            init_double = false;
+            if switched {
+                // The double structure from moments fitted at the stage's start
+                // ([`Polish::double_init`]); k ≤ 2 points from the double's two heaviest atoms.
+                self.double = !self.double;
+                init_double = self.double;
+                if !self.double {
+                    self.points_from_atoms();
+                }
+            }
+        }
+        self.hom.stage_lo = lo_s;
+        self.hom.stage_hi = hi_s;
+        if let Some(f) = first {
+            self.fail = f;
+        }
+        out
     }
 
     /// Release the active bound whose multiplier (from the certificate's gradient in `grad`)
@@ -604,13 +861,8 @@ impl Polish {
     }
 
     /// Newton with active-set and structure changes from the current state until the
-    /// certificate holds (Some(λ)) or the step budget is spent (None); and the steps taken.
-    fn newton(&mut self, p: &Problem) -> (Option<f64>, u32) {
-        let mut steps = 0;
-        let out = self.newton_counted(p, &mut steps);
-        (out, steps)
-    }
-
+    /// certificate holds (Some(λ)) or the step budget is spent (None); the steps taken are
+    /// added to `steps`.
     fn newton_counted(&mut self, p: &Problem, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut changes = 0u32;
@@ -621,10 +873,10 @@ impl Polish {
             self.inact.extend((0..nf).filter(|&k| self.act[k] == 0));
             if self.k == 2 && self.inact.is_empty() {
                 // No free direction along which the weight is determined: the cold solve.
-                return None;
+                return self.failed(WarmFailure::TooFewInactive);
             }
             if *steps >= max_steps {
-                return None;
+                return self.failed(WarmFailure::Budget);
             }
             let (n, g) = self.eval(p);
             self.per_surface(p);
@@ -636,7 +888,7 @@ impl Polish {
                 None => lu_solve(jac, rhs, dim),
             };
             if !solved {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             *steps += 1;
             if self.active_set && self.join_blocking(p) {
@@ -648,7 +900,7 @@ impl Polish {
                 }
                 changes += 1;
                 if changes > max_changes {
-                    return None;
+                    return self.failed(WarmFailure::Changes);
                 }
                 continue;
             }
@@ -672,15 +924,15 @@ impl Polish {
                 self.w += self.rhs[dim - 1];
             }
             if !rel.is_finite() {
-                return None;
+                return self.failed(WarmFailure::Singular);
             }
             if self.active_set {
                 self.clip_to_box(p);
             }
-            if rel > STEP_CHECK {
+            if rel > self.step_check() {
                 if *steps >= self.give_up && rel > DIVERGING_STEP {
                     // Not in Newton's region of fast convergence: the cold solve is cheaper.
-                    return None;
+                    return self.failed(WarmFailure::Diverging);
                 }
                 continue;
             }
@@ -705,9 +957,13 @@ impl Polish {
             if out {
                 changes += 1;
                 if changes > max_changes {
-                    return None;
+                    return self.failed(WarmFailure::Changes);
                 }
                 continue;
+            }
+            if self.stage {
+                // An intermediate homotopy stage: close enough to start the next one from.
+                return Some(f64::NAN);
             }
             if let Some(lambda) = self.certify(p) {
                 return Some(lambda);
@@ -718,7 +974,7 @@ impl Polish {
             }
             changes += 1;
             if changes > max_changes {
-                return None;
+                return self.failed(WarmFailure::Changes);
             }
             // Converged but not certified: a bound whose multiplier has the wrong sign, or a
             // single maximiser that is not the global one.
@@ -732,9 +988,24 @@ impl Polish {
                     continue;
                 }
             }
-            return None;
+            return self.failed(WarmFailure::NotCertified);
         }
     }
+
+    /// Record why a Newton run gave up ([`WarmFailure`]); None.
+    pub(super) fn failed(&mut self, why: WarmFailure) -> Option<f64> {
+        self.fail = why;
+        None
+    }
+}
+
+/// A failure that says the structure is wrong rather than the start too far: converged without
+/// a certificate, the moments outside the moment set, no circle, too few inactive surfaces.
+fn structural(f: WarmFailure) -> bool {
+    matches!(
+        f,
+        WarmFailure::NotCertified | WarmFailure::MomentSet | WarmFailure::NoCircle | WarmFailure::TooFewInactive
+    )
 }
 
 /// The free-surface view of the workspace `ws` of [`RftcaFast`] (q uncertainty directions).
@@ -764,6 +1035,20 @@ impl RftcaFast {
         self.polish.last.map(|c| Certificate { lower: c.lower * s2, upper: c.upper * s2, ..c })
     }
 
+    /// Why the last solve's warm path did not answer ([`WarmFailure`]; None when it answered).
+    pub fn last_warm_failure(&self) -> Option<WarmFailure> {
+        self.polish.warm_fail
+    }
+
+    /// The structure the next warm solve starts from, if any: (double λ_max, number of
+    /// maximisers k, surfaces at their lower bound, at their upper bound, as bit masks over the
+    /// free surfaces).
+    pub fn warm_structure(&self) -> Option<(bool, usize, u32, u32)> {
+        let pol = &self.polish;
+        let mask = |side: i8| (0..pol.free.len()).filter(|&k| pol.act[k] == side).fold(0u32, |m, k| m | 1 << k);
+        pol.valid.then(|| (pol.double, pol.k, mask(-1), mask(1)))
+    }
+
     /// The warm path of [`RftcaFast::run`]: from the previous answer (same free set and scale),
     /// Newton on the minimax optimality system; Some((λ, Optimal, steps)) with u in `ws.x`
     /// when the certificate holds; else None, the previous point forgotten, and the steps spent.
@@ -772,35 +1057,32 @@ impl RftcaFast {
         let nf = self.ws.free.len();
         let pol = &mut self.polish;
         pol.last = None;
-        if !pol.valid || pol.sigma != self.ws.sigma || pol.free.as_slice() != self.ws.free.as_slice() || rho == 0.0 {
+        pol.warm_fail = if !pol.valid || rho == 0.0 {
+            Some(WarmFailure::NoPrevious)
+        } else if pol.free.as_slice() != self.ws.free.as_slice() {
+            Some(WarmFailure::FreeSet)
+        } else if pol.sigma != self.ws.sigma {
+            Some(WarmFailure::Scale)
+        } else {
+            None
+        };
+        if pol.warm_fail.is_some() {
             pol.valid = false;
             return Err(0);
         }
         pol.stats.attempts += 1;
         let p = problem(&self.ws, self.b_unc.len(), rho);
-        // The same place in the new box: an active bound stays active, and in a rate window
-        // u_prev ± rate·Ts centred on the last answer an inactive surface moves on by its last step.
-        for k in 0..nf {
-            let (lo, hi) = (p.lo[k], p.hi[k]);
-            pol.u[k] = match pol.act[k] {
-                -1 => lo,
-                1 => hi,
-                _ => lo + pol.frac[k].clamp(1e-6, 1.0 - 1e-6) * (hi - lo),
-            };
-        }
-        let (out, steps) = if pol.double {
-            let mut steps = 0;
-            // From the previous answer's moments; the inner quantities from G(u) ([`double`]).
-            let out = pol.newton_double(&p, &mut steps);
-            (out, steps)
-        } else {
-            pol.reinit_inner(&p);
-            pol.newton(&p)
-        };
+        // The kept point, the start of the homotopy (first Newton from it on the new problem).
+        pol.hom.u[..nf].copy_from_slice(&pol.u[..nf]);
+        pol.hom.act[..nf].copy_from_slice(&pol.act[..nf]);
+        let inner = pol.inner_state();
+        let mut steps = 0;
+        let out = pol.homotopy(&p, &inner, &mut steps);
         pol.stats.steps += u64::from(steps);
         let Some(lambda) = out else {
             pol.valid = false;
             pol.last = None;
+            pol.warm_fail = Some(pol.fail);
             return Err(steps);
         };
         pol.stats.accepted += 1;
