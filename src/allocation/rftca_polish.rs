@@ -149,6 +149,12 @@ pub(super) struct Problem<'a> {
     pub a_nz: &'a [bool],
     pub nz: &'a [usize],
     pub nz_off: &'a [usize],
+    /// The per-surface structure (exactly one j = j_k per free surface, no two the same):
+    /// then a_k = A_{k,j_k} and j_k per free surface, contiguous, and ∂Dₖ/∂u_l = 0 for k ≠ l;
+    /// the assembly loops use these instead of the sparsity lists (same sums, one term each).
+    pub single: bool,
+    pub ak: &'a [Vector3<f64>],
+    pub jk: &'a [usize],
     pub m0: &'a [Vector3<f64>],
     pub n0: Vector3<f64>,
     pub lo: &'a [f64],
@@ -255,11 +261,19 @@ impl Polish {
     fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
         let mut n = p.n0;
         self.mcol.copy_from_slice(p.m0);
-        for k in 0..p.nf() {
-            let u = self.u[k];
-            n += p.c[k] * u;
-            for &j in p.js(k) {
-                self.mcol[j] += p.a[k * p.q + j] * u;
+        if p.single {
+            for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                let u = self.u[k];
+                n += p.c[k] * u;
+                self.mcol[j] += a * u;
+            }
+        } else {
+            for k in 0..p.nf() {
+                let u = self.u[k];
+                n += p.c[k] * u;
+                for &j in p.js(k) {
+                    self.mcol[j] += p.a[k * p.q + j] * u;
+                }
             }
         }
         let mut g = Matrix3::zeros();
@@ -272,6 +286,21 @@ impl Polish {
     /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
     fn per_surface(&mut self, p: &Problem) {
         let r2 = p.rho * p.rho;
+        if p.single {
+            // One term per surface: a = a_k, M_j = M_{j_k}.
+            for i in 0..self.k {
+                let (r, c) = (self.r[i], r2 / self.tau[i]);
+                for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                    let mj = self.mcol[j];
+                    let (ar, mr) = (a.dot(&r), mj.dot(&r));
+                    let o = i * self.m + k;
+                    self.beta[o] = r2 * (ar * mr);
+                    self.gk[o] = (a * mr + mj * ar) * r2;
+                    self.h[o] = p.c[k].dot(&r) + c * (ar * mr);
+                }
+            }
+            return;
+        }
         for i in 0..self.k {
             let r = self.r[i];
             for k in 0..p.nf() {
@@ -313,31 +342,42 @@ impl Polish {
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
         let r2 = p.rho * p.rho;
         let m = self.m;
+        // Per maximiser, hoisted out of the rows: wᵢ, 1/τᵢ, wᵢρ²/τᵢ and wᵢ/τᵢ².
+        let mut per = [(0.0, 0.0, 0.0, 0.0); 2];
+        for (i, x) in per.iter_mut().enumerate().take(self.k) {
+            let (wi, inv) = (self.weight(i), 1.0 / self.tau[i]);
+            *x = (wi, inv, wi * r2 * inv, wi * inv * inv);
+        }
         for (row, &k) in self.inact.iter().enumerate() {
             let mut d = p.eps[k] * (self.u[k] - p.u0[k]);
-            for i in 0..self.k {
-                let (wi, ri, ti) = (self.weight(i), self.r[i], self.tau[i]);
+            let jr = &mut self.jac[row * dim..(row + 1) * dim];
+            for (i, &(wi, inv, wr, wt)) in per.iter().enumerate().take(self.k) {
+                let ri = self.r[i];
                 let o = i * m + k;
                 d += wi * self.h[o];
-                for (col, &l) in self.inact.iter().enumerate() {
-                    let mut s = 0.0;
-                    for &j in p.js(k) {
-                        if p.a_nz[l * p.q + j] {
-                            s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
+                if p.single {
+                    // ∂Dₖ/∂u_l = 0 for l ≠ k: the diagonal's one term.
+                    let ar = p.ak[k].dot(&ri);
+                    jr[row] += wr * (ar * ar);
+                } else {
+                    for (col, &l) in self.inact.iter().enumerate() {
+                        let mut s = 0.0;
+                        for &j in p.js(k) {
+                            if p.a_nz[l * p.q + j] {
+                                s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
+                            }
                         }
+                        jr[col] += wr * s;
                     }
-                    self.jac[row * dim + col] += wi * r2 * s / ti;
                 }
-                let dr = (p.c[k] + self.gk[o] / ti) * wi;
+                let dr = (p.c[k] + self.gk[o] * inv) * wi;
                 let c0 = ni + 4 * i;
-                for x in 0..3 {
-                    self.jac[row * dim + c0 + x] = dr[x];
-                }
-                self.jac[row * dim + c0 + 3] = -wi * self.beta[o] / (ti * ti);
+                jr[c0..c0 + 3].copy_from_slice(dr.as_slice());
+                jr[c0 + 3] = -wt * self.beta[o];
             }
-            self.jac[row * dim + row] += p.eps[k];
+            jr[row] += p.eps[k];
             if self.k == 2 {
-                self.jac[row * dim + dim - 1] = self.h[k] - self.h[m + k];
+                jr[dim - 1] = self.h[k] - self.h[m + k];
             }
             self.rhs[row] = -d;
         }
@@ -679,6 +719,9 @@ fn problem(ws: &Workspace, q: usize, rho: f64) -> Problem<'_> {
         a_nz: &ws.a_nz[..nf * q],
         nz: &ws.nz,
         nz_off: &ws.nz_off[..nf + 1],
+        single: ws.single,
+        ak: &ws.ak[..nf],
+        jk: &ws.jk[..nf],
         m0: &ws.m0,
         n0: ws.n0,
         lo: &ws.lo[..nf],
