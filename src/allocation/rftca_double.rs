@@ -292,10 +292,15 @@ impl Polish {
         let (rbar, rr, m, z) = inn.moments(y);
         // T_k as the 6-vector t with ⟨X, T_k⟩ = Σ_q X_q t_q for a symmetric X ([`sym6`]).
         for &k in &self.inact {
-            let mut t = Matrix3::zeros();
-            for &j in p.js(k) {
-                t += p.a[k * p.q + j] * self.mcol[j].transpose();
-            }
+            let t = if p.single {
+                p.ak[k] * self.mcol[p.jk[k]].transpose()
+            } else {
+                let mut t = Matrix3::zeros();
+                for &j in p.js(k) {
+                    t += p.a[k * p.q + j] * self.mcol[j].transpose();
+                }
+                t
+            };
             self.tk[k] =
                 [t[(0, 0)], t[(1, 1)], t[(2, 2)], t[(0, 1)] + t[(1, 0)], t[(0, 2)] + t[(2, 0)], t[(1, 2)] + t[(2, 1)]];
         }
@@ -368,9 +373,16 @@ impl Polish {
             });
             for (row, &k) in self.inact.iter().enumerate() {
                 let mut direct = 0.0;
-                for &j in p.js(k) {
-                    if p.a_nz[l * p.q + j] {
-                        direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
+                if p.single {
+                    // Σⱼ A_{k,j}ᵀRA_{l,j} has its one term at l = k (j_k distinct).
+                    if row == col {
+                        direct = p.ak[k].dot(&(rr * p.ak[k]));
+                    }
+                } else {
+                    for &j in p.js(k) {
+                        if p.a_nz[l * p.q + j] {
+                            direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
+                        }
                     }
                 }
                 let mut d = p.c[k].dot(&drb) + c * (dot6(&dr, &self.tk[k]) + direct) - c / tau * dtau * self.beta[k];

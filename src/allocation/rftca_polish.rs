@@ -471,12 +471,20 @@ impl Polish {
             let scale = 1.0 / (ti * (ri.dot(&gr).max(0.0).sqrt() / ti).max(1.0));
             let res = n + gr * scale;
             lower += wi * res.norm_squared();
-            for k in 0..nf {
-                let mut col = p.c[k];
-                for &j in p.js(k) {
-                    col += p.a[k * p.q + j] * (rho2 * self.mcol[j].dot(&ri) * scale);
+            if p.single {
+                let (cr, cw) = (rho2 * scale, 2.0 * wi);
+                for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                    let col = p.c[k] + a * (cr * self.mcol[j].dot(&ri));
+                    self.grad[k] += cw * col.dot(&res);
                 }
-                self.grad[k] += 2.0 * wi * col.dot(&res);
+            } else {
+                for k in 0..nf {
+                    let mut col = p.c[k];
+                    for &j in p.js(k) {
+                        col += p.a[k * p.q + j] * (rho2 * self.mcol[j].dot(&ri) * scale);
+                    }
+                    self.grad[k] += 2.0 * wi * col.dot(&res);
+                }
             }
         }
         for k in 0..nf {
