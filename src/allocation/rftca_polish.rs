@@ -386,11 +386,16 @@ impl Polish {
             let gr = g * ri;
             let e = ri * ti - gr - n * ti;
             let c0 = ni + 4 * i;
+            // ∂Eᵢ/∂u_l column by column: gᵢₗ and c_l read once for the three rows.
+            let (e_rows, _) = self.jac[c0 * dim..].split_at_mut(3 * dim);
+            let (e0, rest) = e_rows.split_at_mut(dim);
+            let (e1, e2) = rest.split_at_mut(dim);
+            for (col, &l) in self.inact.iter().enumerate() {
+                let d = -self.gk[i * m + l] - p.c[l] * ti;
+                (e0[col], e1[col], e2[col]) = (d[0], d[1], d[2]);
+            }
             for x in 0..3 {
                 let row = c0 + x;
-                for (col, &l) in self.inact.iter().enumerate() {
-                    self.jac[row * dim + col] = -self.gk[i * m + l][x] - ti * p.c[l][x];
-                }
                 for y in 0..3 {
                     self.jac[row * dim + c0 + y] = if x == y { ti } else { 0.0 } - g[(x, y)];
                 }
