@@ -906,7 +906,10 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
     }
     for k in 0..ni {
         let d = a[k * n + k];
-        if !(d > 0.0 && d.is_finite()) || (0..ni).any(|l| l != k && a[k * n + l] != 0.0) {
+        // d ≠ 0 is one of the row's nonzeros: the others are zero iff it is the only one (a
+        // branch-free count over the row, cheaper than a test per entry).
+        let nonzero = a[k * n..k * n + ni].iter().map(|&x| usize::from(x != 0.0)).sum::<usize>();
+        if !(d > 0.0 && d.is_finite()) || nonzero != 1 {
             return None;
         }
     }
