@@ -289,14 +289,14 @@ impl Polish {
         if p.single {
             // One term per surface: a = a_k, M_j = M_{j_k}.
             for i in 0..self.k {
-                let (r, c) = (self.r[i], r2 / self.tau[i]);
+                let (r, ti) = (self.r[i], self.tau[i]);
                 for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
                     let mj = self.mcol[j];
                     let (ar, mr) = (a.dot(&r), mj.dot(&r));
                     let o = i * self.m + k;
                     self.beta[o] = r2 * (ar * mr);
                     self.gk[o] = (a * mr + mj * ar) * r2;
-                    self.h[o] = p.c[k].dot(&r) + c * (ar * mr);
+                    self.h[o] = p.c[k].dot(&r) + r2 * (ar * mr) / ti;
                 }
             }
             return;
@@ -342,23 +342,24 @@ impl Polish {
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
         let r2 = p.rho * p.rho;
         let m = self.m;
-        // Per maximiser, hoisted out of the rows: wᵢ, 1/τᵢ, wᵢρ²/τᵢ and wᵢ/τᵢ².
+        // Per maximiser, hoisted out of the rows: wᵢ, τᵢ, wᵢρ² and τᵢ² (the entries' arithmetic
+        // as the formulas write it, so the answers are those of the per-entry form to the bit).
         let mut per = [(0.0, 0.0, 0.0, 0.0); 2];
         for (i, x) in per.iter_mut().enumerate().take(self.k) {
-            let (wi, inv) = (self.weight(i), 1.0 / self.tau[i]);
-            *x = (wi, inv, wi * r2 * inv, wi * inv * inv);
+            let (wi, ti) = (self.weight(i), self.tau[i]);
+            *x = (wi, ti, wi * r2, ti * ti);
         }
         for (row, &k) in self.inact.iter().enumerate() {
             let mut d = p.eps[k] * (self.u[k] - p.u0[k]);
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            for (i, &(wi, inv, wr, wt)) in per.iter().enumerate().take(self.k) {
+            for (i, &(wi, ti, wr, tt)) in per.iter().enumerate().take(self.k) {
                 let ri = self.r[i];
                 let o = i * m + k;
                 d += wi * self.h[o];
                 if p.single {
                     // ∂Dₖ/∂u_l = 0 for l ≠ k: the diagonal's one term.
                     let ar = p.ak[k].dot(&ri);
-                    jr[row] += wr * (ar * ar);
+                    jr[row] += wr * (ar * ar) / ti;
                 } else {
                     for (col, &l) in self.inact.iter().enumerate() {
                         let mut s = 0.0;
@@ -367,13 +368,13 @@ impl Polish {
                                 s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
                             }
                         }
-                        jr[col] += wr * s;
+                        jr[col] += wr * s / ti;
                     }
                 }
-                let dr = (p.c[k] + self.gk[o] * inv) * wi;
+                let dr = (p.c[k] + self.gk[o] / ti) * wi;
                 let c0 = ni + 4 * i;
                 jr[c0..c0 + 3].copy_from_slice(dr.as_slice());
-                jr[c0 + 3] = -wt * self.beta[o];
+                jr[c0 + 3] = -wi * self.beta[o] / tt;
             }
             jr[row] += p.eps[k];
             if self.k == 2 {
@@ -477,10 +478,9 @@ impl Polish {
             let res = n + gr * scale;
             lower += wi * res.norm_squared();
             if p.single {
-                let (cr, cw) = (rho2 * scale, 2.0 * wi);
                 for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
-                    let col = p.c[k] + a * (cr * self.mcol[j].dot(&ri));
-                    self.grad[k] += cw * col.dot(&res);
+                    let col = p.c[k] + a * (rho2 * self.mcol[j].dot(&ri) * scale);
+                    self.grad[k] += 2.0 * wi * col.dot(&res);
                 }
             } else {
                 for k in 0..nf {
