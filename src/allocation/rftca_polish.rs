@@ -212,6 +212,12 @@ pub(super) struct Problem<'a> {
     pub a_nz: &'a [bool],
     pub nz: &'a [usize],
     pub nz_off: &'a [usize],
+    /// The per-surface structure (exactly one j = j_k per free surface, no two the same):
+    /// then a_k = A_{k,j_k} and j_k per free surface, contiguous, and ∂Dₖ/∂u_l = 0 for k ≠ l;
+    /// the assembly loops use these instead of the sparsity lists (same sums, one term each).
+    pub single: bool,
+    pub ak: &'a [Vector3<f64>],
+    pub jk: &'a [usize],
     pub m0: &'a [Vector3<f64>],
     pub n0: Vector3<f64>,
     pub lo: &'a [f64],
@@ -369,11 +375,19 @@ impl Polish {
     fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
         let mut n = p.n0;
         self.mcol.copy_from_slice(p.m0);
-        for k in 0..p.nf() {
-            let u = self.u[k];
-            n += p.c[k] * u;
-            for &j in p.js(k) {
-                self.mcol[j] += p.a[k * p.q + j] * u;
+        if p.single {
+            for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                let u = self.u[k];
+                n += p.c[k] * u;
+                self.mcol[j] += a * u;
+            }
+        } else {
+            for k in 0..p.nf() {
+                let u = self.u[k];
+                n += p.c[k] * u;
+                for &j in p.js(k) {
+                    self.mcol[j] += p.a[k * p.q + j] * u;
+                }
             }
         }
         let mut g = Matrix3::zeros();
@@ -386,6 +400,21 @@ impl Polish {
     /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
     fn per_surface(&mut self, p: &Problem) {
         let r2 = p.rho * p.rho;
+        if p.single {
+            // One term per surface: a = a_k, M_j = M_{j_k}.
+            for i in 0..self.k {
+                let (r, ti) = (self.r[i], self.tau[i]);
+                for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                    let mj = self.mcol[j];
+                    let (ar, mr) = (a.dot(&r), mj.dot(&r));
+                    let o = i * self.m + k;
+                    self.beta[o] = r2 * (ar * mr);
+                    self.gk[o] = (a * mr + mj * ar) * r2;
+                    self.h[o] = p.c[k].dot(&r) + r2 * (ar * mr) / ti;
+                }
+            }
+            return;
+        }
         for i in 0..self.k {
             let r = self.r[i];
             for k in 0..p.nf() {
@@ -427,31 +456,43 @@ impl Polish {
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
         let r2 = p.rho * p.rho;
         let m = self.m;
+        // Per maximiser, hoisted out of the rows: wᵢ, τᵢ, wᵢρ² and τᵢ² (the entries' arithmetic
+        // as the formulas write it, so the answers are those of the per-entry form to the bit).
+        let mut per = [(0.0, 0.0, 0.0, 0.0); 2];
+        for (i, x) in per.iter_mut().enumerate().take(self.k) {
+            let (wi, ti) = (self.weight(i), self.tau[i]);
+            *x = (wi, ti, wi * r2, ti * ti);
+        }
         for (row, &k) in self.inact.iter().enumerate() {
             let mut d = p.eps[k] * (self.u[k] - p.u0[k]);
-            for i in 0..self.k {
-                let (wi, ri, ti) = (self.weight(i), self.r[i], self.tau[i]);
+            let jr = &mut self.jac[row * dim..(row + 1) * dim];
+            for (i, &(wi, ti, wr, tt)) in per.iter().enumerate().take(self.k) {
+                let ri = self.r[i];
                 let o = i * m + k;
                 d += wi * self.h[o];
-                for (col, &l) in self.inact.iter().enumerate() {
-                    let mut s = 0.0;
-                    for &j in p.js(k) {
-                        if p.a_nz[l * p.q + j] {
-                            s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
+                if p.single {
+                    // ∂Dₖ/∂u_l = 0 for l ≠ k: the diagonal's one term.
+                    let ar = p.ak[k].dot(&ri);
+                    jr[row] += wr * (ar * ar) / ti;
+                } else {
+                    for (col, &l) in self.inact.iter().enumerate() {
+                        let mut s = 0.0;
+                        for &j in p.js(k) {
+                            if p.a_nz[l * p.q + j] {
+                                s += p.a[k * p.q + j].dot(&ri) * p.a[l * p.q + j].dot(&ri);
+                            }
                         }
+                        jr[col] += wr * s / ti;
                     }
-                    self.jac[row * dim + col] += wi * r2 * s / ti;
                 }
                 let dr = (p.c[k] + self.gk[o] / ti) * wi;
                 let c0 = ni + 4 * i;
-                for x in 0..3 {
-                    self.jac[row * dim + c0 + x] = dr[x];
-                }
-                self.jac[row * dim + c0 + 3] = -wi * self.beta[o] / (ti * ti);
+                jr[c0..c0 + 3].copy_from_slice(dr.as_slice());
+                jr[c0 + 3] = -wi * self.beta[o] / tt;
             }
-            self.jac[row * dim + row] += p.eps[k];
+            jr[row] += p.eps[k];
             if self.k == 2 {
-                self.jac[row * dim + dim - 1] = self.h[k] - self.h[m + k];
+                jr[dim - 1] = self.h[k] - self.h[m + k];
             }
             self.rhs[row] = -d;
         }
@@ -460,11 +501,16 @@ impl Polish {
             let gr = g * ri;
             let e = ri * ti - gr - n * ti;
             let c0 = ni + 4 * i;
+            // ∂Eᵢ/∂u_l column by column: gᵢₗ and c_l read once for the three rows.
+            let (e_rows, _) = self.jac[c0 * dim..].split_at_mut(3 * dim);
+            let (e0, rest) = e_rows.split_at_mut(dim);
+            let (e1, e2) = rest.split_at_mut(dim);
+            for (col, &l) in self.inact.iter().enumerate() {
+                let d = -self.gk[i * m + l] - p.c[l] * ti;
+                (e0[col], e1[col], e2[col]) = (d[0], d[1], d[2]);
+            }
             for x in 0..3 {
                 let row = c0 + x;
-                for (col, &l) in self.inact.iter().enumerate() {
-                    self.jac[row * dim + col] = -self.gk[i * m + l][x] - ti * p.c[l][x];
-                }
                 for y in 0..3 {
                     self.jac[row * dim + c0 + y] = if x == y { ti } else { 0.0 } - g[(x, y)];
                 }
@@ -545,12 +591,19 @@ impl Polish {
             let scale = 1.0 / (ti * (ri.dot(&gr).max(0.0).sqrt() / ti).max(1.0));
             let res = n + gr * scale;
             lower += wi * res.norm_squared();
-            for k in 0..nf {
-                let mut col = p.c[k];
-                for &j in p.js(k) {
-                    col += p.a[k * p.q + j] * (rho2 * self.mcol[j].dot(&ri) * scale);
+            if p.single {
+                for (k, (&j, a)) in p.jk.iter().zip(p.ak).enumerate() {
+                    let col = p.c[k] + a * (rho2 * self.mcol[j].dot(&ri) * scale);
+                    self.grad[k] += 2.0 * wi * col.dot(&res);
                 }
-                self.grad[k] += 2.0 * wi * col.dot(&res);
+            } else {
+                for k in 0..nf {
+                    let mut col = p.c[k];
+                    for &j in p.js(k) {
+                        col += p.a[k * p.q + j] * (rho2 * self.mcol[j].dot(&ri) * scale);
+                    }
+                    self.grad[k] += 2.0 * wi * col.dot(&res);
+                }
             }
         }
         for k in 0..nf {
@@ -1019,6 +1072,9 @@ fn problem(ws: &Workspace, q: usize, rho: f64) -> Problem<'_> {
         a_nz: &ws.a_nz[..nf * q],
         nz: &ws.nz,
         nz_off: &ws.nz_off[..nf + 1],
+        single: ws.single,
+        ak: &ws.ak[..nf],
+        jk: &ws.jk[..nf],
         m0: &ws.m0,
         n0: ws.n0,
         lo: &ws.lo[..nf],
@@ -1203,7 +1259,10 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
     }
     for k in 0..ni {
         let d = a[k * n + k];
-        if !(d > 0.0 && d.is_finite()) || (0..ni).any(|l| l != k && a[k * n + l] != 0.0) {
+        // d ≠ 0 is one of the row's nonzeros: the others are zero iff it is the only one (a
+        // branch-free count over the row, cheaper than a test per entry).
+        let nonzero = a[k * n..k * n + ni].iter().map(|&x| usize::from(x != 0.0)).sum::<usize>();
+        if !(d > 0.0 && d.is_finite()) || nonzero != 1 {
             return None;
         }
     }
