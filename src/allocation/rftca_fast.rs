@@ -316,6 +316,7 @@ impl RftcaFast {
     pub fn new(af: &Airframe) -> Self {
         let m = af.n_surfaces();
         let q = af.b_unc.len();
+        let normals = FacetNormals::new(&af.b);
         Self {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
@@ -327,8 +328,8 @@ impl RftcaFast {
             speed: speed_weights(af),
             preserve: true,
             gens: Vec::with_capacity(m),
-            normals: FacetNormals::new(&af.b),
-            supports: SupportCache::new(&FacetNormals::new(&af.b)),
+            supports: SupportCache::new(&normals),
+            normals,
             max_iter: DEFAULT_MAX_ITER,
             ws: Workspace::new(m, q),
             fallback: super::pinv::Pinv::new(af),

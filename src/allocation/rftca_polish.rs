@@ -902,15 +902,17 @@ impl Polish {
         any
     }
 
-    /// Clip the free surfaces that left their box to the bound, made active.
-    fn clip_to_box(&mut self, p: &Problem) {
+    /// Clip the free surfaces that left their box to the bound, made active; whether any did.
+    fn clip_to_box(&mut self, p: &Problem) -> bool {
+        let mut any = false;
         for &k in &self.inact {
             if self.u[k] < p.lo[k] {
-                (self.u[k], self.act[k]) = (p.lo[k], -1);
+                (self.u[k], self.act[k], any) = (p.lo[k], -1, true);
             } else if self.u[k] > p.hi[k] {
-                (self.u[k], self.act[k]) = (p.hi[k], 1);
+                (self.u[k], self.act[k], any) = (p.hi[k], 1, true);
             }
         }
+        any
     }
 
     /// Newton with active-set and structure changes from the current state until the
@@ -990,14 +992,7 @@ impl Polish {
                 continue;
             }
             // Near a solution of this system: structure first, then the certificate.
-            let mut out = false;
-            for &k in &self.inact {
-                if self.u[k] < p.lo[k] {
-                    (self.u[k], self.act[k], out) = (p.lo[k], -1, true);
-                } else if self.u[k] > p.hi[k] {
-                    (self.u[k], self.act[k], out) = (p.hi[k], 1, true);
-                }
-            }
+            let mut out = self.clip_to_box(p);
             if self.k == 2 && !(0.0..=1.0).contains(&self.w) {
                 // One maximiser carries the optimum: keep it alone.
                 if self.w < 0.0 {
