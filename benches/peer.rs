@@ -98,6 +98,40 @@ fn paper_loop(af: &Airframe) -> Vec<Request> {
         .collect()
 }
 
+/// The paper loop's requests, through the file `RFTCA_LOOP` when set (see `main`): one request
+/// a line, d_des, eff, ρ and u_prev written with `{:?}` (exact round trip).
+fn loop_requests(af: &Airframe) -> Vec<Request> {
+    let Ok(path) = std::env::var("RFTCA_LOOP") else {
+        return paper_loop(af);
+    };
+    let vec = |v: &DVector<f64>| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let parse = |s: &str| DVector::from_vec(s.split(',').map(|x| x.parse().expect("RFTCA_LOOP")).collect());
+        return text
+            .lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split(' ').collect();
+                Request {
+                    d_des: parse(f[0]),
+                    eff: parse(f[1]),
+                    rho: f[2].parse().expect("RFTCA_LOOP"),
+                    u_prev: (f[3] != "-").then(|| parse(f[3])),
+                }
+            })
+            .collect();
+    }
+    let lp = paper_loop(af);
+    let text: String = lp
+        .iter()
+        .map(|r| {
+            let prev = r.u_prev.as_ref().map_or_else(|| "-".to_string(), vec);
+            format!("{} {} {:?} {}\n", vec(&r.d_des), vec(&r.eff), r.rho, prev)
+        })
+        .collect();
+    std::fs::write(&path, text).expect("RFTCA_LOOP");
+    lp
+}
+
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -109,7 +143,11 @@ fn main() {
         let class = args.get(3).cloned();
         let set: Vec<&Request> =
             problems.iter().filter(|(c, _)| class.as_deref().is_none_or(|n| n == c.name())).map(|(_, r)| r).collect();
-        let lp = if method.starts_with("loop") { paper_loop(&af) } else { Vec::new() };
+        // RFTCA_LOOP=FILE: the paper loop's requests read from FILE, or recorded there when it
+        // does not exist (so two builds answer the same requests: the recording itself runs the
+        // warm allocator, whose roundoff moves the later d_des); RFTCA_DUMP=FILE: every solve's u.
+        let lp = if method.starts_with("loop") { loop_requests(&af) } else { Vec::new() };
+        let mut dump = std::env::var("RFTCA_DUMP").ok().map(|f| std::fs::File::create(f).expect("RFTCA_DUMP"));
         let mut out = Allocation::neutral(&af);
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
@@ -158,6 +196,11 @@ fn main() {
                 other => panic!("unknown method {other}"),
             }
             black_box(&out);
+            if let Some(f) = dump.as_mut() {
+                use std::io::Write;
+                let u: Vec<String> = out.u.iter().map(|x| format!("{x:?}")).collect();
+                writeln!(f, "{} {}", out.iterations, u.join(" ")).expect("RFTCA_DUMP");
+            }
             steps += out.iterations as u64;
         }
         if count > 0 {
