@@ -169,6 +169,11 @@ fn sym6(x: &Vector3<f64>, y: &Vector3<f64>) -> [f64; 6] {
     ]
 }
 
+/// x·y over 5 entries.
+fn dot5(x: &[f64; 5], y: &[f64; 5]) -> f64 {
+    x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4]
+}
+
 /// ⟨X, T⟩ = Σ X_ab T_ab for X symmetric as in [`outer6`] and T as (T₀₀, T₁₁, T₂₂, T₀₁ + T₁₀,
 /// T₀₂ + T₂₀, T₁₂ + T₂₁).
 fn dot6(x: &[f64; 6], t: &[f64; 6]) -> f64 {
@@ -318,6 +323,10 @@ impl Polish {
             let t = &self.tk[k];
             let s = dot6(&r6, t);
             self.beta[k] = s;
+            if p.single {
+                // ∂Dₖ/∂uₖ's terms off the rank-10 product below: (ρ²/τ)a_kᵀRa_k + εₖ.
+                self.diag[row] = c * p.ak[k].dot(&(rr * p.ak[k])) + p.eps[k];
+            }
             self.rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
             let jr = &mut self.jac[row * dim..(row + 1) * dim];
             jr[ni] = p.c[k].dot(&e1) + c * dot6(&dy[0], t);
@@ -336,66 +345,102 @@ impl Polish {
         let ax = Vector3::ith(inn.axis, 1.0);
         let tp = tau - p1;
         let w = [inn.w.column(1).into_owned(), inn.w.column(2).into_owned()];
-        // The parts of dR that do not depend on l: R = α²vvᵀ + α·sym(v, m) + Σ Z_ab e_a e_bᵀ gives
-        // dR = 2α dα vvᵀ + dα sym(v, m) + ½ds² (e₁e₁ᵀ + e₂e₂ᵀ) + sym(dv, α²v + αm) + sym(dm, αv)
-        // + Σ_a sym(de_a, Σ_b Z_ab e_b), sym(x, y) = xyᵀ + yxᵀ.
+        // Every column l is linear in G_l and c_l through five scalars σ = (dα, ds², δ₁, δ₂, dτ),
+        // dv = δ₁w₂ + δ₂w₃ (δᵢ = −wᵢᵀG_lv/(λᵢ − p₁)): the vectors that multiply them are formed
+        // once here. de₁ = Σᵢ δᵢ E₁ᵢ with E₁ᵢ = (I − e₁e₁ᵀ)(wᵢ × a)/‖v × a‖, de₂ = Σᵢ δᵢ E₂ᵢ with
+        // E₂ᵢ = wᵢ × e₁ + v × E₁ᵢ, dm = Σᵢ δᵢ Mᵢ with Mᵢ = y₁E₁ᵢ + y₂E₂ᵢ, dr̄ = dα v + Σᵢ δᵢ(αwᵢ + Mᵢ),
+        // and R = α²vvᵀ + α·sym(v, m) + Σ Z_ab e_a e_bᵀ gives dR = dα(2α vvᵀ + sym(v, m))
+        // + ½ds²(e₁e₁ᵀ + e₂e₂ᵀ) + Σᵢ δᵢ Sᵢ, Sᵢ = sym(wᵢ, α²v + αm) + sym(Mᵢ, αv) + Σ_a sym(E_aᵢ, Σ_b Z_ab e_b),
+        // sym(x, y) = xyᵀ + yxᵀ.
         let (vv, vm) = (outer6(&v), sym6(&v, &m));
         let ee: [f64; 6] = std::array::from_fn(|q| e11[q] + e22[q]);
         let (a1, av) = (v * (alpha * alpha) + m * alpha, v * alpha);
         let ze = [e1 * z[0][0] + e2 * z[0][1], e1 * z[1][0] + e2 * z[1][1]];
+        let e1i: [Vector3<f64>; 2] = std::array::from_fn(|i| {
+            let dxa = w[i].cross(&ax);
+            (dxa - e1 * e1.dot(&dxa)) / inn.nw
+        });
+        let e2i: [Vector3<f64>; 2] = std::array::from_fn(|i| w[i].cross(&e1) + v.cross(&e1i[i]));
+        let mi: [Vector3<f64>; 2] = std::array::from_fn(|i| e1i[i] * y[0] + e2i[i] * y[1]);
+        let rbi: [Vector3<f64>; 2] = std::array::from_fn(|i| w[i] * alpha + mi[i]);
+        let si: [[f64; 6]; 2] = std::array::from_fn(|i| {
+            let parts = [sym6(&w[i], &a1), sym6(&mi[i], &av), sym6(&e1i[i], &ze[0]), sym6(&e2i[i], &ze[1])];
+            std::array::from_fn(|q| parts[0][q] + parts[1][q] + parts[2][q] + parts[3][q])
+        });
+        let ra: [f64; 6] = std::array::from_fn(|q| vv[q] * (2.0 * alpha) + vm[q]);
+        let rs: [f64; 6] = std::array::from_fn(|q| ee[q] * 0.5);
+        // Row k of ∂D/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩
+        // + ε_kδ_kl is π_k·σ_l plus the direct and ε terms.
+        for (row, &k) in self.inact.iter().enumerate() {
+            let (ck, t) = (p.c[k], self.tk[k]);
+            self.pi[row] = [
+                ck.dot(&v) + c * dot6(&ra, &t),
+                c * dot6(&rs, &t),
+                ck.dot(&rbi[0]) + c * dot6(&si[0], &t),
+                ck.dot(&rbi[1]) + c * dot6(&si[1], &t),
+                -c / tau * self.beta[k],
+            ];
+        }
+        // The 4 conditions' rows: dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l,
+        // their coefficients on δ₁, δ₂.
+        let hi: [[f64; 4]; 2] = std::array::from_fn(|i| {
+            let dh = |a: &Vector3<f64>, b: &Vector3<f64>, ga: &Vector3<f64>, gb: &Vector3<f64>| a.dot(gb) + ga.dot(b);
+            [
+                dh(&e1i[i], &e1i[i], &ge[0], &ge[0]) - dh(&e2i[i], &e2i[i], &ge[1], &ge[1]),
+                dh(&e1i[i], &e2i[i], &ge[0], &ge[1]),
+                e1i[i].dot(&inn.n),
+                e2i[i].dot(&inn.n),
+            ]
+        });
+        let (wn, gap) = ([w[0].dot(&inn.n), w[1].dot(&inn.n)], [inn.lam[1] - p1, inn.lam[2] - p1]);
         for (col, &l) in self.inact.iter().enumerate() {
-            let t = &self.tk[l];
-            let gl = Matrix3::new(2.0 * t[0], t[3], t[4], t[3], 2.0 * t[1], t[5], t[4], t[5], 2.0 * t[2]) * r2;
             let cl = p.c[l];
-            let gv = gl * v;
-            let dp1 = v.dot(&gv);
-            let dtau = 0.5 * (gl.trace() - dp1);
-            let dv = -(w[0] * (w[0].dot(&gv) / (inn.lam[1] - p1)) + w[1] * (w[1].dot(&gv) / (inn.lam[2] - p1)));
-            let dn1 = dv.dot(&inn.n) + v.dot(&cl);
+            // vᵀG_lv, wᵢᵀG_lv, tr G_l and e_aᵀG_le_b (H₁₁, H₂₂, H₁₂).
+            let (dp1, wgv, tr, eg) = if p.single {
+                // T_l = a_l M_{j_l}ᵀ has rank one: xᵀG_l y = ρ²((xᵀa)(Mᵀy) + (xᵀM)(aᵀy)).
+                let (a, mj) = (p.ak[l], self.mcol[p.jk[l]]);
+                let (a_v, m_v) = (a.dot(&v), mj.dot(&v));
+                let (aw, mw) = ([a.dot(&w[0]), a.dot(&w[1])], [mj.dot(&w[0]), mj.dot(&w[1])]);
+                let (ae, me) = ([a.dot(&e1), a.dot(&e2)], [mj.dot(&e1), mj.dot(&e2)]);
+                let eg = |x: usize, y: usize| r2 * (ae[x] * me[y] + me[x] * ae[y]);
+                let wgv = [r2 * (aw[0] * m_v + mw[0] * a_v), r2 * (aw[1] * m_v + mw[1] * a_v)];
+                (2.0 * r2 * (a_v * m_v), wgv, 2.0 * r2 * a.dot(&mj), [eg(0, 0), eg(1, 1), eg(0, 1)])
+            } else {
+                let t = self.tk[l];
+                let gl = Matrix3::new(2.0 * t[0], t[3], t[4], t[3], 2.0 * t[1], t[5], t[4], t[5], 2.0 * t[2]) * r2;
+                let gv = gl * v;
+                let eg = |x: usize, y: usize| inn.e[x].dot(&(gl * inn.e[y]));
+                (v.dot(&gv), [w[0].dot(&gv), w[1].dot(&gv)], gl.trace(), [eg(0, 0), eg(1, 1), eg(0, 1)])
+            };
+            let dtau = 0.5 * (tr - dp1);
+            let delta = [-wgv[0] / gap[0], -wgv[1] / gap[1]];
+            let dn1 = delta[0] * wn[0] + delta[1] * wn[1] + v.dot(&cl);
             let dalpha = ((dtau * n1 + tau * dn1) * tp - tau * n1 * (dtau - dp1)) / (tp * tp);
             let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
                 + alpha * alpha * p1 * dtau / (tau * tau);
-            let dxa = dv.cross(&ax);
-            let de1 = (dxa - e1 * e1.dot(&dxa)) / inn.nw;
-            let de2 = dv.cross(&e1) + v.cross(&de1);
-            let de = [de1, de2];
-            let dm = de1 * y[0] + de2 * y[1];
-            let drb = v * dalpha + dv * alpha + dm;
-            let parts = [sym6(&dv, &a1), sym6(&dm, &av), sym6(&de1, &ze[0]), sym6(&de2, &ze[1])];
-            let dr: [f64; 6] = std::array::from_fn(|q| {
-                vv[q] * (2.0 * alpha * dalpha)
-                    + vm[q] * dalpha
-                    + ee[q] * (0.5 * ds2)
-                    + parts[0][q]
-                    + parts[1][q]
-                    + parts[2][q]
-                    + parts[3][q]
-            });
-            for (row, &k) in self.inact.iter().enumerate() {
-                let mut direct = 0.0;
-                if p.single {
-                    // Σⱼ A_{k,j}ᵀRA_{l,j} has its one term at l = k (j_k distinct).
-                    if row == col {
-                        direct = p.ak[k].dot(&(rr * p.ak[k]));
-                    }
-                } else {
+            let sigma = [dalpha, ds2, delta[0], delta[1], dtau];
+            for (row, pi) in self.pi[..ni].iter().enumerate() {
+                self.jac[row * dim + col] = dot5(pi, &sigma);
+            }
+            if p.single {
+                // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
+                self.jac[col * dim + col] += self.diag[col];
+            } else {
+                for (row, &k) in self.inact.iter().enumerate() {
+                    let mut direct = 0.0;
                     for &j in p.js(k) {
                         if p.a_nz[l * p.q + j] {
                             direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
                         }
                     }
+                    self.jac[row * dim + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
                 }
-                let mut d = p.c[k].dot(&drb) + c * (dot6(&dr, &self.tk[k]) + direct) - c / tau * dtau * self.beta[k];
-                if row == col {
-                    d += p.eps[k];
-                }
-                self.jac[row * dim + col] = d;
             }
-            let dh = |a: usize, b: usize| de[a].dot(&ge[b]) + inn.e[a].dot(&(gl * inn.e[b])) + ge[a].dot(&de[b]);
-            self.jac[ni * dim + col] = dh(0, 0) - dh(1, 1);
-            self.jac[(ni + 1) * dim + col] = dh(0, 1);
-            self.jac[(ni + 2) * dim + col] = de1.dot(&inn.n) + e1.dot(&cl);
-            self.jac[(ni + 3) * dim + col] = de2.dot(&inn.n) + e2.dot(&cl);
+            let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
+            self.jac[ni * dim + col] = h(0) + eg[0] - eg[1];
+            self.jac[(ni + 1) * dim + col] = h(1) + eg[2];
+            self.jac[(ni + 2) * dim + col] = h(2) + e1.dot(&cl);
+            self.jac[(ni + 3) * dim + col] = h(3) + e2.dot(&cl);
         }
         dim
     }

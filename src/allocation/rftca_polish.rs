@@ -268,9 +268,13 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
-    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface as the 6-vector of `rftca_double.rs`'s `dot6`
-    /// (the double structure's reduced system).
+    /// The double structure's reduced system (`rftca_double.rs`): T_k = Σⱼ A_{k,j}Mⱼᵀ per free
+    /// surface as the 6-vector of its `dot6`; per inactive row the diagonal's own terms of ∂D/∂u
+    /// (per-surface structure), and the row's coefficients on the 5 scalars each column of
+    /// ∂D/∂u is linear in.
     tk: Vec<[f64; 6]>,
+    diag: Vec<f64>,
+    pi: Vec<[f64; 5]>,
     rhs: Vec<f64>,
     /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w);
     /// [`schur_solve`]).
@@ -345,6 +349,8 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             tk: vec![[0.0; 6]; m],
+            diag: vec![0.0; m],
+            pi: vec![[0.0; 5]; m],
             rhs: vec![0.0; n],
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
@@ -1288,7 +1294,10 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
         for (k, &ck) in row[..ni].iter().enumerate() {
             if ck != 0.0 {
                 gr -= ck * bd[k];
-                for (x, v) in sr.iter_mut().zip(&bi[k]) {
+                // A copy of the row of D⁻¹B: with it the update vectorises whatever the
+                // surrounding code (measured: it did not, after an unrelated change elsewhere).
+                let bk = bi[k];
+                for (x, v) in sr.iter_mut().zip(&bk) {
                     *x -= ck * v;
                 }
             }
