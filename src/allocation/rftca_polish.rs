@@ -1254,6 +1254,34 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> 
 
 /// [`schur_solve`] with the trailing block padded to M×M by the identity.
 fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { schur_fixed_avx2::<M>(a, b, n, ni, buf) };
+    }
+    schur_fixed_body::<M>(a, b, n, ni, buf)
+}
+
+/// [`schur_fixed`] compiled with 4-wide vectors. Without FMA (not enabled) every operation is
+/// the same IEEE operation in the same order as the SSE2 build's, so the results are the same
+/// to the bit (`avx2_kernels_agree_to_the_bit`); only fewer instructions.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn schur_fixed_avx2<const M: usize>(
+    a: &[f64],
+    b: &mut [f64],
+    n: usize,
+    ni: usize,
+    buf: &mut [f64],
+) -> Option<bool> {
+    schur_fixed_body::<M>(a, b, n, ni, buf)
+}
+
+#[inline(always)]
+fn schur_fixed_body<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
     let m = n - ni;
     if buf.len() < ni * (M + 1) {
         return None;
@@ -1323,6 +1351,7 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
 /// (Golub & Van Loan, Alg. 3.4.1), b overwritten by x; false if a pivot is zero or not finite.
 /// The row updates run over whole rows (the entries left of the pivot column are dead): a
 /// constant trip count, unrolled and vectorised, fewer instructions than the shrinking range.
+#[inline(always)]
 fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
     for c in 0..M {
         let mut piv = c;
@@ -1367,6 +1396,27 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
 /// [`lu_fixed`] for the n×n row-major A (n ≤ M; A left unchanged), padded with the identity
 /// (the padding's unknowns are 0 and never pivot into the rest).
 fn lu_padded<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { lu_padded_avx2::<M>(a_in, b_in, n) };
+    }
+    lu_padded_body::<M>(a_in, b_in, n)
+}
+
+/// [`lu_padded`] compiled with 4-wide vectors, the same results to the bit (see
+/// [`schur_fixed_avx2`]).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lu_padded_avx2<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
+    lu_padded_body::<M>(a_in, b_in, n)
+}
+
+#[inline(always)]
+fn lu_padded_body<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
     let mut a = [[0.0; M]; M];
     let mut b = [0.0; M];
     for r in 0..M {
@@ -1509,6 +1559,60 @@ mod tests {
                 let fd = (fp[r] - fm[r]) / (2.0 * h);
                 let an = jac[r * dim + c];
                 assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "{what}: J[{r},{c}] = {an} vs fd {fd}");
+            }
+        }
+    }
+
+    /// The AVX2 builds of the fixed-size kernels give the SSE2 builds' answers to the bit (no FMA:
+    /// the same IEEE operations in the same order), on random systems of the polish's sizes, the
+    /// Schur path with a positive diagonal leading block. Skipped where the CPU has no AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_kernels_agree_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2: nothing to compare");
+            return;
+        }
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in [4, 7, 10, 11, 16] {
+            for _ in 0..50 {
+                let a: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let (mut x1, mut x2) = (b.clone(), b.clone());
+                let ok1 =
+                    if n <= 11 { lu_padded_body::<11>(&a, &mut x1, n) } else { lu_padded_body::<16>(&a, &mut x1, n) };
+                // SAFETY: AVX2 checked above.
+                let ok2 = unsafe {
+                    if n <= 11 { lu_padded_avx2::<11>(&a, &mut x2, n) } else { lu_padded_avx2::<16>(&a, &mut x2, n) }
+                };
+                assert_eq!(ok1, ok2);
+                assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "lu n = {n}");
+            }
+        }
+        for (ni, m) in [(7, 9), (5, 9), (7, 4)] {
+            let n = ni + m;
+            for _ in 0..50 {
+                let mut a: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                for k in 0..ni {
+                    for l in 0..ni {
+                        a[k * n + l] = if k == l { 1.0 + rnd().abs() } else { 0.0 };
+                    }
+                }
+                let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let (mut x1, mut x2) = (b.clone(), b.clone());
+                let (mut s1, mut s2) = (vec![0.0; ni * (SCHUR_MAX + 1)], vec![0.0; ni * (SCHUR_MAX + 1)]);
+                let r1 = schur_fixed_body::<SCHUR_MAX>(&a, &mut x1, n, ni, &mut s1);
+                // SAFETY: AVX2 checked above.
+                let r2 = unsafe { schur_fixed_avx2::<SCHUR_MAX>(&a, &mut x2, n, ni, &mut s2) };
+                assert_eq!(r1, r2);
+                assert!(r1.is_some());
+                assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "schur {ni} + {m}");
             }
         }
     }
