@@ -288,6 +288,27 @@ impl Polish {
     /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
     /// (checked against central differences in the unit test).
     fn reduced_system(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.reduced_system_avx2(p, inn, y) };
+        }
+        self.reduced_system_body(p, inn, y)
+    }
+
+    /// [`Self::reduced_system`] compiled with AVX2 (no FMA: the same operations, the same answers to
+    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn reduced_system_avx2(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+        self.reduced_system_body(p, inn, y)
+    }
+
+    #[inline(always)]
+    fn reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
         let r2 = p.rho * p.rho;

@@ -379,6 +379,26 @@ impl Polish {
 
     /// N(u) and G(u) = ρ²M Mᵀ at the current u, with the columns of M in `mcol`.
     fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.eval_avx2(p) };
+        }
+        self.eval_body(p)
+    }
+
+    /// [`Self::eval`] compiled with AVX2 (the same answers to the bit, see [`lu_padded_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn eval_avx2(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
+        self.eval_body(p)
+    }
+
+    #[inline(always)]
+    fn eval_body(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
         let mut n = p.n0;
         self.mcol.copy_from_slice(p.m0);
         if p.single {
@@ -405,6 +425,27 @@ impl Polish {
 
     /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
     fn per_surface(&mut self, p: &Problem) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.per_surface_avx2(p) };
+        }
+        self.per_surface_body(p)
+    }
+
+    /// [`Self::per_surface`] compiled with AVX2 (no FMA: the same operations, the same answers to
+    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn per_surface_avx2(&mut self, p: &Problem) {
+        self.per_surface_body(p)
+    }
+
+    #[inline(always)]
+    fn per_surface_body(&mut self, p: &Problem) {
         let r2 = p.rho * p.rho;
         if p.single {
             // One term per surface: a = a_k, M_j = M_{j_k}.
@@ -457,6 +498,27 @@ impl Polish {
     /// ∂Eᵢ/∂τᵢ = rᵢ − N; ∂eᵢ/∂u_l = 2βᵢₗ, ∂eᵢ/∂rᵢ = 2(Grᵢ)ᵀ, ∂eᵢ/∂τᵢ = −2τᵢ;
     /// ∂V/∂r₁ = 2r₁ᵀ, ∂V/∂r₂ = −2r₂ᵀ.
     fn newton_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.newton_system_avx2(p, n, g) };
+        }
+        self.newton_system_body(p, n, g)
+    }
+
+    /// [`Self::newton_system`] compiled with AVX2 (no FMA: the same operations, the same answers to
+    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn newton_system_avx2(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+        self.newton_system_body(p, n, g)
+    }
+
+    #[inline(always)]
+    fn newton_system_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
         let ni = self.inact.len();
         let dim = ni + 4 * self.k + usize::from(self.k == 2);
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
@@ -566,6 +628,47 @@ impl Polish {
     /// current u given (the double structure has them from its iterate).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn certify_at(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.certify_at_avx2(p, n, g, eig, r, tau, w) };
+        }
+        self.certify_at_body(p, n, g, eig, r, tau, w)
+    }
+
+    /// [`Self::certify_at`] compiled with AVX2 (the same answers to the bit, see
+    /// [`lu_padded_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn certify_at_avx2(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        self.certify_at_body(p, n, g, eig, r, tau, w)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn certify_at_body(
         &mut self,
         p: &Problem,
         n: &Vector3<f64>,
