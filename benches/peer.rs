@@ -4,6 +4,8 @@
 //! ```sh
 //! cargo bench --bench peer                                 # table: median / p99 per class
 //! target/release/deps/peer-… solve wls 2000               # 2000 solves of one method (scripts/bench-callgrind)
+//! RFTCA_LOOP=/tmp/loop.txt RFTCA_DUMP=/tmp/u.txt …/peer-… solve loop-warm 2001   # the loop's requests
+//!                                                          # recorded once, replayed; every u written
 //! ```
 //!
 //! Problems: the bench classes of `rftca::bench` (inside, saturating, unattainable,
