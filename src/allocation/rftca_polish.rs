@@ -268,9 +268,13 @@ pub(super) struct Polish {
     /// Gradient of the certificate's QP at u (free surfaces).
     grad: Vec<f64>,
     jac: Vec<f64>,
-    /// T_k = Σⱼ A_{k,j}Mⱼᵀ per free surface as the 6-vector of `rftca_double.rs`'s `dot6`
-    /// (the double structure's reduced system).
+    /// The double structure's reduced system (`rftca_double.rs`): T_k = Σⱼ A_{k,j}Mⱼᵀ per free
+    /// surface as the 6-vector of its `dot6`; per inactive row the diagonal's own terms of ∂D/∂u
+    /// (per-surface structure), and the row's coefficients on the 5 scalars each column of
+    /// ∂D/∂u is linear in.
     tk: Vec<[f64; 6]>,
+    diag: Vec<f64>,
+    pi: Vec<[f64; 5]>,
     rhs: Vec<f64>,
     /// D⁻¹B and D⁻¹b₁ of the Schur complement onto the unknowns after u_I ((r, τ, w);
     /// [`schur_solve`]).
@@ -345,6 +349,8 @@ impl Polish {
             grad: vec![0.0; m],
             jac: vec![0.0; n * n],
             tk: vec![[0.0; 6]; m],
+            diag: vec![0.0; m],
+            pi: vec![[0.0; 5]; m],
             rhs: vec![0.0; n],
             schur: vec![0.0; m * (SCHUR_MAX + 1)],
             m,
@@ -373,6 +379,26 @@ impl Polish {
 
     /// N(u) and G(u) = ρ²M Mᵀ at the current u, with the columns of M in `mcol`.
     fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.eval_avx2(p) };
+        }
+        self.eval_body(p)
+    }
+
+    /// [`Self::eval`] compiled with AVX2 (the same answers to the bit, see [`lu_padded_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn eval_avx2(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
+        self.eval_body(p)
+    }
+
+    #[inline(always)]
+    fn eval_body(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
         let mut n = p.n0;
         self.mcol.copy_from_slice(p.m0);
         if p.single {
@@ -399,6 +425,27 @@ impl Polish {
 
     /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
     fn per_surface(&mut self, p: &Problem) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.per_surface_avx2(p) };
+        }
+        self.per_surface_body(p)
+    }
+
+    /// [`Self::per_surface`] compiled with AVX2 (no FMA: the same operations, the same answers to
+    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn per_surface_avx2(&mut self, p: &Problem) {
+        self.per_surface_body(p)
+    }
+
+    #[inline(always)]
+    fn per_surface_body(&mut self, p: &Problem) {
         let r2 = p.rho * p.rho;
         if p.single {
             // One term per surface: a = a_k, M_j = M_{j_k}.
@@ -451,6 +498,27 @@ impl Polish {
     /// ∂Eᵢ/∂τᵢ = rᵢ − N; ∂eᵢ/∂u_l = 2βᵢₗ, ∂eᵢ/∂rᵢ = 2(Grᵢ)ᵀ, ∂eᵢ/∂τᵢ = −2τᵢ;
     /// ∂V/∂r₁ = 2r₁ᵀ, ∂V/∂r₂ = −2r₂ᵀ.
     fn newton_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.newton_system_avx2(p, n, g) };
+        }
+        self.newton_system_body(p, n, g)
+    }
+
+    /// [`Self::newton_system`] compiled with AVX2 (no FMA: the same operations, the same answers to
+    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn newton_system_avx2(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
+        self.newton_system_body(p, n, g)
+    }
+
+    #[inline(always)]
+    fn newton_system_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
         let ni = self.inact.len();
         let dim = ni + 4 * self.k + usize::from(self.k == 2);
         self.jac[..dim * dim].iter_mut().for_each(|x| *x = 0.0);
@@ -560,6 +628,47 @@ impl Polish {
     /// current u given (the double structure has them from its iterate).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn certify_at(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.certify_at_avx2(p, n, g, eig, r, tau, w) };
+        }
+        self.certify_at_body(p, n, g, eig, r, tau, w)
+    }
+
+    /// [`Self::certify_at`] compiled with AVX2 (the same answers to the bit, see
+    /// [`lu_padded_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn certify_at_avx2(
+        &mut self,
+        p: &Problem,
+        n: &Vector3<f64>,
+        g: &Matrix3<f64>,
+        eig: &(Vector3<f64>, Matrix3<f64>),
+        r: &[Vector3<f64>],
+        tau: &[f64],
+        w: &[f64],
+    ) -> Option<f64> {
+        self.certify_at_body(p, n, g, eig, r, tau, w)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn certify_at_body(
         &mut self,
         p: &Problem,
         n: &Vector3<f64>,
@@ -1248,6 +1357,34 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> 
 
 /// [`schur_solve`] with the trailing block padded to M×M by the identity.
 fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { schur_fixed_avx2::<M>(a, b, n, ni, buf) };
+    }
+    schur_fixed_body::<M>(a, b, n, ni, buf)
+}
+
+/// [`schur_fixed`] compiled with 4-wide vectors. Without FMA (not enabled) every operation is
+/// the same IEEE operation in the same order as the SSE2 build's, so the results are the same
+/// to the bit (`avx2_kernels_agree_to_the_bit`); only fewer instructions.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn schur_fixed_avx2<const M: usize>(
+    a: &[f64],
+    b: &mut [f64],
+    n: usize,
+    ni: usize,
+    buf: &mut [f64],
+) -> Option<bool> {
+    schur_fixed_body::<M>(a, b, n, ni, buf)
+}
+
+#[inline(always)]
+fn schur_fixed_body<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
     let m = n - ni;
     if buf.len() < ni * (M + 1) {
         return None;
@@ -1288,7 +1425,10 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
         for (k, &ck) in row[..ni].iter().enumerate() {
             if ck != 0.0 {
                 gr -= ck * bd[k];
-                for (x, v) in sr.iter_mut().zip(&bi[k]) {
+                // A copy of the row of D⁻¹B: with it the update vectorises whatever the
+                // surrounding code (measured: it did not, after an unrelated change elsewhere).
+                let bk = bi[k];
+                for (x, v) in sr.iter_mut().zip(&bk) {
                     *x -= ck * v;
                 }
             }
@@ -1314,6 +1454,7 @@ fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, bu
 /// (Golub & Van Loan, Alg. 3.4.1), b overwritten by x; false if a pivot is zero or not finite.
 /// The row updates run over whole rows (the entries left of the pivot column are dead): a
 /// constant trip count, unrolled and vectorised, fewer instructions than the shrinking range.
+#[inline(always)]
 fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
     for c in 0..M {
         let mut piv = c;
@@ -1358,6 +1499,27 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
 /// [`lu_fixed`] for the n×n row-major A (n ≤ M; A left unchanged), padded with the identity
 /// (the padding's unknowns are 0 and never pivot into the rest).
 fn lu_padded<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { lu_padded_avx2::<M>(a_in, b_in, n) };
+    }
+    lu_padded_body::<M>(a_in, b_in, n)
+}
+
+/// [`lu_padded`] compiled with 4-wide vectors, the same results to the bit (see
+/// [`schur_fixed_avx2`]).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lu_padded_avx2<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
+    lu_padded_body::<M>(a_in, b_in, n)
+}
+
+#[inline(always)]
+fn lu_padded_body<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
     let mut a = [[0.0; M]; M];
     let mut b = [0.0; M];
     for r in 0..M {
@@ -1500,6 +1662,60 @@ mod tests {
                 let fd = (fp[r] - fm[r]) / (2.0 * h);
                 let an = jac[r * dim + c];
                 assert!((fd - an).abs() <= 1e-5 * (1.0 + fd.abs()), "{what}: J[{r},{c}] = {an} vs fd {fd}");
+            }
+        }
+    }
+
+    /// The AVX2 builds of the fixed-size kernels give the SSE2 builds' answers to the bit (no FMA:
+    /// the same IEEE operations in the same order), on random systems of the polish's sizes, the
+    /// Schur path with a positive diagonal leading block. Skipped where the CPU has no AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_kernels_agree_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2: nothing to compare");
+            return;
+        }
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in [4, 7, 10, 11, 16] {
+            for _ in 0..50 {
+                let a: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let (mut x1, mut x2) = (b.clone(), b.clone());
+                let ok1 =
+                    if n <= 11 { lu_padded_body::<11>(&a, &mut x1, n) } else { lu_padded_body::<16>(&a, &mut x1, n) };
+                // SAFETY: AVX2 checked above.
+                let ok2 = unsafe {
+                    if n <= 11 { lu_padded_avx2::<11>(&a, &mut x2, n) } else { lu_padded_avx2::<16>(&a, &mut x2, n) }
+                };
+                assert_eq!(ok1, ok2);
+                assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "lu n = {n}");
+            }
+        }
+        for (ni, m) in [(7, 9), (5, 9), (7, 4)] {
+            let n = ni + m;
+            for _ in 0..50 {
+                let mut a: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                for k in 0..ni {
+                    for l in 0..ni {
+                        a[k * n + l] = if k == l { 1.0 + rnd().abs() } else { 0.0 };
+                    }
+                }
+                let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let (mut x1, mut x2) = (b.clone(), b.clone());
+                let (mut s1, mut s2) = (vec![0.0; ni * (SCHUR_MAX + 1)], vec![0.0; ni * (SCHUR_MAX + 1)]);
+                let r1 = schur_fixed_body::<SCHUR_MAX>(&a, &mut x1, n, ni, &mut s1);
+                // SAFETY: AVX2 checked above.
+                let r2 = unsafe { schur_fixed_avx2::<SCHUR_MAX>(&a, &mut x2, n, ni, &mut s2) };
+                assert_eq!(r1, r2);
+                assert!(r1.is_some());
+                assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "schur {ni} + {m}");
             }
         }
     }
