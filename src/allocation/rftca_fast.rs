@@ -294,14 +294,22 @@ pub struct EarlyCrossover {
     /// 20 steps and 10 changes), which certifies from coarser points (README "The cold path,
     /// fourth round").
     pub active_set: bool,
+    /// At the first μ stage (bit 0 of `stages`, and at the start point, bit 31), where
+    /// νμ/|Φ| is about 1: the active threshold's factor in place of `active`; no attempt when
+    /// λ_max(G) at the centred point is within `first_near_double`·λ_max of the next eigenvalue
+    /// (the double structure does not certify from there, and k ≤ 2 points do not fit: the next
+    /// stage decides), and otherwise k ≤ 2 points only (no double guess; 3μ is wider than any
+    /// eigengap at that μ). README "The cold path, fifth round".
+    pub first_active: f64,
+    pub first_near_double: f64,
 }
 
 impl EarlyCrossover {
     /// The default, measured on the 400 bench problems and the paper loop (README "The cold
-    /// path, fourth round"): after the second, third and fourth μ (νμ/|Φ| = 5e-2, 2.5e-3 and
-    /// 1.25e-4), from the affine step's end, with the active-set polish.
+    /// path, fourth round" and "fifth round"): after the first four μ (νμ/|Φ| about 1, then
+    /// 5e-2, 2.5e-3 and 1.25e-4), from the affine step's end, with the active-set polish.
     pub const DEFAULT: EarlyCrossover = EarlyCrossover {
-        stages: 0b1110,
+        stages: 0b1111,
         active: 0.03,
         hard: 10.0,
         double: 3.0,
@@ -309,6 +317,8 @@ impl EarlyCrossover {
         extrapolate: true,
         retry: true,
         active_set: true,
+        first_active: 0.015,
+        first_near_double: 0.5,
     };
 }
 
@@ -821,6 +831,7 @@ impl RftcaFast {
         rho: f64,
         mu: f64,
         e: &EarlyCrossover,
+        stage: u32,
         iters: &mut u32,
         spent: &mut u32,
     ) -> Option<f64> {
@@ -832,10 +843,19 @@ impl RftcaFast {
         let n = nf + 1;
         let nu = (3 + 2 * nf) as f64;
         let gap = nu * mu / pt.objective.abs().max(1e-300);
+        let first = stage == 0 || stage == u32::MAX;
+        if first {
+            // λ_max(G) near double at the first μ (the eigendecomposition at the centred point,
+            // ascending): left to the next stage.
+            let a = self.ws.eig_x.0;
+            if a[2] - a[1] <= e.first_near_double * a[2] {
+                return None;
+            }
+        }
         let guess = polish::Guess {
-            active: e.active * gap,
+            active: if first { e.first_active } else { e.active } * gap,
             hard: e.hard * mu,
-            double: e.double * mu,
+            double: if first { 0.0 } else { e.double * mu },
             give_up: e.give_up,
             retry: e.retry,
             active_set: e.active_set,
@@ -922,7 +942,9 @@ impl RftcaFast {
             };
             // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
             let start = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0);
-            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
+            if let Some(lambda) =
+                start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, u32::MAX, &mut iters, &mut spent))
+            {
                 return (lambda, Status::Optimal, iters);
             }
             self.ws.t_gap = pt.t;
@@ -1013,7 +1035,9 @@ impl RftcaFast {
                 return (lambda, Status::Optimal, iters);
             }
             let now = early.filter(|e| e.stages & (1 << stage.min(30)) != 0);
-            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
+            if let Some(lambda) =
+                now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, stage, &mut iters, &mut spent))
+            {
                 return (lambda, Status::Optimal, iters);
             }
             stage += 1;
