@@ -101,7 +101,9 @@ fn paper_loop(af: &Airframe) -> Vec<Request> {
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let problems = rftca::bench::classified_problems(&af, 400, 7);
+    // Measurement: RFTCA_BENCH_SEED (default 7) draws another set of bench problems.
+    let seed = std::env::var("RFTCA_BENCH_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
+    let problems = rftca::bench::classified_problems(&af, 400, seed);
     if args.first().map(String::as_str) == Some("solve") {
         // Fixed-count driver for callgrind: `solve <method> <count>`.
         let method = args.get(1).map_or("rftca", String::as_str);

@@ -272,7 +272,8 @@ pub struct RftcaFast {
 
 /// When and how the barrier path tries the exact polish of `rftca_polish.rs` before it has
 /// converged (the early crossover): at the end of each μ stage s (0 = the first μ) with bit s of
-/// `stages` set, from the centred point or (`extrapolate`) the end of the affine step to μ = 0
+/// `stages` set, and with bit 31 at the start point (u pulled into the box, τ centred at μ₀),
+/// from the centred point or (`extrapolate`) the end of the affine step to μ = 0
 /// clipped to the box, with the structure read off by the thresholds active = `active`·νμ/|Φ|
 /// (fraction of the box width), hard case when τ − λ_max ≤ `hard`·μ, double λ_max when
 /// λ₁ − λ₂ ≤ `double`·μ; a run still making relative steps above 1 after `give_up` steps is
@@ -306,10 +307,11 @@ pub struct EarlyCrossover {
 
 impl EarlyCrossover {
     /// The default, measured on the 400 bench problems and the paper loop (README "The cold
-    /// path, fourth round" and "fifth round"): after the first four μ (νμ/|Φ| about 1, then
-    /// 5e-2, 2.5e-3 and 1.25e-4), from the affine step's end, with the active-set polish.
+    /// path, fourth round" and "fifth round"): from the start point (unless λ_max(G) is near
+    /// double there), then after the second, third and fourth μ (νμ/|Φ| = 5e-2, 2.5e-3 and
+    /// 1.25e-4), from the affine step's end, with the active-set polish.
     pub const DEFAULT: EarlyCrossover = EarlyCrossover {
-        stages: 0b1111,
+        stages: 1 << 31 | 0b1110,
         active: 0.03,
         hard: 10.0,
         double: 3.0,
@@ -318,7 +320,7 @@ impl EarlyCrossover {
         retry: true,
         active_set: true,
         first_active: 0.015,
-        first_near_double: 0.5,
+        first_near_double: 0.8,
     };
 }
 
