@@ -243,6 +243,9 @@ struct Point {
 pub struct RftcaFast {
     b: DMatrix<f64>,
     b_unc: Vec<DMatrix<f64>>,
+    /// Column i of B and of each Bⱼ, flat [i·(q + 1)] and [i·(q + 1) + 1 + j]: [`Self::setup`]
+    /// reads them per surface without the matrices' index checks.
+    cols: Vec<Vector3<f64>>,
     neutral: DVector<f64>,
     /// Position limits: the AMS of the direction preservation.
     u_min: DVector<f64>,
@@ -332,6 +335,12 @@ impl RftcaFast {
         Self {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
+            cols: (0..m)
+                .flat_map(|i| {
+                    let col = move |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]);
+                    std::iter::once(col(&af.b)).chain(af.b_unc.iter().map(col))
+                })
+                .collect(),
             neutral: af.u_neutral(),
             u_min: af.u_min(),
             u_max: af.u_max(),
@@ -439,14 +448,14 @@ impl RftcaFast {
         ws.nz_off.clear();
         ws.nz_off.push(0);
         ws.single = true;
-        for i in 0..m {
+        let mut k = 0;
+        for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
             let w = req.eff[i];
-            let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * (w * inv);
+            let wi = w * inv;
             if bounds.free[i] {
-                let k = ws.free.iter().position(|&f| f == i).expect("free index");
-                ws.c[k] = col(&self.b);
-                for (j, bj) in self.b_unc.iter().enumerate() {
-                    let a = col(bj);
+                ws.c[k] = cols[0] * wi;
+                for j in 0..q {
+                    let a = cols[1 + j] * wi;
                     ws.a[k * q + j] = a;
                     ws.a_nz[k * q + j] = a != Vector3::zeros();
                     if ws.a_nz[k * q + j] {
@@ -465,11 +474,12 @@ impl RftcaFast {
                 ws.hi[k] = bounds.hi[i];
                 ws.u0[k] = self.neutral[i];
                 ws.eps[k] = self.speed[i] * (self.epsilon + self.kappa * req.rho * req.rho) * inv * inv;
+                k += 1;
             } else if w != 0.0 {
                 let h = bounds.hold[i];
-                ws.n0 += col(&self.b) * h;
-                for (j, bj) in self.b_unc.iter().enumerate() {
-                    ws.m0[j] += col(bj) * h;
+                ws.n0 += cols[0] * wi * h;
+                for j in 0..q {
+                    ws.m0[j] += cols[1 + j] * wi * h;
                 }
             }
         }
