@@ -323,7 +323,7 @@ impl EarlyCrossover {
         retry: true,
         active_set: true,
         first_active: 0.015,
-        first_near_double: 0.8,
+        first_near_double: 0.7,
     };
 }
 
