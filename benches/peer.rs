@@ -20,7 +20,7 @@
 use nalgebra::DVector;
 use rftca::airframe::Airframe;
 use rftca::allocation::pinv::Pinv;
-use rftca::allocation::rftca_fast::RftcaFast;
+use rftca::allocation::rftca_fast::{EarlyCrossover, RftcaFast};
 use rftca::allocation::wls::{DEFAULT_GAMMA, Wls};
 use rftca::allocation::{Allocation, Allocator, Bounds, Method, Request};
 use rftca::bench::Class;
@@ -137,7 +137,9 @@ fn loop_requests(af: &Airframe) -> Vec<Request> {
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let problems = rftca::bench::classified_problems(&af, 400, 7);
+    // Measurement: RFTCA_BENCH_SEED (default 7) draws another set of bench problems.
+    let seed = std::env::var("RFTCA_BENCH_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
+    let problems = rftca::bench::classified_problems(&af, 400, seed);
     if args.first().map(String::as_str) == Some("solve") {
         // Fixed-count driver for callgrind: `solve <method> <count>`.
         let method = args.get(1).map_or("rftca", String::as_str);
@@ -155,10 +157,11 @@ fn main() {
         let (mut cold, mut warm) =
             (RftcaFast::new(&af).with_warm_start(false), RftcaFast::new(&af).with_warm_start(true));
         let mut barrier = RftcaFast::new(&af).with_warm_start(false).with_early_crossover(None);
-        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate,retry,active_set" (0: off).
+        // Measurement: RFTCA_EARLY="stages,active,hard,double,give_up,extrapolate,retry,active_set,first_active,first_near_double"
+        // (0: off; the last two default to EarlyCrossover::DEFAULT's).
         if let Ok(e) = std::env::var("RFTCA_EARLY") {
             let v: Vec<f64> = e.split(',').map(|x| x.parse().expect("RFTCA_EARLY: numbers")).collect();
-            let early = (v[0] != 0.0).then(|| rftca::allocation::rftca_fast::EarlyCrossover {
+            let early = (v[0] != 0.0).then(|| EarlyCrossover {
                 stages: v[0] as u32,
                 active: v[1],
                 hard: v[2],
@@ -167,6 +170,8 @@ fn main() {
                 extrapolate: v[5] != 0.0,
                 retry: v.get(6).is_none_or(|&r| r != 0.0),
                 active_set: v.get(7).is_none_or(|&r| r != 0.0),
+                first_active: v.get(8).copied().unwrap_or(EarlyCrossover::DEFAULT.first_active),
+                first_near_double: v.get(9).copied().unwrap_or(EarlyCrossover::DEFAULT.first_near_double),
             });
             cold = cold.with_early_crossover(early);
             warm = warm.with_early_crossover(early);

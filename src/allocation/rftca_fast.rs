@@ -243,6 +243,9 @@ struct Point {
 pub struct RftcaFast {
     b: DMatrix<f64>,
     b_unc: Vec<DMatrix<f64>>,
+    /// Column i of B and of each Bⱼ, flat [i·(q + 1)] and [i·(q + 1) + 1 + j]: [`Self::setup`]
+    /// reads them per surface without the matrices' index checks.
+    cols: Vec<Vector3<f64>>,
     neutral: DVector<f64>,
     /// Position limits: the AMS of the direction preservation.
     u_min: DVector<f64>,
@@ -272,7 +275,8 @@ pub struct RftcaFast {
 
 /// When and how the barrier path tries the exact polish of `rftca_polish.rs` before it has
 /// converged (the early crossover): at the end of each μ stage s (0 = the first μ) with bit s of
-/// `stages` set, from the centred point or (`extrapolate`) the end of the affine step to μ = 0
+/// `stages` set, and with bit 31 at the start point (u pulled into the box, τ centred at μ₀),
+/// from the centred point or (`extrapolate`) the end of the affine step to μ = 0
 /// clipped to the box, with the structure read off by the thresholds active = `active`·νμ/|Φ|
 /// (fraction of the box width), hard case when τ − λ_max ≤ `hard`·μ, double λ_max when
 /// λ₁ − λ₂ ≤ `double`·μ; a run still making relative steps above 1 after `give_up` steps is
@@ -294,14 +298,23 @@ pub struct EarlyCrossover {
     /// 20 steps and 10 changes), which certifies from coarser points (README "The cold path,
     /// fourth round").
     pub active_set: bool,
+    /// At the first μ stage (bit 0 of `stages`, and at the start point, bit 31), where
+    /// νμ/|Φ| is about 1: the active threshold's factor in place of `active`; no attempt when
+    /// λ_max(G) at the centred point is within `first_near_double`·λ_max of the next eigenvalue
+    /// (the double structure does not certify from there, and k ≤ 2 points do not fit: the next
+    /// stage decides), and otherwise k ≤ 2 points only (no double guess; 3μ is wider than any
+    /// eigengap at that μ). README "The cold path, fifth round".
+    pub first_active: f64,
+    pub first_near_double: f64,
 }
 
 impl EarlyCrossover {
     /// The default, measured on the 400 bench problems and the paper loop (README "The cold
-    /// path, fourth round"): after the second, third and fourth μ (νμ/|Φ| = 5e-2, 2.5e-3 and
+    /// path, fourth round" and "fifth round"): from the start point (unless λ_max(G) is near
+    /// double there), then after the second, third and fourth μ (νμ/|Φ| = 5e-2, 2.5e-3 and
     /// 1.25e-4), from the affine step's end, with the active-set polish.
     pub const DEFAULT: EarlyCrossover = EarlyCrossover {
-        stages: 0b1110,
+        stages: 1 << 31 | 0b1110,
         active: 0.03,
         hard: 10.0,
         double: 3.0,
@@ -309,6 +322,8 @@ impl EarlyCrossover {
         extrapolate: true,
         retry: true,
         active_set: true,
+        first_active: 0.015,
+        first_near_double: 0.7,
     };
 }
 
@@ -320,6 +335,12 @@ impl RftcaFast {
         Self {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
+            cols: (0..m)
+                .flat_map(|i| {
+                    let col = move |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]);
+                    std::iter::once(col(&af.b)).chain(af.b_unc.iter().map(col))
+                })
+                .collect(),
             neutral: af.u_neutral(),
             u_min: af.u_min(),
             u_max: af.u_max(),
@@ -427,14 +448,14 @@ impl RftcaFast {
         ws.nz_off.clear();
         ws.nz_off.push(0);
         ws.single = true;
-        for i in 0..m {
+        let mut k = 0;
+        for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
             let w = req.eff[i];
-            let col = |mat: &DMatrix<f64>| Vector3::new(mat[(0, i)], mat[(1, i)], mat[(2, i)]) * (w * inv);
+            let wi = w * inv;
             if bounds.free[i] {
-                let k = ws.free.iter().position(|&f| f == i).expect("free index");
-                ws.c[k] = col(&self.b);
-                for (j, bj) in self.b_unc.iter().enumerate() {
-                    let a = col(bj);
+                ws.c[k] = cols[0] * wi;
+                for j in 0..q {
+                    let a = cols[1 + j] * wi;
                     ws.a[k * q + j] = a;
                     ws.a_nz[k * q + j] = a != Vector3::zeros();
                     if ws.a_nz[k * q + j] {
@@ -453,11 +474,12 @@ impl RftcaFast {
                 ws.hi[k] = bounds.hi[i];
                 ws.u0[k] = self.neutral[i];
                 ws.eps[k] = self.speed[i] * (self.epsilon + self.kappa * req.rho * req.rho) * inv * inv;
+                k += 1;
             } else if w != 0.0 {
                 let h = bounds.hold[i];
-                ws.n0 += col(&self.b) * h;
-                for (j, bj) in self.b_unc.iter().enumerate() {
-                    ws.m0[j] += col(bj) * h;
+                ws.n0 += cols[0] * wi * h;
+                for j in 0..q {
+                    ws.m0[j] += cols[1 + j] * wi * h;
                 }
             }
         }
@@ -821,6 +843,7 @@ impl RftcaFast {
         rho: f64,
         mu: f64,
         e: &EarlyCrossover,
+        stage: u32,
         iters: &mut u32,
         spent: &mut u32,
     ) -> Option<f64> {
@@ -832,10 +855,19 @@ impl RftcaFast {
         let n = nf + 1;
         let nu = (3 + 2 * nf) as f64;
         let gap = nu * mu / pt.objective.abs().max(1e-300);
+        let first = stage == 0 || stage == u32::MAX;
+        if first {
+            // λ_max(G) near double at the first μ (the eigendecomposition at the centred point,
+            // ascending): left to the next stage.
+            let a = self.ws.eig_x.0;
+            if a[2] - a[1] <= e.first_near_double * a[2] {
+                return None;
+            }
+        }
         let guess = polish::Guess {
-            active: e.active * gap,
+            active: if first { e.first_active } else { e.active } * gap,
             hard: e.hard * mu,
-            double: e.double * mu,
+            double: if first { 0.0 } else { e.double * mu },
             give_up: e.give_up,
             retry: e.retry,
             active_set: e.active_set,
@@ -922,7 +954,9 @@ impl RftcaFast {
             };
             // Bit 31: from the start point itself (the nominal minimum-norm u, τ centred).
             let start = early.filter(|e| iters == 0 && e.stages & (1 << 31) != 0);
-            if let Some(lambda) = start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
+            if let Some(lambda) =
+                start.and_then(|e| self.early_crossover(&pt, rho, mu, &e, u32::MAX, &mut iters, &mut spent))
+            {
                 return (lambda, Status::Optimal, iters);
             }
             self.ws.t_gap = pt.t;
@@ -1013,7 +1047,9 @@ impl RftcaFast {
                 return (lambda, Status::Optimal, iters);
             }
             let now = early.filter(|e| e.stages & (1 << stage.min(30)) != 0);
-            if let Some(lambda) = now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, &mut iters, &mut spent)) {
+            if let Some(lambda) =
+                now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, stage, &mut iters, &mut spent))
+            {
                 return (lambda, Status::Optimal, iters);
             }
             stage += 1;
