@@ -98,6 +98,54 @@ fn paper_loop(af: &Airframe) -> Vec<Request> {
         .collect()
 }
 
+/// The requests of the gateway bench's step loop (`gateway/benches/turnaround.rs`), replayed in
+/// order: `FlightControl` with RFTCA and FDI off against the ADMIRE plant with physical actuators
+/// (w variance 0.3, seed 1, θ = 0), references α 4°/0, p ±3°/s square waves switching every 200
+/// samples, the commands sent as the gateway sends them (u / full scale in f32). All 3,200 samples
+/// (the bench's 200 warm-up ones included); the only difference from the gateway is the state's
+/// MAVLink round trip (f32 attitude and rates).
+fn step_loop(af: &Airframe) -> Vec<Request> {
+    use rftca::controller::VirtualController;
+    use rftca::flight_control::FlightControl;
+    use rftca::simulation::plant::Plant;
+    let ctrl = VirtualController::from_airframe(af).expect("controller");
+    let mut fc = FlightControl::new(af, ctrl, Method::Rftca);
+    let mut plant = Plant::new(af, &vec![0.0; af.b_unc.len()], 0.3, 1).expect("plant");
+    let scale: Vec<f64> = af.surfaces.iter().map(|x| x.min.abs().max(x.max.abs())).collect();
+    let eff = DVector::from_element(af.n_surfaces(), 1.0);
+    let mut prev = af.u_neutral();
+    let rho = fc.rho;
+    let mut reqs = Vec::with_capacity(3200);
+    for k in 0..3200 {
+        let on = (k / 200) % 2 == 0;
+        let r = DVector::from_vec(vec![if on { 4.0 } else { 0.0 }, 0.0, if on { 3.0 } else { -3.0 }]);
+        let out = fc.step(&plant.x, &r, &eff).expect("step");
+        reqs.push(Request { d_des: out.d_des.clone(), eff: eff.clone(), rho, u_prev: Some(prev.clone()) });
+        prev.copy_from(&out.allocation.u);
+        let u = DVector::from_fn(af.n_surfaces(), |i, _| f64::from((prev[i] / scale[i]) as f32) * scale[i]);
+        plant.step(&u, &eff);
+    }
+    reqs
+}
+
+/// Newton steps per solve: mean, p99, max and a histogram (bins of 5 steps), as the driver prints them.
+fn step_summary(steps: &[u32]) -> String {
+    let mut v: Vec<f64> = steps.iter().map(|&s| f64::from(s)).collect();
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (p99, max) = (pct(&mut v, 0.99), v.last().copied().unwrap_or(0.0));
+    let mut bins = [0usize; 12];
+    for &s in steps {
+        bins[(s as usize / 5).min(11)] += 1;
+    }
+    let hist: Vec<String> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| **n > 0)
+        .map(|(b, n)| if b == 11 { format!("55+: {n}") } else { format!("{}-{}: {n}", 5 * b, 5 * b + 4) })
+        .collect();
+    format!("mean {mean:.2}, p99 {p99}, max {max}; histogram {}", hist.join(", "))
+}
+
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -109,7 +157,13 @@ fn main() {
         let class = args.get(3).cloned();
         let set: Vec<&Request> =
             problems.iter().filter(|(c, _)| class.as_deref().is_none_or(|n| n == c.name())).map(|(_, r)| r).collect();
-        let lp = if method.starts_with("loop") { paper_loop(&af) } else { Vec::new() };
+        let lp = if method.starts_with("loop-step") {
+            step_loop(&af)
+        } else if method.starts_with("loop") {
+            paper_loop(&af)
+        } else {
+            Vec::new()
+        };
         let mut out = Allocation::neutral(&af);
         let mut bounds = Bounds::new(&af, set[0]);
         let (mut cold, mut warm) =
@@ -140,13 +194,16 @@ fn main() {
             Vec::new()
         };
         let mut steps = 0u64;
+        let mut per_solve = Vec::with_capacity(count);
+        // `STEP_TRACE=1`: one line per loop solve (k, Newton steps, warm failure, |d_des|, |Δd_des|).
+        let trace = std::env::var_os("STEP_TRACE").is_some() && !lp.is_empty();
         for k in 0..count {
             let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
             bounds.update(&af, req);
             match method {
-                "rftca" | "loop-cold" => cold.solve_into(req, &bounds, &mut out),
+                "rftca" | "loop-cold" | "loop-step-cold" => cold.solve_into(req, &bounds, &mut out),
                 "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
-                "loop-warm" => warm.solve_into(req, &bounds, &mut out),
+                "loop-warm" | "loop-step" => warm.solve_into(req, &bounds, &mut out),
                 "wls" => wls.solve_into(req, &bounds, &mut out),
                 "pinv" => pinv.solve_into(req, &bounds, &mut out),
                 "lambda" => {
@@ -159,9 +216,24 @@ fn main() {
             }
             black_box(&out);
             steps += out.iterations as u64;
+            per_solve.push(out.iterations);
+            if trace {
+                let j = k % lp.len();
+                let dd = if j > 0 { (&req.d_des - &lp[j - 1].d_des).norm() } else { 0.0 };
+                let s = if method.ends_with("cold") { &cold } else { &warm };
+                eprintln!(
+                    "trace {j} {} {:?} {:.3} {:.3} {:?}",
+                    out.iterations,
+                    s.last_warm_failure(),
+                    req.d_des.norm(),
+                    dd,
+                    out.status
+                );
+            }
         }
         if count > 0 {
             eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
+            eprintln!("Newton steps per solve: {}", step_summary(&per_solve));
             eprintln!("polish: {:?}", cold.polish_stats());
             eprintln!("warm polish: {:?}", warm.polish_stats());
         }
