@@ -119,6 +119,12 @@ impl FlightControl {
         }
     }
 
+    /// The allocation request of the last step (d_des less the offset moment, the effectiveness
+    /// given, u(k−1)): what the allocator was asked (the `peer` bench driver replays them).
+    pub fn request(&self) -> &Request {
+        &self.req
+    }
+
     pub fn airframe(&self) -> &Airframe {
         &self.af
     }
