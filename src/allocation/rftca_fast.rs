@@ -775,27 +775,23 @@ impl RftcaFast {
     /// Solve the reduced problem; leaves u_free in `ws.x` and returns (λ, status, Newton steps).
     ///
     /// With the warm start on, the exact polish from the previous answer first
-    /// (`rftca_polish.rs`); if it is not certified, the cold barrier path answers (the
-    /// failed polish's steps are counted too) and its answer is polished for the next call.
+    /// (`rftca_polish.rs`); if it is not certified, the cold barrier path answers, with its early
+    /// crossover (the failed polish's steps are counted too, and against [`EARLY_SPENT`]), and
+    /// its answer is polished for the next call. (Session 7 ran the barrier to its end after a
+    /// failed polish, from the paper loop, where the early crossover certified 0 of 112 such
+    /// solves; at the gateway's reference steps it certifies most of them: README "Gateway",
+    /// session 8.)
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
         let mut spent = 0;
-        let mut early = self.early;
         if self.warm_start {
             // The exact warm path first ([`polish`]); the cold solve answers if it is not certified.
-            let attempts = self.polish.stats.attempts;
             match self.polish_warm(req.rho) {
                 Ok(out) => return out,
                 Err(steps) => spent = steps,
             }
-            if self.polish.stats.attempts > attempts {
-                // Where the polish from the previous answer failed, the early crossover nearly
-                // always does too (measured in the paper loop: 0 of 112 such solves): the barrier
-                // to its end, then the crossover.
-                early = None;
-            }
         }
-        let out = self.centre_path(req.rho, early);
+        let out = self.centre_path(req.rho, self.early, spent);
         if self.polish.last.is_some() {
             // The early crossover answered (certified).
             return (out.0, out.1, out.2 + spent);
@@ -873,7 +869,14 @@ impl RftcaFast {
 
     /// Path following from the cold start (the nominal minimum-norm point), with the crossover
     /// tried early as `early` says.
-    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>) -> (f64, Status, u32) {
+    ///
+    /// `spent`: Newton steps of a failed warm solve before it, which count against the early
+    /// crossovers' [`EARLY_SPENT`] as their own failed steps do, so that a fallback's
+    /// uncertified steps stay bounded (measured on the gateway's step loop, `peer` driver
+    /// `loop-step`: the early crossover in the fallbacks takes the Newton steps' p99 from 43 to
+    /// 22; without this bound a failed homotopy followed by failed early attempts reached 79
+    /// steps, with it 61).
+    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
         {
@@ -905,7 +908,7 @@ impl RftcaFast {
         let mut mu = (pt0.objective.abs() + 1e-6) / nu;
         let mut iters = 0u32;
         // Steps spent in early crossovers that were not certified ([`EARLY_SPENT`]).
-        let mut spent = 0u32;
+        let mut spent = spent;
         let mut floored = false;
         let mut mu_prev = mu;
         let mut stage = 0u32;

@@ -72,6 +72,13 @@ const DIVERGING_STEP: f64 = 1.0;
 /// run's included), and the smallest step in s.
 const HOMOTOPY_STEPS: u32 = 20;
 const HOMOTOPY_MIN_STEP: f64 = 1.0 / 8.0;
+/// Failed stages (the first run's included) after which the homotopy is left for the cold solve
+/// with its early crossover. Measured on the gateway's step loop (`peer` driver `loop-step`,
+/// estimator on; README "Gateway", session 8): where the homotopy fails, its stages stall at a
+/// structure or active-set change (a canard's rate bound, λ_max turning double) and halving the
+/// step in s does not pass it, while a cold solve there takes 8–20 steps; the homotopies that
+/// answer mostly need one failed stage.
+const HOMOTOPY_FAILS: u32 = 2;
 /// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
 /// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
 /// (measured in the paper loops: p99 of the Newton steps per solve 16 → 14–15, `loop-warm`
@@ -759,7 +766,7 @@ impl Polish {
     /// fractions say. A stage that fails in a way that says its structure is wrong
     /// ([`structural`]) is tried once more in the other one (k ≤ 2 points ↔ the double
     /// λ_max); otherwise the step in s is halved, down to [`HOMOTOPY_MIN_STEP`], within
-    /// [`HOMOTOPY_STEPS`] Newton steps in all. Only the last stage, s = 1, answers, with p's own
+    /// [`HOMOTOPY_STEPS`] Newton steps and [`HOMOTOPY_FAILS`] failed stages in all. Only the last stage, s = 1, answers, with p's own
     /// certificate: the homotopy only finds the start. `self.fail` is left at the first run's
     /// failure (for [`WarmFailure`]).
     fn homotopy(&mut self, p: &Problem, inner: &Inner, steps: &mut u32) -> Option<f64> {
@@ -775,6 +782,7 @@ impl Polish {
         let mut saved = *inner;
         let (mut s, mut h) = (0.0f64, 1.0f64);
         let (mut out, mut first, mut switched, mut init_double) = (None, None, false, false);
+        let mut fails = 0u32;
         while *steps < HOMOTOPY_STEPS {
             let t = (s + h).min(1.0);
             // The state's place in its stage box, the same fraction in the next stage's box: an
@@ -826,6 +834,10 @@ impl Polish {
                 self.hom.u[..nf].copy_from_slice(&self.u[..nf]);
                 self.hom.act[..nf].copy_from_slice(&self.act[..nf]);
                 continue;
+            }
+            fails += 1;
+            if fails >= HOMOTOPY_FAILS {
+                break;
             }
             // Back to the last stage's solution: in the other structure, or with half the step.
             if structural(self.fail) && !switched {
