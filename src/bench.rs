@@ -252,3 +252,40 @@ pub fn export(af: &Airframe, problems: &[(Class, Request)]) -> Export {
             .collect(),
     }
 }
+
+/// The requests of the gateway bench's step loop (`gateway/benches/turnaround.rs`), replayed in
+/// order: `FlightControl` with RFTCA against the ADMIRE plant with physical actuators (w variance
+/// 0.3, seed 1, θ = 0), references α 4°/0, p ±3°/s square waves switching every 200 samples, the
+/// commands sent as the gateway sends them (u / full scale in f32), the estimator on (`fdi`, the
+/// gateway's default: d_des less the declared surfaces' offset, eff = the estimate, u(k−1) with
+/// the excitation) or off. Steps whose Newton method falls back from the warm start cluster at
+/// the references' edges (README "Gateway", session 8). All 3,200 samples (the bench's 200 warm-up ones included); the only
+/// difference from the gateway is the state's MAVLink round trip (f32 attitude and rates).
+pub fn step_loop(af: &Airframe, fdi: bool) -> Vec<Request> {
+    use crate::controller::VirtualController;
+    use crate::fdi::FdiConfig;
+    use crate::flight_control::FlightControl;
+    use crate::simulation::plant::Plant;
+    let ctrl = VirtualController::from_airframe(af).expect("the airframe's controller");
+    let mut fc = FlightControl::new(af, ctrl, Method::Rftca);
+    if fdi {
+        fc.enable_fdi(FdiConfig::for_airframe(af));
+    }
+    let mut plant = Plant::new(af, &vec![0.0; af.b_unc.len()], 0.3, 1).expect("the bench plant");
+    let scale: Vec<f64> = af.surfaces.iter().map(|x| x.min.abs().max(x.max.abs())).collect();
+    let ones = DVector::from_element(af.n_surfaces(), 1.0);
+    let none = vec![None; af.n_surfaces()];
+    let mut reqs = Vec::with_capacity(3200);
+    for k in 0..3200 {
+        let on = (k / 200) % 2 == 0;
+        let r = DVector::from_vec(vec![if on { 4.0 } else { 0.0 }, 0.0, if on { 3.0 } else { -3.0 }]);
+        let u = fc.step_fdi_command(&plant.x, &r, &none, None).expect("a valid step").allocation.u.clone();
+        reqs.push(fc.request().clone());
+        // As the gateway: the command sent is told to the estimator, then its bank runs.
+        fc.commanded(&u);
+        fc.finish_fdi();
+        let sent = DVector::from_fn(af.n_surfaces(), |i, _| f64::from((u[i] / scale[i]) as f32) * scale[i]);
+        plant.step(&sent, &ones);
+    }
+    reqs
+}

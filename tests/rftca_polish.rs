@@ -8,7 +8,9 @@
 //! - Warm answers equal cold ones (the barrier alone) to the cold path's tolerance on the
 //!   paper's closed loop (fault cases none, 1, 2: 6,003 solves in order), with the warm path's
 //!   acceptance rate and Newton steps reported, the double-λ_max steps (the moment system of
-//!   `rftca_double`) among them.
+//!   `rftca_double`) among them; and on the gateway bench's step loop (square-wave
+//!   references, estimator on and off: 6,400 solves), whose reference edges send the warm path
+//!   to the cold solve with its early crossover.
 
 mod common;
 use common::paper_requests;
@@ -213,6 +215,45 @@ fn warm_equals_cold_on_the_paper_loop() {
             "{} double-case warm answers",
             st.double_accepted
         );
+    }
+}
+
+/// Warm = cold on the gateway bench's step loop (`rftca::bench::step_loop`, estimator on and
+/// off): at its reference edges the warm path fails and the cold solve answers with its early
+/// crossover after the failed homotopy (`RftcaFast::run`), so this is where that path is checked.
+#[test]
+fn warm_equals_cold_on_the_step_loop() {
+    let af = Airframe::admire();
+    let e = Effectiveness::of(&af);
+    for fdi in [true, false] {
+        let reqs = rftca::bench::step_loop(&af, fdi);
+        let mut warm = RftcaFast::new(&af).with_warm_start(true);
+        let mut cold = RftcaFast::new(&af).with_warm_start(false);
+        let (mut fallbacks, mut max_dj) = (0u64, 0.0f64);
+        for req in &reqs {
+            let before = warm.polish_stats();
+            let w = warm.allocate(&af, req).unwrap();
+            let c = cold.allocate(&af, req).unwrap();
+            assert_eq!(w.status, Status::Optimal);
+            assert_eq!(c.status, Status::Optimal);
+            let after = warm.polish_stats();
+            fallbacks += (after.attempts - before.attempts) - (after.accepted - before.accepted);
+            let j = objective(&af, req);
+            let (jw, jc) = (j(&w.u), j(&c.u));
+            // As on the paper loop: both within the cold path's gap bound of the optimum.
+            let tol = 4e-11 + 1e-8 * jc.abs();
+            assert!((jw - jc).abs() <= tol, "J warm {jw} vs cold {jc} ({req:?})");
+            max_dj = max_dj.max((jw - jc).abs() / jc.abs().max(1e-300));
+            let r2 = e.squared_residual(&req.eff, req.rho, &w.u, &req.d_des);
+            assert!(
+                r2 <= w.lambda + 1e-12 * (1.0 + r2) && w.lambda - r2 <= 1e-9 * (1.0 + r2),
+                "λ {} vs {r2}",
+                w.lambda
+            );
+        }
+        eprintln!("step loop (FDI {fdi}): {} solves, {fallbacks} warm fallbacks, max |ΔJ|/J {max_dj:.2e}", reqs.len());
+        // The 15 reference edges at least (k mod 200 = 0) fall back: the path is exercised.
+        assert!(fallbacks >= 15, "{fallbacks} fallbacks");
     }
 }
 
