@@ -4,11 +4,15 @@
 //! ```sh
 //! cargo bench --bench peer                                 # table: median / p99 per class
 //! target/release/deps/peer-… solve wls 2000               # 2000 solves of one method (scripts/bench-callgrind)
+//! STEP_TRACE=1 target/release/deps/peer-… solve loop-step 3200  # one line per solve: k, steps, warm failure
 //! ```
 //!
 //! Problems: the bench classes of `rftca::bench` (inside, saturating, unattainable,
 //! rate-limited), and for the in-loop RFTCA rows the requests of the paper's closed loop
-//! (fault case 1, physical actuators, rate windows), solved in order cold and warm.
+//! (fault case 1, physical actuators, rate windows), solved in order cold and warm, and of the
+//! gateway bench's step loop (`rftca::bench::step_loop`: square-wave references; `loop-step`
+//! with the estimator on as the gateway runs by default, `loop-step-nofdi` without, and their
+//! `-cold` variants).
 //!
 //! The peer is posed as the project's `wls` poses its problem: min ‖A u − b‖², A = [√γ BW; I],
 //! b = [√γ d_des; u_h] with γ = 1e6 and u_h the held position, over all 7 surfaces with
@@ -293,6 +297,32 @@ fn main() {
         let max_steps = steps.iter().copied().fold(0.0, f64::max);
         loop_rows.push((warm, pct(&mut t, 0.5), pct(&mut t, 0.99), mean_steps, max_steps));
     }
+    // The gateway bench's step loop (square-wave references), warm with the estimator on and
+    // off, and cold: median / p99 / max µs and the Newton steps' mean / p99 / max.
+    let mut step_rows = Vec::new();
+    for (name, fdi, warm) in
+        [("warm, FDI on", true, true), ("warm, FDI off", false, true), ("cold, FDI on", true, false)]
+    {
+        let reqs = rftca::bench::step_loop(&af, fdi);
+        let mut s = RftcaFast::new(&af).with_warm_start(warm);
+        let (mut t, mut steps) = (Vec::new(), Vec::new());
+        for rep in 0..repeats {
+            s.reset_warm_start();
+            for req in &reqs {
+                let t0 = Instant::now();
+                bounds.update(&af, req);
+                s.solve_into(req, &bounds, &mut out);
+                t.push(t0.elapsed().as_secs_f64() * 1e6);
+                if rep == 0 {
+                    steps.push(f64::from(out.iterations));
+                }
+            }
+        }
+        let mean_steps = steps.iter().sum::<f64>() / steps.len() as f64;
+        let (med, p99, max) = (pct(&mut t, 0.5), pct(&mut t, 0.99), t[t.len() - 1]);
+        let (sp99, smax) = (pct(&mut steps, 0.99), steps[steps.len() - 1]);
+        step_rows.push((name, reqs.len(), med, p99, max, mean_steps, sp99, smax));
+    }
     println!("| method | inside | saturating | unattainable | rate-limited | all (median / p99 µs) |");
     println!("|---|---:|---:|---:|---:|---:|");
     for (m, name) in names.iter().enumerate() {
@@ -310,6 +340,14 @@ fn main() {
     println!("|---|---:|---:|---:|---:|");
     for (warm, med, p99, ms, xs) in loop_rows {
         println!("| {} | {med:.2} | {p99:.2} | {ms:.2} | {xs} |", if warm { "warm" } else { "cold" });
+    }
+    println!();
+    println!(
+        "| RFTCA in the gateway's step loop | requests | median µs | p99 µs | max µs | Newton steps mean | p99 | max |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    for (name, n, med, p99, max, ms, sp99, smax) in step_rows {
+        println!("| {name} | {n} | {med:.2} | {p99:.2} | {max:.2} | {ms:.2} | {sp99} | {smax} |");
     }
     println!();
     println!(
