@@ -791,7 +791,9 @@ impl RftcaFast {
                 Err(steps) => spent = steps,
             }
         }
-        let out = self.centre_path(req.rho, self.early, spent);
+        // A failed warm solve's steps count against the early crossovers' budget, leaving them
+        // one attempt at least (`loop-step`: solves of 40 steps or more 17 → 11 with the rest).
+        let out = self.centre_path(req.rho, self.early, spent.min(EARLY_SPENT - 1));
         if self.polish.last.is_some() {
             // The early crossover answered (certified).
             return (out.0, out.1, out.2 + spent);

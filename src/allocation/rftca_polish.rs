@@ -77,7 +77,11 @@ const HOMOTOPY_MIN_STEP: f64 = 1.0 / 8.0;
 /// estimator on; README "Gateway", session 8): where the homotopy fails, its stages stall at a
 /// structure or active-set change (a canard's rate bound, λ_max turning double) and halving the
 /// step in s does not pass it, while a cold solve there takes 8–20 steps; the homotopies that
-/// answer mostly need one failed stage.
+/// answer mostly need one failed stage. A first run that fails by spending its step budget
+/// (oscillating, measured: a canard crossing its rate bound and back at each step, where the
+/// optimum's λ_max is double) leaves at once: halving the step in s gives the same oscillation
+/// (`loop-step`: solves of 40 Newton steps or more 17 → 8, 73,334 → 72,499 instructions per
+/// solve; paper loop warm 58,221 → 58,421).
 const HOMOTOPY_FAILS: u32 = 2;
 /// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
 /// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
@@ -836,7 +840,8 @@ impl Polish {
                 continue;
             }
             fails += 1;
-            if fails >= HOMOTOPY_FAILS {
+            if fails >= HOMOTOPY_FAILS || (fails == 1 && self.fail == WarmFailure::Budget) {
+                // Left for the cold solve ([`HOMOTOPY_FAILS`]).
                 break;
             }
             // Back to the last stage's solution: in the other structure, or with half the step.
