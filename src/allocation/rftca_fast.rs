@@ -779,8 +779,8 @@ impl RftcaFast {
     /// crossover (the failed polish's steps are counted too, and against [`EARLY_SPENT`]), and
     /// its answer is polished for the next call. (Session 7 ran the barrier to its end after a
     /// failed polish, from the paper loop, where the early crossover certified 0 of 112 such
-    /// solves; at the gateway's reference steps it certifies most of them: README "Gateway",
-    /// session 8.)
+    /// solves; at the gateway's reference steps a cold solve with it takes 8–20 Newton steps
+    /// where the failed warm solve had spent 18–29: README "Gateway", session 8.)
     fn run(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) -> (f64, Status, u32) {
         self.setup(req, bounds, d);
         let mut spent = 0;

@@ -770,9 +770,9 @@ impl Polish {
     /// fractions say. A stage that fails in a way that says its structure is wrong
     /// ([`structural`]) is tried once more in the other one (k ≤ 2 points ↔ the double
     /// λ_max); otherwise the step in s is halved, down to [`HOMOTOPY_MIN_STEP`], within
-    /// [`HOMOTOPY_STEPS`] Newton steps and [`HOMOTOPY_FAILS`] failed stages in all. Only the last stage, s = 1, answers, with p's own
-    /// certificate: the homotopy only finds the start. `self.fail` is left at the first run's
-    /// failure (for [`WarmFailure`]).
+    /// [`HOMOTOPY_STEPS`] Newton steps and [`HOMOTOPY_FAILS`] failed stages in all. Only the
+    /// last stage, s = 1, answers, with p's own certificate: the homotopy only finds the start.
+    /// `self.fail` is left at the first run's failure (for [`WarmFailure`]).
     fn homotopy(&mut self, p: &Problem, inner: &Inner, steps: &mut u32) -> Option<f64> {
         let nf = p.nf();
         let mut lo_s = std::mem::take(&mut self.hom.stage_lo);
