@@ -6,11 +6,15 @@
 //! target/release/deps/peer-… solve wls 2000               # 2000 solves of one method (scripts/bench-callgrind)
 //! RFTCA_LOOP=/tmp/loop.txt RFTCA_DUMP=/tmp/u.txt …/peer-… solve loop-warm 2001   # the loop's requests
 //!                                                          # recorded once, replayed; every u written
+//! STEP_TRACE=1 target/release/deps/peer-… solve loop-step 3200  # one line per solve: k, steps, warm failure
 //! ```
 //!
 //! Problems: the bench classes of `rftca::bench` (inside, saturating, unattainable,
 //! rate-limited), and for the in-loop RFTCA rows the requests of the paper's closed loop
-//! (fault case 1, physical actuators, rate windows), solved in order cold and warm.
+//! (fault case 1, physical actuators, rate windows), solved in order cold and warm, and of the
+//! gateway bench's step loop (`rftca::bench::step_loop`: square-wave references; `loop-step`
+//! with the estimator on as the gateway runs by default, `loop-step-nofdi` without, and their
+//! `-cold` variants).
 //!
 //! The peer is posed as the project's `wls` poses its problem: min ‖A u − b‖², A = [√γ BW; I],
 //! b = [√γ d_des; u_h] with γ = 1e6 and u_h the held position, over all 7 surfaces with
@@ -134,6 +138,24 @@ fn loop_requests(af: &Airframe) -> Vec<Request> {
     lp
 }
 
+/// Newton steps per solve: mean, p99, max and a histogram (bins of 5 steps), as the driver prints them.
+fn step_summary(steps: &[u32]) -> String {
+    let mut v: Vec<f64> = steps.iter().map(|&s| f64::from(s)).collect();
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (p99, max) = (pct(&mut v, 0.99), v.last().copied().unwrap_or(0.0));
+    let mut bins = [0usize; 12];
+    for &s in steps {
+        bins[(s as usize / 5).min(11)] += 1;
+    }
+    let hist: Vec<String> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| **n > 0)
+        .map(|(b, n)| if b == 11 { format!("55+: {n}") } else { format!("{}-{}: {n}", 5 * b, 5 * b + 4) })
+        .collect();
+    format!("mean {mean:.2}, p99 {p99}, max {max}; histogram {}", hist.join(", "))
+}
+
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -150,7 +172,13 @@ fn main() {
         // RFTCA_LOOP=FILE: the paper loop's requests read from FILE, or recorded there when it
         // does not exist (so two builds answer the same requests: the recording itself runs the
         // warm allocator, whose roundoff moves the later d_des); RFTCA_DUMP=FILE: every solve's u.
-        let lp = if method.starts_with("loop") { loop_requests(&af) } else { Vec::new() };
+        let lp = if method.starts_with("loop-step") {
+            rftca::bench::step_loop(&af, !method.contains("nofdi"))
+        } else if method.starts_with("loop") {
+            loop_requests(&af)
+        } else {
+            Vec::new()
+        };
         let mut dump = std::env::var("RFTCA_DUMP").ok().map(|f| std::fs::File::create(f).expect("RFTCA_DUMP"));
         let mut out = Allocation::neutral(&af);
         let mut bounds = Bounds::new(&af, set[0]);
@@ -185,13 +213,18 @@ fn main() {
             Vec::new()
         };
         let mut steps = 0u64;
+        let mut per_solve = Vec::with_capacity(count);
+        // `STEP_TRACE=1`: one line per loop solve (k, Newton steps, warm failure, |d_des|, |Δd_des|).
+        let trace = std::env::var_os("STEP_TRACE").is_some() && !lp.is_empty();
         for k in 0..count {
             let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
             bounds.update(&af, req);
             match method {
-                "rftca" | "loop-cold" => cold.solve_into(req, &bounds, &mut out),
+                "rftca" | "loop-cold" | "loop-step-cold" | "loop-step-nofdi-cold" => {
+                    cold.solve_into(req, &bounds, &mut out)
+                }
                 "rftca-barrier" => barrier.solve_into(req, &bounds, &mut out),
-                "loop-warm" => warm.solve_into(req, &bounds, &mut out),
+                "loop-warm" | "loop-step" | "loop-step-nofdi" => warm.solve_into(req, &bounds, &mut out),
                 "wls" => wls.solve_into(req, &bounds, &mut out),
                 "pinv" => pinv.solve_into(req, &bounds, &mut out),
                 "lambda" => {
@@ -209,9 +242,24 @@ fn main() {
                 writeln!(f, "{} {}", out.iterations, u.join(" ")).expect("RFTCA_DUMP");
             }
             steps += out.iterations as u64;
+            per_solve.push(out.iterations);
+            if trace {
+                let j = k % lp.len();
+                let dd = if j > 0 { (&req.d_des - &lp[j - 1].d_des).norm() } else { 0.0 };
+                let s = if method.ends_with("cold") { &cold } else { &warm };
+                eprintln!(
+                    "trace {j} {} {:?} {:.3} {:.3} {:?}",
+                    out.iterations,
+                    s.last_warm_failure(),
+                    req.d_des.norm(),
+                    dd,
+                    out.status
+                );
+            }
         }
         if count > 0 {
             eprintln!("iterations per solve: {:.2}", steps as f64 / count as f64);
+            eprintln!("Newton steps per solve: {}", step_summary(&per_solve));
             eprintln!("polish: {:?}", cold.polish_stats());
             eprintln!("warm polish: {:?}", warm.polish_stats());
         }
@@ -299,6 +347,32 @@ fn main() {
         let max_steps = steps.iter().copied().fold(0.0, f64::max);
         loop_rows.push((warm, pct(&mut t, 0.5), pct(&mut t, 0.99), mean_steps, max_steps));
     }
+    // The gateway bench's step loop (square-wave references), warm with the estimator on and
+    // off, and cold: median / p99 / max µs and the Newton steps' mean / p99 / max.
+    let mut step_rows = Vec::new();
+    for (name, fdi, warm) in
+        [("warm, FDI on", true, true), ("warm, FDI off", false, true), ("cold, FDI on", true, false)]
+    {
+        let reqs = rftca::bench::step_loop(&af, fdi);
+        let mut s = RftcaFast::new(&af).with_warm_start(warm);
+        let (mut t, mut steps) = (Vec::new(), Vec::new());
+        for rep in 0..repeats {
+            s.reset_warm_start();
+            for req in &reqs {
+                let t0 = Instant::now();
+                bounds.update(&af, req);
+                s.solve_into(req, &bounds, &mut out);
+                t.push(t0.elapsed().as_secs_f64() * 1e6);
+                if rep == 0 {
+                    steps.push(f64::from(out.iterations));
+                }
+            }
+        }
+        let mean_steps = steps.iter().sum::<f64>() / steps.len() as f64;
+        let (med, p99, max) = (pct(&mut t, 0.5), pct(&mut t, 0.99), t[t.len() - 1]);
+        let (sp99, smax) = (pct(&mut steps, 0.99), steps[steps.len() - 1]);
+        step_rows.push((name, reqs.len(), med, p99, max, mean_steps, sp99, smax));
+    }
     println!("| method | inside | saturating | unattainable | rate-limited | all (median / p99 µs) |");
     println!("|---|---:|---:|---:|---:|---:|");
     for (m, name) in names.iter().enumerate() {
@@ -316,6 +390,14 @@ fn main() {
     println!("|---|---:|---:|---:|---:|");
     for (warm, med, p99, ms, xs) in loop_rows {
         println!("| {} | {med:.2} | {p99:.2} | {ms:.2} | {xs} |", if warm { "warm" } else { "cold" });
+    }
+    println!();
+    println!(
+        "| RFTCA in the gateway's step loop | requests | median µs | p99 µs | max µs | Newton steps mean | p99 | max |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    for (name, n, med, p99, max, ms, sp99, smax) in step_rows {
+        println!("| {name} | {n} | {med:.2} | {p99:.2} | {max:.2} | {ms:.2} | {sp99} | {smax} |");
     }
     println!();
     println!(
