@@ -276,35 +276,19 @@ impl Polish {
         (nw > 1e-3).then_some(Inner { n, g, lam, w, v, tau, p1, n1, alpha, s2, e: [e1, e2], nw, axis })
     }
 
-    /// Fill the reduced Newton system J Δ = −F in (u_I, y) at the current u (`inn` from
-    /// [`Self::double_inner`] there); returns its size ni + 4. Equations: D_I = 0 with the
-    /// moments of [`Inner::moments`], and the 4 conditions on u, H₁₁ − H₂₂ = 0, H₁₂ = 0
-    /// (H = EᵀGE: λ₂ = λ₃) and EᵀN = 0 (N ⊥ the plane). The Jacobian is exact: with
-    /// G_l = ∂G/∂u_l = ρ²(T_l + T_lᵀ), T_l = Σⱼ A_{l,j}Mⱼᵀ, first-order perturbation of the
-    /// simple p₁ gives dp₁ = vᵀG_lv, dv = −Σ_{i=2,3} wᵢwᵢᵀG_lv/(λᵢ − p₁), and then
-    /// dτ = (tr G_l − dp₁)/2, dn₁ = dvᵀN + vᵀc_l, dα, ds², de₁ = (I − e₁e₁ᵀ)(dv × a)/‖v × a‖,
-    /// de₂ = dv × e₁ + v × de₁, dr̄ and dR by the product rule on [`Inner::moments`];
-    /// ∂D_k/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩ + ε_kδ_kl,
-    /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
-    /// (checked against central differences in the unit test).
-    fn reduced_system(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.reduced_system_avx2(p, inn, y) };
-        }
-        self.reduced_system_body(p, inn, y)
-    }
-
-    /// [`Self::reduced_system`] compiled with AVX2 (no FMA: the same operations, the same answers to
-    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn reduced_system_avx2(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
-        self.reduced_system_body(p, inn, y)
+    avx2_twin! {
+        /// Fill the reduced Newton system J Δ = −F in (u_I, y) at the current u (`inn` from
+        /// [`Self::double_inner`] there); returns its size ni + 4. Equations: D_I = 0 with the
+        /// moments of [`Inner::moments`], and the 4 conditions on u, H₁₁ − H₂₂ = 0, H₁₂ = 0
+        /// (H = EᵀGE: λ₂ = λ₃) and EᵀN = 0 (N ⊥ the plane). The Jacobian is exact: with
+        /// G_l = ∂G/∂u_l = ρ²(T_l + T_lᵀ), T_l = Σⱼ A_{l,j}Mⱼᵀ, first-order perturbation of the
+        /// simple p₁ gives dp₁ = vᵀG_lv, dv = −Σ_{i=2,3} wᵢwᵢᵀG_lv/(λᵢ − p₁), and then
+        /// dτ = (tr G_l − dp₁)/2, dn₁ = dvᵀN + vᵀc_l, dα, ds², de₁ = (I − e₁e₁ᵀ)(dv × a)/‖v × a‖,
+        /// de₂ = dv × e₁ + v × de₁, dr̄ and dR by the product rule on [`Inner::moments`];
+        /// ∂D_k/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩ + ε_kδ_kl,
+        /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
+        /// (checked against central differences in the unit test).
+        fn reduced_system / reduced_system_avx2 => reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize;
     }
 
     #[inline(always)]

@@ -55,6 +55,61 @@ use super::{GAP_ABS, GAP_REL, RftcaFast, Status, Workspace};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
+/// Run-time AVX2 dispatch (issue 12): `fn name / twin => body(args) -> R;` defines `name`, which
+/// calls `twin` (`body` compiled with `#[target_feature(enable = "avx2")]`) when the CPU has
+/// AVX2 and `body` in the baseline (SSE2) build otherwise. FMA is not enabled, so both builds do
+/// the same IEEE operations in the same order and give the same answers to the bit
+/// (`avx2_kernels_agree_to_the_bit`, and the paper loop's 2,001 warm answers); the twin only has
+/// fewer instructions, with 4-wide vectors. `body` is `#[inline(always)]` so it is compiled into
+/// each. One form for methods on `&mut self`, one for free functions generic over a const size.
+macro_rules! avx2_twin {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident / $twin:ident => $body:ident
+        (&mut self $(, $arg:ident: $ty:ty)* $(,)?) $(-> $ret:ty)?;) => {
+        $(#[$attr])*
+        $vis fn $name(&mut self $(, $arg: $ty)*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { self.$twin($($arg),*) };
+            }
+            self.$body($($arg),*)
+        }
+
+        #[doc = concat!("[`Self::", stringify!($name), "`] compiled with AVX2 (see `avx2_twin!`).")]
+        ///
+        /// # Safety
+        /// The CPU must have AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $twin(&mut self $(, $arg: $ty)*) $(-> $ret)? {
+            self.$body($($arg),*)
+        }
+    };
+    ($(#[$attr:meta])* $vis:vis fn $name:ident<const $m:ident: usize> / $twin:ident => $body:ident
+        ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?;) => {
+        $(#[$attr])*
+        $vis fn $name<const $m: usize>($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { $twin::<$m>($($arg),*) };
+            }
+            $body::<$m>($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($name), "`] compiled with AVX2 (see `avx2_twin!`).")]
+        ///
+        /// # Safety
+        /// The CPU must have AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $twin<const $m: usize>($($arg: $ty),*) $(-> $ret)? {
+            $body::<$m>($($arg),*)
+        }
+    };
+}
+
 #[path = "rftca_double.rs"]
 mod double;
 use double::Double;
@@ -388,24 +443,9 @@ impl Polish {
         self.valid = false;
     }
 
-    /// N(u) and G(u) = ρ²M Mᵀ at the current u, with the columns of M in `mcol`.
-    fn eval(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.eval_avx2(p) };
-        }
-        self.eval_body(p)
-    }
-
-    /// [`Self::eval`] compiled with AVX2 (the same answers to the bit, see [`lu_padded_avx2`]).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn eval_avx2(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>) {
-        self.eval_body(p)
+    avx2_twin! {
+        /// N(u) and G(u) = ρ²M Mᵀ at the current u, with the columns of M in `mcol`.
+        fn eval / eval_avx2 => eval_body(&mut self, p: &Problem) -> (Vector3<f64>, Matrix3<f64>);
     }
 
     #[inline(always)]
@@ -434,25 +474,9 @@ impl Polish {
         (n, g * (p.rho * p.rho))
     }
 
-    /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
-    fn per_surface(&mut self, p: &Problem) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.per_surface_avx2(p) };
-        }
-        self.per_surface_body(p)
-    }
-
-    /// [`Self::per_surface`] compiled with AVX2 (no FMA: the same operations, the same answers to
-    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn per_surface_avx2(&mut self, p: &Problem) {
-        self.per_surface_body(p)
+    avx2_twin! {
+        /// β, g and h of every (maximiser, free surface) at the current M (see the fields).
+        fn per_surface / per_surface_avx2 => per_surface_body(&mut self, p: &Problem);
     }
 
     #[inline(always)]
@@ -499,33 +523,17 @@ impl Polish {
         }
     }
 
-    /// Fill the Newton system J Δ = −F at the current point (unknowns [u_I, r₁, τ₁, (r₂, τ₂,
-    /// w)], equations [D_I, E₁, e₁, (E₂, e₂, V)]); returns its size.
-    ///
-    /// Eᵢ = τᵢrᵢ − Grᵢ − τᵢN, eᵢ = rᵢᵀGrᵢ − τᵢ², V = ‖r₁‖² − ‖r₂‖², Dₖ as in the module
-    /// documentation. Derivatives, with βᵢₖ, gᵢₖ, hᵢₖ as in [`Polish`]:
-    /// ∂Dₖ/∂u_l = Σᵢ wᵢ(ρ²/τᵢ)Σⱼ(A_{k,j}ᵀrᵢ)(A_{l,j}ᵀrᵢ) + εₖδₖₗ, ∂Dₖ/∂rᵢ = wᵢ(cₖ + gᵢₖ/τᵢ),
-    /// ∂Dₖ/∂τᵢ = −wᵢβᵢₖ/τᵢ², ∂Dₖ/∂w = h₁ₖ − h₂ₖ; ∂Eᵢ/∂u_l = −gᵢₗ − τᵢc_l, ∂Eᵢ/∂rᵢ = τᵢI − G,
-    /// ∂Eᵢ/∂τᵢ = rᵢ − N; ∂eᵢ/∂u_l = 2βᵢₗ, ∂eᵢ/∂rᵢ = 2(Grᵢ)ᵀ, ∂eᵢ/∂τᵢ = −2τᵢ;
-    /// ∂V/∂r₁ = 2r₁ᵀ, ∂V/∂r₂ = −2r₂ᵀ.
-    fn newton_system(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.newton_system_avx2(p, n, g) };
-        }
-        self.newton_system_body(p, n, g)
-    }
-
-    /// [`Self::newton_system`] compiled with AVX2 (no FMA: the same operations, the same answers to
-    /// the bit, as for the kernels of `rftca_polish.rs`'s `lu_padded_avx2`).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn newton_system_avx2(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize {
-        self.newton_system_body(p, n, g)
+    avx2_twin! {
+        /// Fill the Newton system J Δ = −F at the current point (unknowns [u_I, r₁, τ₁, (r₂, τ₂,
+        /// w)], equations [D_I, E₁, e₁, (E₂, e₂, V)]); returns its size.
+        ///
+        /// Eᵢ = τᵢrᵢ − Grᵢ − τᵢN, eᵢ = rᵢᵀGrᵢ − τᵢ², V = ‖r₁‖² − ‖r₂‖², Dₖ as in the module
+        /// documentation. Derivatives, with βᵢₖ, gᵢₖ, hᵢₖ as in [`Polish`]:
+        /// ∂Dₖ/∂u_l = Σᵢ wᵢ(ρ²/τᵢ)Σⱼ(A_{k,j}ᵀrᵢ)(A_{l,j}ᵀrᵢ) + εₖδₖₗ, ∂Dₖ/∂rᵢ = wᵢ(cₖ + gᵢₖ/τᵢ),
+        /// ∂Dₖ/∂τᵢ = −wᵢβᵢₖ/τᵢ², ∂Dₖ/∂w = h₁ₖ − h₂ₖ; ∂Eᵢ/∂u_l = −gᵢₗ − τᵢc_l, ∂Eᵢ/∂rᵢ = τᵢI − G,
+        /// ∂Eᵢ/∂τᵢ = rᵢ − N; ∂eᵢ/∂u_l = 2βᵢₗ, ∂eᵢ/∂rᵢ = 2(Grᵢ)ᵀ, ∂eᵢ/∂τᵢ = −2τᵢ;
+        /// ∂V/∂r₁ = 2r₁ᵀ, ∂V/∂r₂ = −2r₂ᵀ.
+        fn newton_system / newton_system_avx2 => newton_system_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> usize;
     }
 
     #[inline(always)]
@@ -635,46 +643,11 @@ impl Polish {
         self.certify_at(p, &n, &g, &eig, r, tau, w)
     }
 
-    /// [`Self::certify_points`] with N, G (M in `mcol`) and G's eigendecomposition at the
-    /// current u given (the double structure has them from its iterate).
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn certify_at(
-        &mut self,
-        p: &Problem,
-        n: &Vector3<f64>,
-        g: &Matrix3<f64>,
-        eig: &(Vector3<f64>, Matrix3<f64>),
-        r: &[Vector3<f64>],
-        tau: &[f64],
-        w: &[f64],
-    ) -> Option<f64> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.certify_at_avx2(p, n, g, eig, r, tau, w) };
-        }
-        self.certify_at_body(p, n, g, eig, r, tau, w)
-    }
-
-    /// [`Self::certify_at`] compiled with AVX2 (the same answers to the bit, see
-    /// [`lu_padded_avx2`]).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn certify_at_avx2(
-        &mut self,
-        p: &Problem,
-        n: &Vector3<f64>,
-        g: &Matrix3<f64>,
-        eig: &(Vector3<f64>, Matrix3<f64>),
-        r: &[Vector3<f64>],
-        tau: &[f64],
-        w: &[f64],
-    ) -> Option<f64> {
-        self.certify_at_body(p, n, g, eig, r, tau, w)
+    avx2_twin! {
+        /// [`Self::certify_points`] with N, G (M in `mcol`) and G's eigendecomposition at the
+        /// current u given (the double structure has them from its iterate).
+        #[allow(clippy::too_many_arguments)]
+        pub(super) fn certify_at / certify_at_avx2 => certify_at_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>, eig: &(Vector3<f64>, Matrix3<f64>), r: &[Vector3<f64>], tau: &[f64], w: &[f64]) -> Option<f64>;
     }
 
     #[inline(always)]
@@ -1372,32 +1345,9 @@ fn schur_solve(a: &[f64], b: &mut [f64], n: usize, ni: usize, s: &mut [f64]) -> 
     }
 }
 
-/// [`schur_solve`] with the trailing block padded to M×M by the identity.
-fn schur_fixed<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { schur_fixed_avx2::<M>(a, b, n, ni, buf) };
-    }
-    schur_fixed_body::<M>(a, b, n, ni, buf)
-}
-
-/// [`schur_fixed`] compiled with 4-wide vectors. Without FMA (not enabled) every operation is
-/// the same IEEE operation in the same order as the SSE2 build's, so the results are the same
-/// to the bit (`avx2_kernels_agree_to_the_bit`); only fewer instructions.
-///
-/// # Safety
-/// The CPU must have AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn schur_fixed_avx2<const M: usize>(
-    a: &[f64],
-    b: &mut [f64],
-    n: usize,
-    ni: usize,
-    buf: &mut [f64],
-) -> Option<bool> {
-    schur_fixed_body::<M>(a, b, n, ni, buf)
+avx2_twin! {
+    /// [`schur_solve`] with the trailing block padded to M×M by the identity.
+    fn schur_fixed<const M: usize> / schur_fixed_avx2 => schur_fixed_body(a: &[f64], b: &mut [f64], n: usize, ni: usize, buf: &mut [f64]) -> Option<bool>;
 }
 
 #[inline(always)]
@@ -1513,26 +1463,10 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
     b.iter().all(|x| x.is_finite())
 }
 
-/// [`lu_fixed`] for the n×n row-major A (n ≤ M; A left unchanged), padded with the identity
-/// (the padding's unknowns are 0 and never pivot into the rest).
-fn lu_padded<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { lu_padded_avx2::<M>(a_in, b_in, n) };
-    }
-    lu_padded_body::<M>(a_in, b_in, n)
-}
-
-/// [`lu_padded`] compiled with 4-wide vectors, the same results to the bit (see
-/// [`schur_fixed_avx2`]).
-///
-/// # Safety
-/// The CPU must have AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn lu_padded_avx2<const M: usize>(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool {
-    lu_padded_body::<M>(a_in, b_in, n)
+avx2_twin! {
+    /// [`lu_fixed`] for the n×n row-major A (n ≤ M; A left unchanged), padded with the identity
+    /// (the padding's unknowns are 0 and never pivot into the rest).
+    fn lu_padded<const M: usize> / lu_padded_avx2 => lu_padded_body(a_in: &[f64], b_in: &mut [f64], n: usize) -> bool;
 }
 
 #[inline(always)]
