@@ -156,6 +156,33 @@ fn step_summary(steps: &[u32]) -> String {
     format!("mean {mean:.2}, p99 {p99}, max {max}; histogram {}", hist.join(", "))
 }
 
+/// RFTCA on a loop's requests in order, `repeats` times from a fresh warm start: every solve's
+/// wall time (µs, bounds update included) and the first repeat's Newton steps per solve.
+fn time_loop(
+    af: &Airframe,
+    reqs: &[Request],
+    warm: bool,
+    repeats: usize,
+    bounds: &mut Bounds,
+    out: &mut Allocation,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut s = RftcaFast::new(af).with_warm_start(warm);
+    let (mut t, mut steps) = (Vec::new(), Vec::new());
+    for rep in 0..repeats {
+        s.reset_warm_start();
+        for req in reqs {
+            let t0 = Instant::now();
+            bounds.update(af, req);
+            s.solve_into(req, bounds, out);
+            t.push(t0.elapsed().as_secs_f64() * 1e6);
+            if rep == 0 {
+                steps.push(f64::from(out.iterations));
+            }
+        }
+    }
+    (t, steps)
+}
+
 fn main() {
     let af = Airframe::admire();
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -327,22 +354,7 @@ fn main() {
     let lp = paper_loop(&af);
     let mut loop_rows = Vec::new();
     for warm in [false, true] {
-        let mut s = RftcaFast::new(&af).with_warm_start(warm);
-        let mut t = Vec::new();
-        let mut steps = Vec::new();
-        for rep in 0..repeats {
-            s.reset_warm_start();
-            for req in &lp {
-                let t0 = Instant::now();
-                bounds.update(&af, req);
-                s.solve_into(req, &bounds, &mut out);
-                let dt = t0.elapsed().as_secs_f64() * 1e6;
-                t.push(dt);
-                if rep == 0 {
-                    steps.push(out.iterations as f64);
-                }
-            }
-        }
+        let (mut t, steps) = time_loop(&af, &lp, warm, repeats, &mut bounds, &mut out);
         let mean_steps = steps.iter().sum::<f64>() / steps.len() as f64;
         let max_steps = steps.iter().copied().fold(0.0, f64::max);
         loop_rows.push((warm, pct(&mut t, 0.5), pct(&mut t, 0.99), mean_steps, max_steps));
@@ -354,20 +366,7 @@ fn main() {
         [("warm, FDI on", true, true), ("warm, FDI off", false, true), ("cold, FDI on", true, false)]
     {
         let reqs = rftca::bench::step_loop(&af, fdi);
-        let mut s = RftcaFast::new(&af).with_warm_start(warm);
-        let (mut t, mut steps) = (Vec::new(), Vec::new());
-        for rep in 0..repeats {
-            s.reset_warm_start();
-            for req in &reqs {
-                let t0 = Instant::now();
-                bounds.update(&af, req);
-                s.solve_into(req, &bounds, &mut out);
-                t.push(t0.elapsed().as_secs_f64() * 1e6);
-                if rep == 0 {
-                    steps.push(f64::from(out.iterations));
-                }
-            }
-        }
+        let (mut t, mut steps) = time_loop(&af, &reqs, warm, repeats, &mut bounds, &mut out);
         let mean_steps = steps.iter().sum::<f64>() / steps.len() as f64;
         let (med, p99, max) = (pct(&mut t, 0.5), pct(&mut t, 0.99), t[t.len() - 1]);
         let (sp99, smax) = (pct(&mut steps, 0.99), steps[steps.len() - 1]);
