@@ -89,6 +89,16 @@ pub use super::rftca::DEFAULT_EPSILON;
 /// 400 bench problems 10.02 → 10.05 steps per solve, 136,658 → 136,814 instructions).
 const EARLY_SPENT: u32 = 20;
 
+/// The μ stage (counted as [`EarlyCrossover::stages`] counts) from which a fallback whose
+/// [`EARLY_SPENT`] budget is gone tries one more crossover, with the k ≤ 2 point Newton of the
+/// converged point (10 steps) rather than the active-set polish ([`RftcaFast::late_crossover`]).
+/// A failed warm solve leaves its fallback one early attempt; where that fails too (16–20 steps
+/// at the gateway's step loop: the active-set polish from stage 1 or 2 spending its budget),
+/// the barrier ran on to its end, 5–6 more stages. From stage 3 (νμ/|Φ| ≈ 1e-4) the crossover
+/// certifies in 1–8 steps there. Measured on the step loop (`peer` driver, README "Gateway",
+/// session 9).
+const LATE_STAGE: u32 = 3;
+
 /// Newton steps after which the solver stops with [`Status::Inaccurate`].
 pub const DEFAULT_MAX_ITER: u32 = 150;
 
@@ -901,6 +911,21 @@ impl RftcaFast {
         None
     }
 
+    /// The fallback's late crossover ([`LATE_STAGE`]): [`RftcaFast::early_crossover`] past the
+    /// spent budget, with the converged point's Newton in place of the active-set polish.
+    fn late_crossover(
+        &mut self,
+        pt: &Point,
+        rho: f64,
+        mu: f64,
+        e: &EarlyCrossover,
+        stage: u32,
+        iters: &mut u32,
+    ) -> Option<f64> {
+        let e = EarlyCrossover { active_set: false, ..*e };
+        self.early_crossover(pt, rho, mu, &e, stage, iters, &mut 0)
+    }
+
     /// Path following from the cold start (the nominal minimum-norm point), with the crossover
     /// tried early as `early` says.
     ///
@@ -946,6 +971,8 @@ impl RftcaFast {
         let mut floored = false;
         let mut mu_prev = mu;
         let mut stage = 0u32;
+        // A fallback (the failed warm solve's steps in `spent`) keeps one late attempt ([`LATE_STAGE`]).
+        let mut late = spent > 0;
         {
             let ws = &mut self.ws;
             for k in 0..nf {
@@ -1056,6 +1083,12 @@ impl RftcaFast {
                 now.and_then(|e| self.early_crossover(&pt, rho, mu, &e, stage, &mut iters, &mut spent))
             {
                 return (lambda, Status::Optimal, iters);
+            }
+            if late && spent >= EARLY_SPENT && stage >= LATE_STAGE {
+                late = false;
+                if let Some(lambda) = early.and_then(|e| self.late_crossover(&pt, rho, mu, &e, stage, &mut iters)) {
+                    return (lambda, Status::Optimal, iters);
+                }
             }
             stage += 1;
             floored = mu * MU_FACTOR <= tol / nu;

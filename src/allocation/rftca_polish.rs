@@ -138,6 +138,16 @@ const HOMOTOPY_MIN_STEP: f64 = 1.0 / 8.0;
 /// (`loop-step`: solves of 40 Newton steps or more 17 → 8, 73,334 → 72,499 instructions per
 /// solve; paper loop warm 58,221 → 58,421).
 const HOMOTOPY_FAILS: u32 = 2;
+/// A first run that fails where N₀ moved by more than this fraction of Σₖ ‖cₖ‖ (hiₖ − loₖ), the
+/// reach of the whole box in moment space ([`demand_jump`]), leaves the homotopy at once: the
+/// answer's active set is then far from the previous one (at the gateway's reference steps,
+/// |Δd_des| ≈ 3.3 against a reach of 32 in the rate window, most surfaces move to other rate
+/// bounds), the stages stall at the changes and the cold solve takes 6–11 Newton steps.
+/// Measured on the step loop (`peer` driver, README "Gateway", session 9): its reference edges
+/// are at 10 % of the reach, its other changes at most 3.4 %; 0.05 (anything from 0.035 to
+/// 0.09 alike; 0.015 makes the step loop's p99 worse, 21) takes the Newton steps' p99 from 19 to 9 without the
+/// estimator and 20 to 19 with it, the paper loop's steps unchanged (mean 3.14, p99 13).
+const JUMP_FRAC: f64 = 0.05;
 /// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
 /// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
 /// (measured in the paper loops: p99 of the Newton steps per solve 16 → 14–15, `loop-warm`
@@ -922,8 +932,10 @@ impl Polish {
                 continue;
             }
             fails += 1;
-            if fails >= HOMOTOPY_FAILS || (fails == 1 && self.fail == WarmFailure::Budget) {
-                // Left for the cold solve ([`HOMOTOPY_FAILS`]).
+            if fails >= HOMOTOPY_FAILS
+                || (fails == 1 && (self.fail == WarmFailure::Budget || demand_jump(p, &self.hom)))
+            {
+                // Left for the cold solve ([`HOMOTOPY_FAILS`], [`JUMP_FRAC`]).
                 break;
             }
             // Back to the last stage's solution: in the other structure, or with half the step.
@@ -1144,6 +1156,13 @@ impl Polish {
         self.fail = why;
         None
     }
+}
+
+/// Whether the homotopy's data jump, from the kept point's problem `hom` to p, is larger than
+/// [`JUMP_FRAC`] of the reach of p's box: ‖ΔN₀‖ > JUMP_FRAC · Σₖ ‖cₖ‖ (hiₖ − loₖ).
+fn demand_jump(p: &Problem, hom: &Homotopy) -> bool {
+    let reach: f64 = (0..p.nf()).map(|k| p.c[k].norm() * (p.hi[k] - p.lo[k])).sum();
+    (p.n0 - hom.n0).norm() > JUMP_FRAC * reach
 }
 
 /// A failure that says the structure is wrong rather than the start too far: converged without
