@@ -5,6 +5,8 @@
 //! cargo bench --bench fdi                        # µs per sample: median, p99, mean
 //! target/release/deps/fdi-… steps N              # N samples, for callgrind: (I_N − I_0)/N
 //! target/release/deps/fdi-… dump FILE            # eff_hat and flags of whole runs, full precision
+//! target/release/deps/fdi-… split                # µs of `measure` (on the gateway's state → command
+//!                                                # path) and of `finish` (the bank, after the send)
 //! ```
 //!
 //! The recording: the paper's loop with the estimator on (fault case 1, physical actuators,
@@ -134,6 +136,39 @@ fn main() {
     let ctrl = VirtualController::from_airframe(&af).expect("controller");
     let args: Vec<String> = std::env::args().collect();
     match args.get(1).map(String::as_str) {
+        Some("split") => {
+            // The two halves of a sample apart (issue 12, the gateway's critical path).
+            let tr = record(&af, &ctrl);
+            let mut cfg = FdiConfig::for_airframe(&af);
+            cfg.actuators = tr.config.actuators;
+            let (mut tm, mut tf) = (Vec::new(), Vec::new());
+            for _ in 0..5 {
+                let mut fdi = Fdi::new(&af, cfg.clone());
+                let mut x = DVector::zeros(af.n_states());
+                let mut u = DVector::zeros(af.n_surfaces());
+                for s in &tr.samples {
+                    x.copy_from_slice(&s.x);
+                    u.copy_from_slice(&s.u);
+                    let t0 = Instant::now();
+                    fdi.measure(&x);
+                    let t1 = Instant::now();
+                    fdi.finish();
+                    let t2 = Instant::now();
+                    tm.push((t1 - t0).as_secs_f64() * 1e6);
+                    tf.push((t2 - t1).as_secs_f64() * 1e6);
+                    fdi.commanded(&u);
+                }
+            }
+            tm.sort_by(f64::total_cmp);
+            tf.sort_by(f64::total_cmp);
+            println!(
+                "measure median {:.2} p99 {:.2}; finish median {:.2} p99 {:.2}",
+                percentile(&tm, 0.5),
+                percentile(&tm, 0.99),
+                percentile(&tf, 0.5),
+                percentile(&tf, 0.99)
+            );
+        }
         Some("steps") => {
             let tr = record(&af, &ctrl);
             let n: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(1000);

@@ -243,6 +243,7 @@ fn main() {
         let mut per_solve = Vec::with_capacity(count);
         // `STEP_TRACE=1`: one line per loop solve (k, Newton steps, warm failure, |d_des|, |Δd_des|).
         let trace = std::env::var_os("STEP_TRACE").is_some() && !lp.is_empty();
+        let mut warm_steps_before = 0u64;
         for k in 0..count {
             let req = if lp.is_empty() { set[k % set.len()] } else { &lp[k % lp.len()] };
             bounds.update(&af, req);
@@ -274,13 +275,17 @@ fn main() {
                 let j = k % lp.len();
                 let dd = if j > 0 { (&req.d_des - &lp[j - 1].d_des).norm() } else { 0.0 };
                 let s = if method.ends_with("cold") { &cold } else { &warm };
+                let ws_now = s.polish_stats().steps;
+                let warm_steps = ws_now - warm_steps_before;
+                warm_steps_before = ws_now;
                 eprintln!(
-                    "trace {j} {} {:?} {:.3} {:.3} {:?}",
+                    "trace {j} {} {:?} {:.3} {:.3} {:?} warm {warm_steps} {:?}",
                     out.iterations,
                     s.last_warm_failure(),
                     req.d_des.norm(),
                     dd,
-                    out.status
+                    out.status,
+                    s.warm_structure().map(|w| (w.0, w.1))
                 );
             }
         }
