@@ -141,12 +141,13 @@ const HOMOTOPY_FAILS: u32 = 2;
 /// A first run that fails where N₀ moved by more than this fraction of Σₖ ‖cₖ‖ (hiₖ − loₖ), the
 /// reach of the whole box in moment space ([`demand_jump`]), leaves the homotopy at once: the
 /// answer's active set is then far from the previous one (at the gateway's reference steps,
-/// |Δd_des| ≈ 3.3 against a reach of 32 in the rate window, most surfaces move to other rate
-/// bounds), the stages stall at the changes and the cold solve takes 6–11 Newton steps.
+/// |Δd_des| ≈ 3.3 against a reach of about 32 in the rate window, most surfaces move to other
+/// rate bounds), the stages stall at the changes and the cold solve takes 6–11 Newton steps.
 /// Measured on the step loop (`peer` driver, README "Gateway", session 9): its reference edges
-/// are at 10 % of the reach, its other changes at most 3.4 %; 0.05 (anything from 0.035 to
-/// 0.09 alike; 0.015 makes the step loop's p99 worse, 21) takes the Newton steps' p99 from 19 to 9 without the
-/// estimator and 20 to 19 with it, the paper loop's steps unchanged (mean 3.14, p99 13).
+/// are at about 10 % of the reach, its other changes at most 3.5 %; 0.05 (thresholds of 4.6 % and
+/// 6.2 % alike; 1.5 % makes the step loop's p99 worse, 21) takes the Newton steps' p99 from 19 to
+/// 9 without the estimator and 20 to 19 with it, the paper loop's steps unchanged (mean 3.14,
+/// p99 13).
 const JUMP_FRAC: f64 = 0.05;
 /// The [`DIVERGING`] count of the homotopy's first run (Newton from the previous answer on p): 2
 /// rather than 4 hands a run still making relative steps above 1 to the homotopy sooner
