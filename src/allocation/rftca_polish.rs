@@ -625,6 +625,159 @@ impl Polish {
         dim
     }
 
+    /// The Newton step at the current point in `rhs` (layout of [`Self::newton_system`]):
+    /// Some(finite) when solved through a Schur complement ([`Self::schur_step_single`] for the
+    /// per-surface structure, else [`schur_solve`] on the dense system), None when the dense
+    /// system J Δ = −F is left in `jac`/`rhs` for [`lu_solve`].
+    fn newton_step(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool> {
+        if p.single {
+            let step = if self.k == 1 { self.schur_step_k1(p, n, g) } else { self.schur_step_k2(p, n, g) };
+            if step.is_some() {
+                return step;
+            }
+            // Not positive or S singular: the dense system (schur_solve would fail the same way).
+            self.newton_system(p, n, g);
+            return None;
+        }
+        let dim = self.newton_system(p, n, g);
+        schur_solve(&self.jac[..dim * dim], &mut self.rhs[..dim], dim, self.inact.len(), &mut self.schur)
+    }
+
+    avx2_twin! {
+        /// The Newton step of one maximiser (k = 1, 4 trailing unknowns) for the per-surface
+        /// structure, by [`Self::schur_step_single`] at M = 4.
+        fn schur_step_k1 / schur_step_k1_avx2 => schur_step_k1_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool>;
+    }
+
+    avx2_twin! {
+        /// The Newton step of two maximisers (k = 2, 9 trailing unknowns) for the per-surface
+        /// structure, by [`Self::schur_step_single`] at M = 9.
+        fn schur_step_k2 / schur_step_k2_avx2 => schur_step_k2_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool>;
+    }
+
+    #[inline(always)]
+    fn schur_step_k1_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool> {
+        self.schur_step_single::<4>(p, n, g)
+    }
+
+    #[inline(always)]
+    fn schur_step_k2_body(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool> {
+        self.schur_step_single::<SCHUR_MAX>(p, n, g)
+    }
+
+    /// The Newton step of [`Self::newton_system`] for the per-surface structure (`p.single`),
+    /// assembled straight into the Schur complement of [`schur_solve`] instead of the dense J:
+    /// the leading block ∂D/∂u is then diagonal, so each inactive surface's row of B and column
+    /// of C (the entries of `newton_system`, the same formulas) enter S = E − C D⁻¹B and
+    /// g = b₂ − C D⁻¹b₁ as one rank-one term, in the order `schur_fixed` takes them; M = 4k + [k = 2]
+    /// trailing unknowns exactly (no padding). The same IEEE operations in the same order as
+    /// `newton_system` + `schur_fixed`, so the same step to the bit
+    /// (`schur_step_matches_the_dense_system`); it never writes the dim² entries of J.
+    /// The step in `rhs` (layout of `newton_system`) and Some(finite), or None (nothing
+    /// solved) when a diagonal entry is not positive or S is singular: the caller then solves
+    /// the dense system, as after `schur_solve`'s None.
+    #[inline(always)]
+    fn schur_step_single<const M: usize>(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool> {
+        let k = self.k;
+        debug_assert!(p.single && M == 4 * k + usize::from(k == 2));
+        let ni = self.inact.len();
+        if self.schur.len() < ni * (M + 1) {
+            return None;
+        }
+        let r2 = p.rho * p.rho;
+        let m = self.m;
+        // E (the trailing block) and b₂: rows (Eᵢ, eᵢ) per maximiser, then V.
+        let mut s = [[0.0; M]; M];
+        let mut gv = [0.0; M];
+        let mut per = [(0.0, 0.0, 0.0, 0.0); 2];
+        for i in 0..k {
+            let (ri, ti) = (self.r[i], self.tau[i]);
+            let wi = self.weight(i);
+            per[i] = (wi, ti, wi * r2, ti * ti);
+            let gr = g * ri;
+            let e = ri * ti - gr - n * ti;
+            let c0 = 4 * i;
+            for x in 0..3 {
+                for y in 0..3 {
+                    s[c0 + x][c0 + y] = if x == y { ti } else { 0.0 } - g[(x, y)];
+                }
+                s[c0 + x][c0 + 3] = ri[x] - n[x];
+                gv[c0 + x] = -e[x];
+            }
+            for y in 0..3 {
+                s[c0 + 3][c0 + y] = 2.0 * gr[y];
+            }
+            s[c0 + 3][c0 + 3] = -2.0 * ti;
+            gv[c0 + 3] = -(ri.dot(&gr) - ti * ti);
+        }
+        if k == 2 {
+            for y in 0..3 {
+                s[8][y] = 2.0 * self.r[0][y];
+                s[8][4 + y] = -2.0 * self.r[1][y];
+            }
+            gv[8] = -(self.r[0].norm_squared() - self.r[1].norm_squared());
+        }
+        let (bi, bd) = self.schur.split_at_mut(ni * M);
+        let (bi, _) = bi.as_chunks_mut::<M>();
+        for (row, &kk) in self.inact.iter().enumerate() {
+            // Row kk of D (its diagonal and b₁) and of B, as `newton_system` writes them.
+            let mut d = p.eps[kk] * (self.u[kk] - p.u0[kk]);
+            let mut diag = 0.0;
+            let mut brow = [0.0; M];
+            let mut ccol = [0.0; M];
+            for (i, &(wi, ti, wr, tt)) in per.iter().enumerate().take(k) {
+                let ri = self.r[i];
+                let o = i * m + kk;
+                d += wi * self.h[o];
+                let ar = p.ak[kk].dot(&ri);
+                diag += wr * (ar * ar) / ti;
+                let dr = (p.c[kk] + self.gk[o] / ti) * wi;
+                let c0 = 4 * i;
+                brow[c0..c0 + 3].copy_from_slice(dr.as_slice());
+                brow[c0 + 3] = -wi * self.beta[o] / tt;
+                // Column kk of C: ∂Eᵢ/∂u_kk and ∂eᵢ/∂u_kk (∂V/∂u = 0).
+                let dc = -self.gk[o] - p.c[kk] * ti;
+                ccol[c0..c0 + 3].copy_from_slice(dc.as_slice());
+                ccol[c0 + 3] = 2.0 * self.beta[o];
+            }
+            diag += p.eps[kk];
+            if k == 2 {
+                brow[8] = self.h[kk] - self.h[m + kk];
+            }
+            if !(diag > 0.0 && diag.is_finite()) {
+                return None;
+            }
+            let out = &mut bi[row];
+            for x in 0..M {
+                out[x] = brow[x] / diag;
+            }
+            let bdk = -d / diag;
+            bd[row] = bdk;
+            // A copy of the row of D⁻¹B, as in `schur_fixed` (it vectorises the update).
+            let bk = *out;
+            for (r, &ck) in ccol.iter().enumerate() {
+                if ck != 0.0 {
+                    gv[r] -= ck * bdk;
+                    for (x, v) in s[r].iter_mut().zip(&bk) {
+                        *x -= ck * v;
+                    }
+                }
+            }
+        }
+        if !lu_fixed(&mut s, &mut gv) {
+            return None;
+        }
+        for (row, bk) in bi.iter().enumerate().take(ni) {
+            let mut v = bd[row];
+            for x in 0..M {
+                v -= bk[x] * gv[x];
+            }
+            self.rhs[row] = v;
+        }
+        self.rhs[ni..ni + M].copy_from_slice(&gv);
+        Some(self.rhs[..ni + M].iter().all(|x| x.is_finite()))
+    }
+
     /// The certificate at the current point (module documentation): Some(λ) when
     /// U − L ≤ the cold path's tolerance, λ = the dual upper bound on r²(u). Leaves the QP's
     /// gradient in `grad` (for the active-set decisions).
@@ -1034,12 +1187,11 @@ impl Polish {
             }
             let (n, g) = self.eval(p);
             self.per_surface(p);
-            let dim = self.newton_system(p, &n, &g);
             let ni = self.inact.len();
-            let (jac, rhs) = (&mut self.jac[..dim * dim], &mut self.rhs[..dim]);
-            let solved = match schur_solve(jac, rhs, dim, ni, &mut self.schur) {
+            let dim = ni + 4 * self.k + usize::from(self.k == 2);
+            let solved = match self.newton_step(p, &n, &g) {
                 Some(ok) => ok,
-                None => lu_solve(jac, rhs, dim),
+                None => lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim),
             };
             if !solved {
                 return self.failed(WarmFailure::Singular);
@@ -1667,6 +1819,77 @@ mod tests {
                 assert_eq!(r1, r2);
                 assert!(r1.is_some());
                 assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "schur {ni} + {m}");
+            }
+        }
+    }
+
+    /// The per-surface structure's Schur step (`schur_step_single`, SSE2 and AVX2 builds)
+    /// against the dense system's: to the bit against `newton_system` + `schur_solve` (the same
+    /// operations in the same order), to roundoff against `lu_solve` of the dense J (an
+    /// independent elimination), for one and two maximisers at arbitrary points.
+    #[test]
+    fn schur_step_matches_the_dense_system() {
+        let s = solver_for_jacobian_tests(DVector::from_element(7, 1.0));
+        let p = problem(&s.ws, s.b_unc.len(), RHO);
+        assert!(p.single, "ADMIRE has the per-surface structure");
+        for k in [1usize, 2] {
+            for t in 0..12 {
+                let mut pol = Polish::new(7, 7);
+                arbitrary_start(&mut pol, &p);
+                if t % 3 == 0 {
+                    pol.act.iter_mut().for_each(|a| *a = 0);
+                    pol.inact.clear();
+                    pol.inact.extend(0..p.nf());
+                }
+                let tf = t as f64;
+                for (i, u) in pol.u.iter_mut().enumerate() {
+                    *u += 0.01 * tf * (i as f64 - 3.0);
+                }
+                pol.k = k;
+                pol.r = [Vector3::new(0.3 + 0.1 * tf, -1.2, 0.7 - 0.05 * tf), Vector3::new(-0.8, 0.4 + 0.07 * tf, 1.1)];
+                pol.tau = [2.5 + 0.1 * tf, 1.7 + 0.2 * tf];
+                pol.w = if k == 2 { 0.35 + 0.03 * tf } else { 1.0 };
+                let (n, g) = pol.eval(&p);
+                pol.per_surface(&p);
+                let dim = pol.newton_system(&p, &n, &g);
+                let ni = pol.inact.len();
+                let (jac, rhs) = (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].to_vec());
+                let mut dense = rhs.clone();
+                assert_eq!(schur_solve(&jac, &mut dense, dim, ni, &mut vec![0.0; 7 * (SCHUR_MAX + 1)]), Some(true));
+                let (mut j2, mut lu) = (jac.clone(), rhs.clone());
+                assert!(lu_solve(&mut j2, &mut lu, dim));
+                let scale = lu.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                let fused = |pol: &mut Polish, avx2: bool| -> Vec<f64> {
+                    pol.rhs.iter_mut().for_each(|x| *x = f64::NAN);
+                    let step = match (k, avx2) {
+                        (1, false) => pol.schur_step_k1_body(&p, &n, &g),
+                        (_, false) => pol.schur_step_k2_body(&p, &n, &g),
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: called only when the CPU has AVX2 (checked below).
+                        (1, true) => unsafe { pol.schur_step_k1_avx2(&p, &n, &g) },
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: as above.
+                        (_, true) => unsafe { pol.schur_step_k2_avx2(&p, &n, &g) },
+                        #[cfg(not(target_arch = "x86_64"))]
+                        _ => unreachable!(),
+                    };
+                    assert_eq!(step, Some(true), "k {k}, t {t}");
+                    pol.rhs[..dim].to_vec()
+                };
+                let mut builds = vec![fused(&mut pol, false)];
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    builds.push(fused(&mut pol, true));
+                }
+                for x in &builds {
+                    assert!(
+                        x.iter().zip(&dense).all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "k {k}, t {t}: {x:?} vs {dense:?}"
+                    );
+                    for (a, b) in x.iter().zip(&lu) {
+                        assert!((a - b).abs() <= 1e-9 * scale, "k {k}, t {t}: {a} vs lu {b}");
+                    }
+                }
             }
         }
     }
