@@ -1573,35 +1573,31 @@ fn schur_fixed_body<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usiz
 /// (Golub & Van Loan, Alg. 3.4.1), b overwritten by x; false if a pivot is zero or not finite.
 /// The row updates run over whole rows (the entries left of the pivot column are dead): a
 /// constant trip count, unrolled and vectorised, fewer instructions than the shrinking range.
+/// The column loop is written out for each size the polish uses ([`lu_column`] with a constant
+/// c), so the pivot search and the rows below the pivot have constant trip counts too.
 #[inline(always)]
 fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
-    for c in 0..M {
-        let mut piv = c;
-        for r in c + 1..M {
-            if a[r][c].abs() > a[piv][c].abs() {
-                piv = r;
-            }
-        }
-        let d = a[piv][c];
-        if d == 0.0 || !d.is_finite() {
-            return false;
-        }
-        if piv != c {
-            a.swap(c, piv);
-            b.swap(c, piv);
-        }
-        let inv = 1.0 / d;
-        // A copy of the pivot row: with it the update loop vectorises (measured).
-        let pivot_row = a[c];
-        let bc = b[c];
-        for r in c + 1..M {
-            let row = &mut a[r];
-            let f = row[c] * inv;
-            if f != 0.0 {
-                for (x, p) in row.iter_mut().zip(&pivot_row) {
-                    *x -= f * p;
+    macro_rules! columns {
+        ($($c:literal)*) => {{
+            $(
+                if $c < M && !lu_column(a, b, $c) {
+                    return false;
                 }
-                b[r] -= f * bc;
+            )*
+        }};
+    }
+    match M {
+        4 => columns!(0 1 2 3),
+        5 => columns!(0 1 2 3 4),
+        9 => columns!(0 1 2 3 4 5 6 7 8),
+        10 => columns!(0 1 2 3 4 5 6 7 8 9),
+        11 => columns!(0 1 2 3 4 5 6 7 8 9 10),
+        12 => columns!(0 1 2 3 4 5 6 7 8 9 10 11),
+        _ => {
+            for c in 0..M {
+                if !lu_column(a, b, c) {
+                    return false;
+                }
             }
         }
     }
@@ -1613,6 +1609,42 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
         b[c] = s / a[c][c];
     }
     b.iter().all(|x| x.is_finite())
+}
+
+/// Column c of [`lu_fixed`]'s elimination: the pivot row (largest |a[r][c]|, r ≥ c, the first
+/// of equals) swapped into row c, then subtracted from the rows below; false if the pivot is
+/// zero or not finite.
+#[inline(always)]
+fn lu_column<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M], c: usize) -> bool {
+    let mut piv = c;
+    for r in c + 1..M {
+        if a[r][c].abs() > a[piv][c].abs() {
+            piv = r;
+        }
+    }
+    let d = a[piv][c];
+    if d == 0.0 || !d.is_finite() {
+        return false;
+    }
+    if piv != c {
+        a.swap(c, piv);
+        b.swap(c, piv);
+    }
+    let inv = 1.0 / d;
+    // A copy of the pivot row: with it the update loop vectorises (measured).
+    let pivot_row = a[c];
+    let bc = b[c];
+    for r in c + 1..M {
+        let row = &mut a[r];
+        let f = row[c] * inv;
+        if f != 0.0 {
+            for (x, p) in row.iter_mut().zip(&pivot_row) {
+                *x -= f * p;
+            }
+            b[r] -= f * bc;
+        }
+    }
+    true
 }
 
 avx2_twin! {
