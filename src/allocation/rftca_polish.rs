@@ -678,8 +678,9 @@ impl Polish {
     /// the dense system, as after `schur_solve`'s None.
     #[inline(always)]
     fn schur_step_single<const M: usize>(&mut self, p: &Problem, n: &Vector3<f64>, g: &Matrix3<f64>) -> Option<bool> {
-        let k = self.k;
-        debug_assert!(p.single && M == 4 * k + usize::from(k == 2));
+        // k from M, a constant: the per-maximiser loops unroll.
+        let k = if M == 4 { 1 } else { 2 };
+        debug_assert!(p.single && k == self.k && M == 4 * k + usize::from(k == 2));
         let ni = self.inact.len();
         if self.schur.len() < ni * (M + 1) {
             return None;
