@@ -345,7 +345,8 @@ impl Polish {
         self.rhs[ni + 2] = -e1.dot(&inn.n);
         self.rhs[ni + 3] = -e2.dot(&inn.n);
         for row in ni..dim {
-            self.jac[row * dim + ni..(row + 1) * dim].iter_mut().for_each(|x| *x = 0.0);
+            // The 4 conditions do not depend on y (a constant length: no memset call).
+            self.jac[row * dim + ni..row * dim + ni + EXTRA].copy_from_slice(&[0.0; EXTRA]);
         }
         let ax = Vector3::ith(inn.axis, 1.0);
         let tp = tau - p1;
