@@ -327,7 +327,8 @@ pub(super) struct Polish {
     mcol: Vec<Vector3<f64>>,
     inact: Vec<usize>,
     /// Per maximiser i and free surface k, flat [i·m + k]: βᵢₖ = ρ²Σⱼ(A_{k,j}ᵀrᵢ)(Mⱼᵀrᵢ),
-    /// gᵢₖ = ∂(Grᵢ)/∂uₖ = ρ²Σⱼ(A_{k,j}Mⱼᵀrᵢ + MⱼA_{k,j}ᵀrᵢ), hᵢₖ = cₖᵀrᵢ + βᵢₖ/τᵢ.
+    /// gᵢₖ = ∂(Grᵢ)/∂uₖ = ρ²Σⱼ(A_{k,j}Mⱼᵀrᵢ + MⱼA_{k,j}ᵀrᵢ), hᵢₖ = cₖᵀrᵢ + βᵢₖ/τᵢ
+    /// ([`Self::per_surface`], for the dense system only: `schur_step_single` forms its own).
     beta: Vec<f64>,
     gk: Vec<Vector3<f64>>,
     h: Vec<f64>,
@@ -636,9 +637,11 @@ impl Polish {
                 return step;
             }
             // Not positive or S singular: the dense system (schur_solve would fail the same way).
+            self.per_surface(p);
             self.newton_system(p, n, g);
             return None;
         }
+        self.per_surface(p);
         let dim = self.newton_system(p, n, g);
         schur_solve(&self.jac[..dim * dim], &mut self.rhs[..dim], dim, self.inact.len(), &mut self.schur)
     }
@@ -672,7 +675,9 @@ impl Polish {
     /// g = b₂ − C D⁻¹b₁ as one rank-one term, in the order `schur_fixed` takes them; M = 4k + [k = 2]
     /// trailing unknowns exactly (no padding). The same IEEE operations in the same order as
     /// `newton_system` + `schur_fixed`, so the same step to the bit
-    /// (`schur_step_matches_the_dense_system`); it never writes the dim² entries of J.
+    /// (`schur_step_matches_the_dense_system`); it never writes the dim² entries of J, and it
+    /// forms βᵢₖ, gᵢₖ, hᵢₖ of [`Self::per_surface`] itself for the inactive surfaces only
+    /// (the active ones' are not needed).
     /// The step in `rhs` (layout of `newton_system`) and Some(finite), or None (nothing
     /// solved) when a diagonal entry is not positive or S is singular: the caller then solves
     /// the dense system, as after `schur_solve`'s None.
@@ -686,7 +691,6 @@ impl Polish {
             return None;
         }
         let r2 = p.rho * p.rho;
-        let m = self.m;
         // E (the trailing block) and b₂: rows (Eᵢ, eᵢ) per maximiser, then V.
         let mut s = [[0.0; M]; M];
         let mut gv = [0.0; M];
@@ -726,24 +730,29 @@ impl Polish {
             let mut diag = 0.0;
             let mut brow = [0.0; M];
             let mut ccol = [0.0; M];
+            let mut hk = [0.0; 2];
+            let (a, mj) = (p.ak[kk], self.mcol[p.jk[kk]]);
             for (i, &(wi, ti, wr, tt)) in per.iter().enumerate().take(k) {
                 let ri = self.r[i];
-                let o = i * m + kk;
-                d += wi * self.h[o];
-                let ar = p.ak[kk].dot(&ri);
+                // βᵢₖ, gᵢₖ and hᵢₖ of `per_surface` (its formulas; only the inactive ones are needed).
+                let (ar, mr) = (a.dot(&ri), mj.dot(&ri));
+                let beta = r2 * (ar * mr);
+                let gk = (a * mr + mj * ar) * r2;
+                hk[i] = p.c[kk].dot(&ri) + r2 * (ar * mr) / ti;
+                d += wi * hk[i];
                 diag += wr * (ar * ar) / ti;
-                let dr = (p.c[kk] + self.gk[o] / ti) * wi;
+                let dr = (p.c[kk] + gk / ti) * wi;
                 let c0 = 4 * i;
                 brow[c0..c0 + 3].copy_from_slice(dr.as_slice());
-                brow[c0 + 3] = -wi * self.beta[o] / tt;
+                brow[c0 + 3] = -wi * beta / tt;
                 // Column kk of C: ∂Eᵢ/∂u_kk and ∂eᵢ/∂u_kk (∂V/∂u = 0).
-                let dc = -self.gk[o] - p.c[kk] * ti;
+                let dc = -gk - p.c[kk] * ti;
                 ccol[c0..c0 + 3].copy_from_slice(dc.as_slice());
-                ccol[c0 + 3] = 2.0 * self.beta[o];
+                ccol[c0 + 3] = 2.0 * beta;
             }
             diag += p.eps[kk];
             if k == 2 {
-                brow[8] = self.h[kk] - self.h[m + kk];
+                brow[8] = hk[0] - hk[1];
             }
             if !(diag > 0.0 && diag.is_finite()) {
                 return None;
@@ -1187,7 +1196,6 @@ impl Polish {
                 return self.failed(WarmFailure::Budget);
             }
             let (n, g) = self.eval(p);
-            self.per_surface(p);
             let ni = self.inact.len();
             let dim = ni + 4 * self.k + usize::from(self.k == 2);
             let solved = match self.newton_step(p, &n, &g) {
