@@ -468,10 +468,18 @@ impl Polish {
                 }
             }
         }
-        let mut g = Matrix3::zeros();
+        // G = ρ²Σⱼ MⱼMⱼᵀ by its upper triangle (00, 01, 02, 11, 12, 22; xy = yx to the bit).
+        let mut s = [0.0; 6];
         for mj in &self.mcol {
-            g += mj * mj.transpose();
+            let [x, y, z] = [mj[0], mj[1], mj[2]];
+            s[0] += x * x;
+            s[1] += x * y;
+            s[2] += x * z;
+            s[3] += y * y;
+            s[4] += y * z;
+            s[5] += z * z;
         }
+        let g = Matrix3::new(s[0], s[1], s[2], s[1], s[3], s[4], s[2], s[4], s[5]);
         (n, g * (p.rho * p.rho))
     }
 
