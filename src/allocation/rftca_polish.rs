@@ -1633,10 +1633,11 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
 /// zero or not finite.
 #[inline(always)]
 fn lu_column<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M], c: usize) -> bool {
-    let mut piv = c;
+    let (mut piv, mut best) = (c, a[c][c].abs());
     for r in c + 1..M {
-        if a[r][c].abs() > a[piv][c].abs() {
-            piv = r;
+        let v = a[r][c].abs();
+        if v > best {
+            (piv, best) = (r, v);
         }
     }
     let d = a[piv][c];
