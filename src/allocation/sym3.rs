@@ -25,59 +25,97 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+/// A 3-vector as the kernels below use it (plain arrays: no generic matrix machinery on
+/// the hot path, README "The cold path, sixth round").
+type V3 = [f64; 3];
+
+#[inline(always)]
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+#[inline(always)]
+fn axpby(a: f64, x: V3, b: f64, y: V3) -> V3 {
+    [a * x[0] + b * y[0], a * x[1] + b * y[1], a * x[2] + b * y[2]]
+}
+
+/// A symmetric 3×3 matrix by its lower triangle: (0,0), (1,0), (2,0), (1,1), (2,1), (2,2).
+#[derive(Clone, Copy)]
+struct Sym([f64; 6]);
+
+impl Sym {
+    #[inline(always)]
+    fn mul(&self, v: V3) -> V3 {
+        let [a00, a10, a20, a11, a21, a22] = self.0;
+        [
+            a00 * v[0] + a10 * v[1] + a20 * v[2],
+            a10 * v[0] + a11 * v[1] + a21 * v[2],
+            a20 * v[0] + a21 * v[1] + a22 * v[2],
+        ]
+    }
+}
+
 /// Eigenvalues (ascending) and orthonormal eigenvectors (the columns, in the same order)
 /// of the symmetric `a` (only its lower triangle is read): a = V diag(λ) Vᵀ.
 pub fn sym_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
-    let a =
-        Matrix3::new(a[(0, 0)], a[(1, 0)], a[(2, 0)], a[(1, 0)], a[(1, 1)], a[(2, 1)], a[(2, 0)], a[(2, 1)], a[(2, 2)]);
-    let scale = a.amax();
+    let e = [a[(0, 0)], a[(1, 0)], a[(2, 0)], a[(1, 1)], a[(2, 1)], a[(2, 2)]];
+    let scale = e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     if scale == 0.0 || !scale.is_finite() {
-        return (a.diagonal(), Matrix3::identity());
+        return (Vector3::new(e[0], e[3], e[5]), Matrix3::identity());
     }
-    let s = a * (1.0 / scale);
+    let inv = 1.0 / scale;
+    let s = Sym(e.map(|x| x * inv));
+    // Columns of V.
     let mut v = eberly_vectors(&s);
-    // One Jacobi sweep on D = VᵀSV.
-    let mut d = v.transpose() * s * v;
+    // One Jacobi sweep on D = VᵀSV (its off-diagonal at roundoff level after Eberly's basis).
+    let sv = [s.mul(v[0]), s.mul(v[1]), s.mul(v[2])];
+    // All nine entries, (VᵀS)V as the product associates (the two triangles differ at roundoff).
+    let mut d = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            d[i][j] = dot(sv[i], v[j]);
+        }
+    }
     for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-        let apq = d[(p, q)];
+        let apq = d[p][q];
         if apq == 0.0 {
             continue;
         }
-        let theta = (d[(q, q)] - d[(p, p)]) / (2.0 * apq);
+        let theta = (d[q][q] - d[p][p]) / (2.0 * apq);
         let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
         let c = 1.0 / (t * t + 1.0).sqrt();
         let sn = t * c;
         // D ← JᵀDJ and V ← VJ for the rotation J (c at (p,p), (q,q); s at (p,q), −s at (q,p)),
         // written out (Golub & Van Loan, Alg. 8.5.2): only rows/columns p and q change.
         let r = 3 - p - q;
-        let (drp, drq) = (d[(r, p)], d[(r, q)]);
-        d[(p, p)] -= t * apq;
-        d[(q, q)] += t * apq;
-        d[(p, q)] = 0.0;
-        d[(q, p)] = 0.0;
-        d[(r, p)] = c * drp - sn * drq;
-        d[(p, r)] = d[(r, p)];
-        d[(r, q)] = sn * drp + c * drq;
-        d[(q, r)] = d[(r, q)];
-        for i in 0..3 {
-            let (vp, vq) = (v[(i, p)], v[(i, q)]);
-            v[(i, p)] = c * vp - sn * vq;
-            v[(i, q)] = sn * vp + c * vq;
-        }
+        let (drp, drq) = (d[r][p], d[r][q]);
+        d[p][p] -= t * apq;
+        d[q][q] += t * apq;
+        d[p][q] = 0.0;
+        d[q][p] = 0.0;
+        d[r][p] = c * drp - sn * drq;
+        d[p][r] = d[r][p];
+        d[r][q] = sn * drp + c * drq;
+        d[q][r] = d[r][q];
+        let (vp, vq) = (v[p], v[q]);
+        v[p] = axpby(c, vp, -sn, vq);
+        v[q] = axpby(sn, vp, c, vq);
     }
     // Sort ascending (three compare-exchanges).
     let mut idx = [0usize, 1, 2];
     for (i, j) in [(0, 1), (1, 2), (0, 1)] {
-        if d[(idx[j], idx[j])].total_cmp(&d[(idx[i], idx[i])]).is_lt() {
+        if d[idx[j]][idx[j]].total_cmp(&d[idx[i]][idx[i]]).is_lt() {
             idx.swap(i, j);
         }
     }
-    let values = Vector3::new(d[(idx[0], idx[0])], d[(idx[1], idx[1])], d[(idx[2], idx[2])]) * scale;
-    let vectors = Matrix3::from_columns(&[
-        v.column(idx[0]).into_owned(),
-        v.column(idx[1]).into_owned(),
-        v.column(idx[2]).into_owned(),
-    ]);
+    let values = Vector3::new(d[idx[0]][idx[0]] * scale, d[idx[1]][idx[1]] * scale, d[idx[2]][idx[2]] * scale);
+    let [c0, c1, c2] = idx.map(|k| v[k]);
+    let vectors = Matrix3::new(c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2]);
     (values, vectors)
 }
 
@@ -87,45 +125,48 @@ pub fn sym_max_eigenvalue3(a: &Matrix3<f64>) -> f64 {
 }
 
 /// Trigonometric eigenvalues (descending) of the scaled symmetric `s` (max |entry| = 1).
-fn trig_values(s: &Matrix3<f64>) -> [f64; 3] {
-    let q = s.trace() / 3.0;
-    let b = s - Matrix3::identity() * q;
-    let p2 = (b[(0, 0)].powi(2)
-        + b[(1, 1)].powi(2)
-        + b[(2, 2)].powi(2)
-        + 2.0 * (b[(1, 0)].powi(2) + b[(2, 0)].powi(2) + b[(2, 1)].powi(2)))
-        / 6.0;
+fn trig_values(s: &Sym) -> [f64; 3] {
+    let [s00, s10, s20, s11, s21, s22] = s.0;
+    let q = (s00 + s11 + s22) / 3.0;
+    let (b00, b11, b22) = (s00 - q, s11 - q, s22 - q);
+    let p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (s10 * s10 + s20 * s20 + s21 * s21)) / 6.0;
     if p2 <= 0.0 {
         return [q, q, q];
     }
     let p = p2.sqrt();
-    let r = ((b * (1.0 / p)).determinant() / 2.0).clamp(-1.0, 1.0);
+    // det((S − qI)/p)/2, cofactors along the first row.
+    let ip = 1.0 / p;
+    let (c00, c10, c20, c11, c21, c22) = (b00 * ip, s10 * ip, s20 * ip, b11 * ip, s21 * ip, b22 * ip);
+    let det = c00 * (c11 * c22 - c21 * c21) - c10 * (c10 * c22 - c20 * c21) + c20 * (c10 * c21 - c20 * c11);
+    let r = (det / 2.0).clamp(-1.0, 1.0);
     let phi = r.acos() / 3.0;
     let l_max = q + 2.0 * p * phi.cos();
     let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
     [l_max, 3.0 * q - l_max - l_min, l_min]
 }
 
-/// Eberly's orthonormal eigenvector basis of the scaled symmetric `s`.
-fn eberly_vectors(s: &Matrix3<f64>) -> Matrix3<f64> {
+/// Eberly's orthonormal eigenvector basis of the scaled symmetric `s`, as columns.
+fn eberly_vectors(s: &Sym) -> [V3; 3] {
     let [l_max, l_mid, l_min] = trig_values(s);
     if l_max - l_min <= 0.0 {
-        return Matrix3::identity();
+        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     }
     // The best separated eigenvalue first: the largest when the gap below it is the larger.
     let (l0, l1) = if l_max - l_mid >= l_mid - l_min { (l_max, l_mid) } else { (l_min, l_mid) };
     let v0 = vector_for(s, l0);
     // Orthonormal U, W spanning v0⊥.
-    let u = if v0.x.abs() > v0.y.abs() {
-        Vector3::new(-v0.z, 0.0, v0.x) / (v0.x * v0.x + v0.z * v0.z).sqrt()
+    let u = if v0[0].abs() > v0[1].abs() {
+        let n = (v0[0] * v0[0] + v0[2] * v0[2]).sqrt();
+        [-v0[2] / n, 0.0, v0[0] / n]
     } else {
-        Vector3::new(0.0, v0.z, -v0.y) / (v0.y * v0.y + v0.z * v0.z).sqrt()
+        let n = (v0[1] * v0[1] + v0[2] * v0[2]).sqrt();
+        [0.0, v0[2] / n, -v0[1] / n]
     };
-    let w = v0.cross(&u);
-    let (su, sw) = (s * u, s * w);
-    let mut m00 = u.dot(&su) - l1;
-    let mut m01 = u.dot(&sw);
-    let mut m11 = w.dot(&sw) - l1;
+    let w = cross(v0, u);
+    let (su, sw) = (s.mul(u), s.mul(w));
+    let mut m00 = dot(u, su) - l1;
+    let mut m01 = dot(u, sw);
+    let mut m11 = dot(w, sw) - l1;
     let v1 = if m00.abs() >= m11.abs() {
         let max = m00.abs().max(m01.abs());
         if max > 0.0 {
@@ -138,7 +179,7 @@ fn eberly_vectors(s: &Matrix3<f64>) -> Matrix3<f64> {
                 m01 = 1.0 / (1.0 + m00 * m00).sqrt();
                 m00 *= m01;
             }
-            u * m01 - w * m00
+            axpby(m01, u, -m00, w)
         } else {
             u
         }
@@ -154,22 +195,22 @@ fn eberly_vectors(s: &Matrix3<f64>) -> Matrix3<f64> {
                 m01 = 1.0 / (1.0 + m11 * m11).sqrt();
                 m11 *= m01;
             }
-            u * m11 - w * m01
+            axpby(m11, u, -m01, w)
         } else {
             u
         }
     };
-    let v2 = v0.cross(&v1);
-    Matrix3::from_columns(&[v0, v1, v2])
+    let v2 = cross(v0, v1);
+    [v0, v1, v2]
 }
 
 /// Unit eigenvector of the simple eigenvalue `l` of `s`: the largest cross product of
 /// two rows of s − lI.
-fn vector_for(s: &Matrix3<f64>, l: f64) -> Vector3<f64> {
-    let m = s - Matrix3::identity() * l;
-    let (r0, r1, r2) = (m.row(0).transpose(), m.row(1).transpose(), m.row(2).transpose());
-    let c = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
-    let n = [c[0].norm_squared(), c[1].norm_squared(), c[2].norm_squared()];
+fn vector_for(s: &Sym, l: f64) -> V3 {
+    let [s00, s10, s20, s11, s21, s22] = s.0;
+    let (r0, r1, r2) = ([s00 - l, s10, s20], [s10, s11 - l, s21], [s20, s21, s22 - l]);
+    let c = [cross(r0, r1), cross(r0, r2), cross(r1, r2)];
+    let n = [dot(c[0], c[0]), dot(c[1], c[1]), dot(c[2], c[2])];
     let k = if n[0] >= n[1] && n[0] >= n[2] {
         0
     } else if n[1] >= n[2] {
@@ -177,7 +218,12 @@ fn vector_for(s: &Matrix3<f64>, l: f64) -> Vector3<f64> {
     } else {
         2
     };
-    if n[k] > 0.0 { c[k] / n[k].sqrt() } else { Vector3::x() }
+    if n[k] > 0.0 {
+        let nk = n[k].sqrt();
+        c[k].map(|x| x / nk)
+    } else {
+        [1.0, 0.0, 0.0]
+    }
 }
 
 #[cfg(test)]
