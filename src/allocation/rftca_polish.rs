@@ -108,6 +108,29 @@ macro_rules! avx2_twin {
             $body::<$m>($($arg),*)
         }
     };
+    // A plain free function (`sym3::sym_eigen3`, the barrier's kernels in `rftca_fast.rs`).
+    ($(#[$attr:meta])* $vis:vis fn $name:ident / $twin:ident => $body:ident
+        ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?;) => {
+        $(#[$attr])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { $twin($($arg),*) };
+            }
+            $body($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($name), "`] compiled with AVX2 (see `avx2_twin!`).")]
+        ///
+        /// # Safety
+        /// The CPU must have AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $twin($($arg: $ty),*) $(-> $ret)? {
+            $body($($arg),*)
+        }
+    };
 }
 
 #[path = "rftca_double.rs"]

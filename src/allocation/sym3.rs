@@ -60,9 +60,15 @@ impl Sym {
     }
 }
 
-/// Eigenvalues (ascending) and orthonormal eigenvectors (the columns, in the same order)
-/// of the symmetric `a` (only its lower triangle is read): a = V diag(λ) Vᵀ.
-pub fn sym_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+avx2_twin! {
+    /// Eigenvalues (ascending) and orthonormal eigenvectors (the columns, in the same order)
+    /// of the symmetric `a` (only its lower triangle is read): a = V diag(λ) Vᵀ. Dispatched to
+    /// an AVX2 build when the CPU has it (no FMA: the same answers to the bit).
+    pub fn sym_eigen3 / sym_eigen3_avx2 => sym_eigen3_body(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>);
+}
+
+#[inline(always)]
+fn sym_eigen3_body(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
     let e = [a[(0, 0)], a[(1, 0)], a[(2, 0)], a[(1, 1)], a[(2, 1)], a[(2, 2)]];
     let scale = e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     if scale == 0.0 || !scale.is_finite() {
@@ -125,6 +131,7 @@ pub fn sym_max_eigenvalue3(a: &Matrix3<f64>) -> f64 {
 }
 
 /// Trigonometric eigenvalues (descending) of the scaled symmetric `s` (max |entry| = 1).
+#[inline(always)]
 fn trig_values(s: &Sym) -> [f64; 3] {
     let [s00, s10, s20, s11, s21, s22] = s.0;
     let q = (s00 + s11 + s22) / 3.0;
@@ -146,6 +153,7 @@ fn trig_values(s: &Sym) -> [f64; 3] {
 }
 
 /// Eberly's orthonormal eigenvector basis of the scaled symmetric `s`, as columns.
+#[inline(always)]
 fn eberly_vectors(s: &Sym) -> [V3; 3] {
     let [l_max, l_mid, l_min] = trig_values(s);
     if l_max - l_min <= 0.0 {
@@ -206,6 +214,7 @@ fn eberly_vectors(s: &Sym) -> [V3; 3] {
 
 /// Unit eigenvector of the simple eigenvalue `l` of `s`: the largest cross product of
 /// two rows of s − lI.
+#[inline(always)]
 fn vector_for(s: &Sym, l: f64) -> V3 {
     let [s00, s10, s20, s11, s21, s22] = s.0;
     let (r0, r1, r2) = ([s00 - l, s10, s20], [s10, s11 - l, s21], [s20, s21, s22 - l]);
@@ -237,5 +246,30 @@ mod tests {
         assert!((v.transpose() * v - Matrix3::identity()).amax() < 1e-15);
         let (l, _) = sym_eigen3(&Matrix3::zeros());
         assert_eq!(l, Vector3::zeros());
+    }
+
+    /// The dispatched (AVX2 where the CPU has it) and the baseline build give the same bits:
+    /// no FMA in either, the same operations in the same order.
+    #[test]
+    fn avx2_twin_agrees_to_the_bit() {
+        let mut x = 0.5f64;
+        let mut next = || {
+            // A logistic-map sequence in (−1, 1): deterministic, no RNG crate in the lib tests.
+            x = 3.99 * x * (1.0 - x);
+            2.0 * x - 1.0
+        };
+        for k in 0..20_000 {
+            let c = [Vector3::new(next(), next(), next()), Vector3::new(next(), next(), next())];
+            // Gram matrices of rank 1 and 2 (near-double and double eigenvalues) and general ones.
+            let a = match k % 3 {
+                0 => c[0] * c[0].transpose(),
+                1 => c[0] * c[0].transpose() + c[1] * c[1].transpose(),
+                _ => Matrix3::new(next(), 0.0, 0.0, next(), next(), 0.0, next(), next(), next()),
+            };
+            let (l, v) = sym_eigen3(&a);
+            let (lb, vb) = sym_eigen3_body(&a);
+            assert!(l.iter().zip(&lb).all(|(p, q)| p.to_bits() == q.to_bits()), "{a}");
+            assert!(v.iter().zip(&vb).all(|(p, q)| p.to_bits() == q.to_bits()), "{a}");
+        }
     }
 }
