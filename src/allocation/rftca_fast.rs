@@ -487,13 +487,18 @@ impl RftcaFast {
         }
     }
 
+    avx2_twin! {
     /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
     /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
     /// or at the τ stored in the point for None; None outside the domain.
     ///
     /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
     /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
-    fn evaluate(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
+    fn evaluate / evaluate_avx2 => evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point>;
+    }
+
+    #[inline(always)]
+    fn evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
         let q = self.q();
         let ws = &mut self.ws;
         let nf = ws.free.len();
@@ -699,13 +704,18 @@ impl RftcaFast {
         }
     }
 
+    avx2_twin! {
     /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
     /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
     /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
     /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
     /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
     /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
-    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
+    fn derivatives_single / derivatives_single_avx2 => derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64);
+    }
+
+    #[inline(always)]
+    fn derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -1067,13 +1077,18 @@ impl RftcaFast {
     }
 }
 
+avx2_twin! {
 /// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
 ///
 /// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
 /// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
 /// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
 /// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
-fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
+fn centre_tau / centre_tau_avx2 => centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64;
+}
+
+#[inline(always)]
+fn centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
     let eval = |t: f64| -> (f64, f64) {
         let mut phi = 1.0;
         let mut dphi = 0.0;
@@ -1161,10 +1176,15 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 /// fixed-size arrays, [`newton_step_fixed`]; larger airframes take the slice routines.
 const NMAX: usize = 8;
 
+avx2_twin! {
 /// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
 /// array with the identity on the padding (which solves to 0), so every loop has a constant
 /// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
-fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
+fn newton_step_fixed / newton_step_fixed_avx2 => newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool;
+}
+
+#[inline(always)]
+fn newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
     let n = grad.len();
     let mut h = [[0.0; NMAX]; NMAX];
     for (i, hi) in h.iter_mut().enumerate() {
