@@ -430,12 +430,17 @@ impl RftcaFast {
         self.b_unc.len()
     }
 
-    /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
-    ///
-    /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
-    /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
-    /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
-    fn setup(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) {
+    avx2_twin! {
+        /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
+        ///
+        /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
+        /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
+        /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
+        fn setup / setup_avx2 => setup_body(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>);
+    }
+
+    #[inline(always)]
+    fn setup_body(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) {
         let q = self.q();
         let m = self.b.ncols();
         let ws = &mut self.ws;
@@ -488,13 +493,14 @@ impl RftcaFast {
     }
 
     avx2_twin! {
-    /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
-    /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
-    /// or at the τ stored in the point for None; None outside the domain.
-    ///
-    /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
-    /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
-    fn evaluate / evaluate_avx2 => evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point>;
+        /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
+        /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
+        /// or at the τ stored in the point for None; None outside the domain.
+        ///
+        /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
+        /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
+        fn evaluate / evaluate_avx2 =>
+            evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point>;
     }
 
     #[inline(always)]
@@ -674,11 +680,16 @@ impl RftcaFast {
         }
     }
 
-    /// The bound duals after a primal step α·dx from `x` to `xt`: the Newton step of
-    /// s z = μ linearised at the old point, dz = μ/s − z − (z/s) ds, to 0.99 of the
-    /// boundary, then kept within [μ/(κ s), κ μ/s] of the new slack (κ = 1e10; Wächter &
-    /// Biegler 2006, IPOPT Eq. 16), so that the primal–dual Hessian stays near the barrier's.
-    fn update_duals(&mut self, mu: f64, alpha: f64) {
+    avx2_twin! {
+        /// The bound duals after a primal step α·dx from `x` to `xt`: the Newton step of
+        /// s z = μ linearised at the old point, dz = μ/s − z − (z/s) ds, to 0.99 of the
+        /// boundary, then kept within [μ/(κ s), κ μ/s] of the new slack (κ = 1e10; Wächter &
+        /// Biegler 2006, IPOPT Eq. 16), so that the primal–dual Hessian stays near the barrier's.
+        fn update_duals / update_duals_avx2 => update_duals_body(&mut self, mu: f64, alpha: f64);
+    }
+
+    #[inline(always)]
+    fn update_duals_body(&mut self, mu: f64, alpha: f64) {
         const KAPPA: f64 = 1e10;
         let ws = &mut self.ws;
         let nf = ws.free.len();
@@ -705,13 +716,14 @@ impl RftcaFast {
     }
 
     avx2_twin! {
-    /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
-    /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
-    /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
-    /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
-    /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
-    /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
-    fn derivatives_single / derivatives_single_avx2 => derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64);
+        /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
+        /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
+        /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
+        /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
+        /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
+        /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
+        fn derivatives_single / derivatives_single_avx2 =>
+            derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64);
     }
 
     #[inline(always)]
@@ -913,16 +925,22 @@ impl RftcaFast {
         None
     }
 
-    /// Path following from the cold start (the nominal minimum-norm point), with the crossover
-    /// tried early as `early` says.
-    ///
-    /// `spent`: Newton steps of a failed warm solve before it, which count against the early
-    /// crossovers' [`EARLY_SPENT`] as their own failed steps do, so that a fallback's
-    /// uncertified steps stay bounded (measured on the gateway's step loop, `peer` driver
-    /// `loop-step`: the early crossover in the fallbacks takes the Newton steps' p99 from 43 to
-    /// 22; without this bound a failed homotopy followed by failed early attempts reached 79
-    /// steps, with it 61).
-    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32) {
+    avx2_twin! {
+        /// Path following from the cold start (the nominal minimum-norm point), with the crossover
+        /// tried early as `early` says.
+        ///
+        /// `spent`: Newton steps of a failed warm solve before it, which count against the early
+        /// crossovers' [`EARLY_SPENT`] as their own failed steps do, so that a fallback's
+        /// uncertified steps stay bounded (measured on the gateway's step loop, `peer` driver
+        /// `loop-step`: the early crossover in the fallbacks takes the Newton steps' p99 from 43 to
+        /// 22; without this bound a failed homotopy followed by failed early attempts reached 79
+        /// steps, with it 61).
+        fn centre_path / centre_path_avx2 =>
+            centre_path_body(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32);
+    }
+
+    #[inline(always)]
+    fn centre_path_body(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
         {
@@ -1078,13 +1096,14 @@ impl RftcaFast {
 }
 
 avx2_twin! {
-/// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
-///
-/// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
-/// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
-/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
-/// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
-fn centre_tau / centre_tau_avx2 => centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64;
+    /// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
+    ///
+    /// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
+    /// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
+    /// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
+    /// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
+    fn centre_tau / centre_tau_avx2 =>
+        centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64;
 }
 
 #[inline(always)]
@@ -1177,10 +1196,11 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 const NMAX: usize = 8;
 
 avx2_twin! {
-/// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
-/// array with the identity on the padding (which solves to 0), so every loop has a constant
-/// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
-fn newton_step_fixed / newton_step_fixed_avx2 => newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool;
+    /// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
+    /// array with the identity on the padding (which solves to 0), so every loop has a constant
+    /// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
+    fn newton_step_fixed / newton_step_fixed_avx2 =>
+        newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool;
 }
 
 #[inline(always)]
@@ -1395,6 +1415,48 @@ mod tests {
             .map(|j| DMatrix::from_fn(3, m, |r, c| scale * (0.3 * ((r * 7 + c * 3 + j * 5) as f64).sin() + 0.05)))
             .collect();
         check_derivatives(&af, false);
+    }
+
+    /// The barrier's kernels dispatched through `avx2_twin!` (AVX2 where the CPU has it) and
+    /// their baseline bodies give the same bits at the same point: no FMA in either build.
+    #[test]
+    fn avx2_twins_agree_to_the_bit() {
+        let af = Airframe::admire();
+        let mut s = RftcaFast::new(&af);
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[3] = 0.0;
+        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.1, u_prev: None };
+        let bounds = Bounds::new(&af, &req);
+        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        s.setup(&req, &bounds, &d);
+        let nf = s.ws.free.len();
+        let n = nf + 1;
+        for (k, lo_hi) in s.ws.lo.iter().zip(&s.ws.hi).take(nf).enumerate() {
+            s.ws.x[k] = lo_hi.0 + (0.2 + 0.1 * k as f64) * (lo_hi.1 - lo_hi.0);
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mu, x) = (0.05, s.ws.x.clone());
+        let pt = s.evaluate(req.rho, Some(mu), false).unwrap();
+        s.ws.x.copy_from_slice(&x);
+        s.ws.eig_x_valid = false;
+        let pb = s.evaluate_body(req.rho, Some(mu), false).unwrap();
+        assert_eq!(bits(&[pt.objective, pt.barrier, pt.f, pt.t]), bits(&[pb.objective, pb.barrier, pb.f, pb.t]));
+        assert_eq!(bits(pt.s_inv.as_slice()), bits(pb.s_inv.as_slice()));
+        for k in 0..nf {
+            s.ws.zl[k] = mu / (s.ws.x[k] - s.ws.lo[k]);
+            s.ws.zh[k] = mu / (s.ws.hi[k] - s.ws.x[k]);
+        }
+        s.derivatives_single(&pt, req.rho, mu, 2.0 * mu);
+        let (grad, hess) = (s.ws.grad[..n].to_vec(), s.ws.hess[..n * n].to_vec());
+        s.derivatives_single_body(&pt, req.rho, mu, 2.0 * mu);
+        assert_eq!(bits(&grad), bits(&s.ws.grad[..n]));
+        assert_eq!(bits(&hess), bits(&s.ws.hess[..n * n]));
+        let (mut dx, mut dx_body) = (vec![0.0; n], vec![0.0; n]);
+        assert!(newton_step_fixed(&hess, &grad, 1.0, &mut dx));
+        assert!(newton_step_fixed_body(&hess, &grad, 1.0, &mut dx_body));
+        assert_eq!(bits(&dx), bits(&dx_body));
+        let (a, dd, n2) = (Vector3::new(0.1, 0.5, 0.9), Vector3::new(0.8, 0.4, 0.0), Vector3::new(0.3, 0.2, 1e-9));
+        assert_eq!(centre_tau(&a, &dd, &n2, 1e-3, 0.5).to_bits(), centre_tau_body(&a, &dd, &n2, 1e-3, 0.5).to_bits());
     }
 
     fn check_derivatives(af: &Airframe, single: bool) {
