@@ -63,6 +63,7 @@ pub struct Scaled {
 /// that is not lost (eff > [`super::bounds::LOST`]) is free over its limits, a lost
 /// one is held at `hold` (its moment is ≈ 0 anyway). Returns the held moment h.
 /// `gens` is cleared, so a buffer with capacity m makes this allocation-free.
+#[inline(always)]
 pub fn position_generators(
     b: &DMatrix<f64>,
     eff: &DVector<f64>,
@@ -157,6 +158,7 @@ fn for_each_normal(gens: &[Generator], mut f: impl FnMut(&Vector3<f64>)) -> usiz
 }
 
 /// Some three generators span ℝ³ (relative determinant above 1e-9).
+#[inline(always)]
 fn full_rank(gens: &[Generator]) -> bool {
     for i in 0..gens.len() {
         for j in i + 1..gens.len() {
@@ -312,6 +314,7 @@ impl FacetNormals {
     /// surfaces, 0 for the others (which then add nothing, so that the loop over normals has no
     /// branch per surface), the mask of the present ones, the held moment h and the roundoff
     /// scale of [`ray_interval`].
+    #[inline(always)]
     fn present(&self, eff: &DVector<f64>, (u_min, u_max): (&DVector<f64>, &DVector<f64>), h: Vector3<f64>) -> Present {
         let mut p = Present { lo: [0.0; 64], hi: [0.0; 64], mask: 0, h, scale: h.norm() };
         for i in 0..self.m {
@@ -326,6 +329,7 @@ impl FacetNormals {
 
     /// Calls `f(n, h_Z(n), h_Z(−n))` for every candidate normal n of the present surfaces (a
     /// facet normal bᵢ × bⱼ with i or j absent is not one), in the order of `normals`.
+    #[inline(always)]
     fn each_support(&self, p: &Present, mut f: impl FnMut(&Vector3<f64>, f64, f64)) {
         let (lo, hi) = (&p.lo[..self.m], &p.hi[..self.m]);
         for ((n, pair), nb) in self.normals.iter().zip(&self.pairs).zip(self.nb.chunks_exact(self.m)) {
@@ -393,6 +397,7 @@ impl SupportCache {
     }
 
     /// Z is the stored one: eff and the limits equal, and hold where a surface is absent.
+    #[inline(always)]
     fn hit(&self, eff: &DVector<f64>, (u_min, u_max): (&DVector<f64>, &DVector<f64>), hold: &DVector<f64>) -> bool {
         self.valid
             && eff.len() == self.eff.len()
@@ -408,6 +413,7 @@ impl SupportCache {
     /// [`FacetNormals::scale_demand`]'s answer (the same bits), from the stored supports when
     /// Z is the last call's. `gens` is filled only when Z is formed anew.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     pub fn scale_demand(
         &mut self,
         normals: &FacetNormals,

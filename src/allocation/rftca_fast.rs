@@ -1151,6 +1151,37 @@ fn centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f6
     t
 }
 
+avx2_twin! {
+    /// The demand the solver allocates for ([`SupportCache::scale_demand`], Durham's AMS scaling),
+    /// compiled also for AVX2 (no FMA: the same bits).
+    #[allow(clippy::too_many_arguments)]
+    fn scaled_demand / scaled_demand_avx2 => scaled_demand_body(
+        supports: &mut SupportCache,
+        normals: &FacetNormals,
+        b: &DMatrix<f64>,
+        eff: &DVector<f64>,
+        limits: (&DVector<f64>, &DVector<f64>),
+        hold: &DVector<f64>,
+        d_des: &Vector3<f64>,
+        gens: &mut Vec<Generator>,
+    ) -> super::attainable::Scaled;
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scaled_demand_body(
+    supports: &mut SupportCache,
+    normals: &FacetNormals,
+    b: &DMatrix<f64>,
+    eff: &DVector<f64>,
+    limits: (&DVector<f64>, &DVector<f64>),
+    hold: &DVector<f64>,
+    d_des: &Vector3<f64>,
+    gens: &mut Vec<Generator>,
+) -> super::attainable::Scaled {
+    supports.scale_demand(normals, b, eff, limits, hold, d_des, gens)
+}
+
 /// Σᵢ aᵢbᵢ over the common length (slices: no bounds checks in the loop).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -1288,7 +1319,17 @@ impl RftcaFast {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         let d = if self.preserve {
             let limits = (&self.u_min, &self.u_max);
-            self.supports.scale_demand(&self.normals, &self.b, &req.eff, limits, &bounds.hold, &d_des, &mut self.gens).d
+            scaled_demand(
+                &mut self.supports,
+                &self.normals,
+                &self.b,
+                &req.eff,
+                limits,
+                &bounds.hold,
+                &d_des,
+                &mut self.gens,
+            )
+            .d
         } else {
             d_des
         };

@@ -127,6 +127,7 @@ macro_rules! avx2_twin {
         /// The CPU must have AVX2.
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn $twin($($arg: $ty),*) $(-> $ret)? {
             $body($($arg),*)
         }
