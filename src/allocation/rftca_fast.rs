@@ -248,6 +248,13 @@ pub struct RftcaFast {
     /// Column i of B and of each Bⱼ, flat [i·(q + 1)] and [i·(q + 1) + 1 + j]: [`Self::setup`]
     /// reads them per surface without the matrices' index checks.
     cols: Vec<Vector3<f64>>,
+    /// The j with column i of Bⱼ ≠ 0, surface by surface (col_js[col_js_off[i]..col_js_off[i + 1]],
+    /// ascending; only j = i for the per-surface structure), and all j: A_{i,j} = Bⱼ W ξᵢ/σ is 0
+    /// for the others whatever the request, so [`Self::setup`] forms only these (README "The
+    /// cold path, sixth round").
+    col_js: Vec<usize>,
+    col_js_off: Vec<usize>,
+    all_js: Vec<usize>,
     neutral: DVector<f64>,
     /// Position limits: the AMS of the direction preservation.
     u_min: DVector<f64>,
@@ -343,6 +350,14 @@ impl RftcaFast {
                     std::iter::once(col(&af.b)).chain(af.b_unc.iter().map(col))
                 })
                 .collect(),
+            col_js: (0..m).flat_map(|i| (0..q).filter(move |&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0))).collect(),
+            col_js_off: std::iter::once(0)
+                .chain((0..m).scan(0, |n, i| {
+                    *n += (0..q).filter(|&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0)).count();
+                    Some(*n)
+                }))
+                .collect(),
+            all_js: (0..q).collect(),
             neutral: af.u_neutral(),
             u_min: af.u_min(),
             u_max: af.u_max(),
@@ -459,13 +474,18 @@ impl RftcaFast {
         for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
             let w = req.eff[i];
             let wi = w * inv;
+            // The j of a nonzero column of Bⱼ: the others give A_{k,j} = 0 (finite factors), which
+            // is neither stored nor read (A is read only at its nonzeros, nz, or where a_nz says).
+            let structural = &self.col_js[self.col_js_off[i]..self.col_js_off[i + 1]];
             if bounds.free[i] {
                 ws.c[k] = cols[0] * wi;
-                for j in 0..q {
+                let a_nz = &mut ws.a_nz[k * q..(k + 1) * q];
+                a_nz.fill(false);
+                for &j in if wi.is_finite() { structural } else { &self.all_js } {
                     let a = cols[1 + j] * wi;
-                    ws.a[k * q + j] = a;
-                    ws.a_nz[k * q + j] = a != Vector3::zeros();
-                    if ws.a_nz[k * q + j] {
+                    if a != Vector3::zeros() {
+                        ws.a[k * q + j] = a;
+                        a_nz[j] = true;
                         ws.nz.push(j);
                     }
                 }
@@ -485,7 +505,8 @@ impl RftcaFast {
             } else if w != 0.0 {
                 let h = bounds.hold[i];
                 ws.n0 += cols[0] * wi * h;
-                for j in 0..q {
+                // Adding an exact 0 to M₀ changes no bit (M₀ starts at +0).
+                for &j in if wi.is_finite() && h.is_finite() { structural } else { &self.all_js } {
                     ws.m0[j] += cols[1 + j] * wi * h;
                 }
             }
