@@ -146,10 +146,35 @@ fn trig_values(s: &Sym) -> [f64; 3] {
     let (c00, c10, c20, c11, c21, c22) = (b00 * ip, s10 * ip, s20 * ip, b11 * ip, s21 * ip, b22 * ip);
     let det = c00 * (c11 * c22 - c21 * c21) - c10 * (c10 * c22 - c20 * c21) + c20 * (c10 * c21 - c20 * c11);
     let r = (det / 2.0).clamp(-1.0, 1.0);
-    let phi = r.acos() / 3.0;
-    let l_max = q + 2.0 * p * phi.cos();
-    let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let (x_max, x_min) = cubic_roots(r);
+    let l_max = q + p * x_max;
+    let l_min = q + p * x_min;
     [l_max, 3.0 * q - l_max - l_min, l_min]
+}
+
+/// The largest and smallest of the roots xₖ = 2cos(φ + 2πk/3), φ = acos(r)/3, of x³ − 3x = 2r
+/// (r ∈ [−1, 1]) without acos and cos (README "The cold path, sixth round"): the root of larger
+/// |x|, ±y with y the largest root of y³ − 3y = 2|r|, lies in [√3, 2], where the cubic is convex
+/// and increasing with slope ≥ 6 (a simple root for every r), so Newton converges from any start
+/// there, monotonically after its first step; the other two are the roots of the deflated
+/// x² + x₀x + x₀² − 3 = 0. Newton stops after a step below 1e-8 (its error then about
+/// 0.9·step², below roundoff).
+#[inline(always)]
+fn cubic_roots(r: f64) -> (f64, f64) {
+    const SQRT3: f64 = 1.732_050_807_568_877_2;
+    let ra = r.abs();
+    // y(|r|) interpolated at |r| = 0, 1/2, 1 (√3, 2cos(π/9), 2): within 3e-3 of it.
+    let mut y = SQRT3 + ra * (0.321_387 - 0.053_438 * ra);
+    for _ in 0..8 {
+        let y2 = y * y;
+        let step = (y * (y2 - 3.0) - 2.0 * ra) / (3.0 * (y2 - 1.0));
+        y -= step;
+        if step.abs() <= 1e-8 {
+            break;
+        }
+    }
+    let disc = (12.0 - 3.0 * y * y).max(0.0).sqrt();
+    if r >= 0.0 { (y, -0.5 * (y + disc)) } else { (0.5 * (y + disc), -y) }
 }
 
 /// Eberly's orthonormal eigenvector basis of the scaled symmetric `s`, as columns.
