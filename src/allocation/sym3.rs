@@ -273,6 +273,28 @@ mod tests {
         assert_eq!(l, Vector3::zeros());
     }
 
+    /// [`cubic_roots`] against the trigonometric closed form 2cos(φ + 2πk/3), φ = acos(r)/3: the
+    /// simple root of larger |x| to a few ulps, the deflated one to roundoff amplified by the
+    /// conditioning of a near-double root (≈ √(ε/(1 − |r|)), which the closed form shares;
+    /// measured: 6.7e-16 and 3.8e-14 at worst on this grid).
+    #[test]
+    fn cubic_roots_match_the_trigonometric_form() {
+        for i in 0..=200_000 {
+            let r = -1.0 + 2.0 * i as f64 / 200_000.0;
+            let phi = r.acos() / 3.0;
+            let (t_max, t_min) = (2.0 * phi.cos(), 2.0 * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos());
+            let (x_max, x_min) = cubic_roots(r);
+            for x in [x_max, x_min] {
+                assert!(x * x * x - 3.0 * x - 2.0 * r <= 1e-14 * (1.0 + x.abs()), "r = {r}: x = {x}");
+            }
+            let (simple, other) =
+                if r >= 0.0 { ((x_max, t_max), (x_min, t_min)) } else { ((x_min, t_min), (x_max, t_max)) };
+            assert!((simple.0 - simple.1).abs() <= 1e-15, "r = {r}: {simple:?}");
+            let bound = 1e-14 + 4e-8 * (f64::EPSILON / (1.0 - r.abs()).max(f64::EPSILON)).sqrt();
+            assert!((other.0 - other.1).abs() <= bound, "r = {r}: {other:?}");
+        }
+    }
+
     /// The dispatched (AVX2 where the CPU has it) and the baseline build give the same bits:
     /// no FMA in either, the same operations in the same order.
     #[test]
