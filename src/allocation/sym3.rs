@@ -8,7 +8,9 @@
 //!    form of Kopp, "Efficient numerical diagonalization of hermitian 3×3 matrices",
 //!    Int. J. Mod. Phys. C 19, 2008): with q = tr A/3, p² = ‖A − qI‖²_F/6 and
 //!    r = det((A − qI)/p)/2 ∈ [−1, 1], φ = acos(r)/3, the eigenvalues are
-//!    q + 2p cos(φ + 2πk/3), k = 0, 1, 2.
+//!    q + p xₖ, xₖ = 2cos(φ + 2πk/3), k = 0, 1, 2, the roots of x³ − 3x = 2r. They are
+//!    computed without acos and cos: the root of larger |x| by Newton on the cubic (a simple
+//!    root in [√3, 2] up to sign), the other two from the deflated quadratic (`cubic_roots`).
 //! 2. **Eigenvectors** by Eberly's robust construction ("A Robust Eigensolver for 3 × 3
 //!    Symmetric Matrices", Geometric Tools, 2014): the eigenvector of the eigenvalue
 //!    that is best separated from the other two is the largest cross product of two
@@ -21,7 +23,8 @@
 //!    consistent with the vectors to working precision.
 //!
 //! The matrix is scaled by its largest entry first, so no intermediate over- or
-//! underflows. No heap allocation; about 300 flops.
+//! underflows. No heap allocation; about 300 flops, on plain arrays, and compiled also for
+//! AVX2 (`avx2_twin!`, no FMA: the same bits).
 
 use nalgebra::{Matrix3, Vector3};
 
