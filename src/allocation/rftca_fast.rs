@@ -172,6 +172,12 @@ struct Workspace {
     eig_x_valid: bool,
     /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
     sigma: f64,
+    /// What the free set, cᵢ, A_{i,j} and their sparsity were formed from (eff and the free mask,
+    /// bit for bit, and σ): a request with the same ones reuses them ([`RftcaFast::setup`]).
+    key_eff: Vec<f64>,
+    key_free: Vec<bool>,
+    key_sigma: f64,
+    key_valid: bool,
     /// The final μ of the last solve.
     mu: f64,
 }
@@ -216,6 +222,10 @@ impl Workspace {
             aty: vec![0.0; m * q],
             sa: vec![Vector3::zeros(); m * q],
             sigma: 1.0,
+            key_eff: vec![0.0; m],
+            key_free: vec![false; m],
+            key_sigma: 0.0,
+            key_valid: false,
             mu: 0.0,
             p: vec![0.0; q],
             t_gap: 1.0,
@@ -451,6 +461,10 @@ impl RftcaFast {
         /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
         /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
         /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
+        ///
+        /// The free set, cᵢ, A_{i,j} and their sparsity are kept from the previous call when eff,
+        /// the free mask and σ are the same bit for bit (a control loop's steady state; the
+        /// same values as formed anew); the bounds, u₀, εᵢ, M₀ and N₀ are formed every call.
         fn setup / setup_avx2 => setup_body(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>);
     }
 
@@ -462,14 +476,24 @@ impl RftcaFast {
         ws.sigma = (d.norm() / 1e3).max(1.0);
         ws.eig_x_valid = false;
         let inv = 1.0 / ws.sigma;
-        ws.free.clear();
-        ws.free.extend((0..m).filter(|&i| bounds.free[i]));
+        // The free set, cᵢ, A_{i,j} and their sparsity depend on eff, the free mask and σ only: in a
+        // control loop they stay for long stretches while d_des and the rate windows move.
+        let same = ws.key_valid
+            && ws.key_sigma.to_bits() == ws.sigma.to_bits()
+            && req.eff.len() == m
+            && bounds.free.len() == m
+            && ws.key_eff.iter().zip(req.eff.iter()).all(|(a, b)| a.to_bits() == b.to_bits())
+            && ws.key_free.iter().zip(&bounds.free).all(|(a, b)| a == b);
+        if !same {
+            ws.free.clear();
+            ws.free.extend((0..m).filter(|&i| bounds.free[i]));
+            ws.nz.clear();
+            ws.nz_off.clear();
+            ws.nz_off.push(0);
+            ws.single = true;
+        }
         ws.n0 = -d * inv;
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
-        ws.nz.clear();
-        ws.nz_off.clear();
-        ws.nz_off.push(0);
-        ws.single = true;
         let mut k = 0;
         for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
             let w = req.eff[i];
@@ -478,24 +502,26 @@ impl RftcaFast {
             // is neither stored nor read (A is read only at its nonzeros, nz, or where a_nz says).
             let structural = &self.col_js[self.col_js_off[i]..self.col_js_off[i + 1]];
             if bounds.free[i] {
-                ws.c[k] = cols[0] * wi;
-                let a_nz = &mut ws.a_nz[k * q..(k + 1) * q];
-                a_nz.fill(false);
-                for &j in if wi.is_finite() { structural } else { &self.all_js } {
-                    let a = cols[1 + j] * wi;
-                    if a != Vector3::zeros() {
-                        ws.a[k * q + j] = a;
-                        a_nz[j] = true;
-                        ws.nz.push(j);
+                if !same {
+                    ws.c[k] = cols[0] * wi;
+                    let a_nz = &mut ws.a_nz[k * q..(k + 1) * q];
+                    a_nz.fill(false);
+                    for &j in if wi.is_finite() { structural } else { &self.all_js } {
+                        let a = cols[1 + j] * wi;
+                        if a != Vector3::zeros() {
+                            ws.a[k * q + j] = a;
+                            a_nz[j] = true;
+                            ws.nz.push(j);
+                        }
                     }
-                }
-                ws.nz_off.push(ws.nz.len());
-                let k0 = ws.nz_off[k];
-                if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
-                    ws.single = false;
-                } else {
-                    ws.jk[k] = ws.nz[k0];
-                    ws.ak[k] = ws.a[k * q + ws.nz[k0]];
+                    ws.nz_off.push(ws.nz.len());
+                    let k0 = ws.nz_off[k];
+                    if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
+                        ws.single = false;
+                    } else {
+                        ws.jk[k] = ws.nz[k0];
+                        ws.ak[k] = ws.a[k * q + ws.nz[k0]];
+                    }
                 }
                 ws.lo[k] = bounds.lo[i];
                 ws.hi[k] = bounds.hi[i];
@@ -509,6 +535,14 @@ impl RftcaFast {
                 for &j in if wi.is_finite() && h.is_finite() { structural } else { &self.all_js } {
                     ws.m0[j] += cols[1 + j] * wi * h;
                 }
+            }
+        }
+        if !same {
+            ws.key_valid = req.eff.len() == m && bounds.free.len() == m;
+            if ws.key_valid {
+                ws.key_eff.copy_from_slice(req.eff.as_slice());
+                ws.key_free.copy_from_slice(&bounds.free);
+                ws.key_sigma = ws.sigma;
             }
         }
     }
