@@ -399,15 +399,21 @@ impl SupportCache {
     /// Z is the stored one: eff and the limits equal, and hold where a surface is absent.
     #[inline(always)]
     fn hit(&self, eff: &DVector<f64>, (u_min, u_max): (&DVector<f64>, &DVector<f64>), hold: &DVector<f64>) -> bool {
-        self.valid
-            && eff.len() == self.eff.len()
-            && (0..self.eff.len()).all(|i| {
-                let present = eff[i] > super::bounds::LOST && u_max[i] > u_min[i];
-                eff[i] == self.eff[i]
-                    && u_min[i] == self.u_min[i]
-                    && u_max[i] == self.u_max[i]
-                    && (present || hold[i] == self.hold[i])
-            })
+        let n = self.eff.len();
+        if !self.valid || eff.len() != n {
+            return false;
+        }
+        // Exact-length slices: a plain loop without index checks (the iterator form with
+        // DVector indexing cost ~100 instructions a surface, README "The cold path, sixth round").
+        let (e, lo, hi, h) = (eff.as_slice(), &u_min.as_slice()[..n], &u_max.as_slice()[..n], &hold.as_slice()[..n]);
+        let (se, slo, shi, sh) = (&self.eff[..n], &self.u_min[..n], &self.u_max[..n], &self.hold[..n]);
+        for i in 0..n {
+            let present = e[i] > super::bounds::LOST && hi[i] > lo[i];
+            if !(e[i] == se[i] && lo[i] == slo[i] && hi[i] == shi[i] && (present || h[i] == sh[i])) {
+                return false;
+            }
+        }
+        true
     }
 
     /// [`FacetNormals::scale_demand`]'s answer (the same bits), from the stored supports when
