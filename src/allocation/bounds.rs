@@ -34,16 +34,21 @@ impl Bounds {
             *self = Self::new(af, req);
             return;
         }
-        for (i, s) in af.surfaces.iter().enumerate() {
+        // Exact-length slices: the loop indexes them without checks (issue 12, a control step's
+        // set-up; README "The cold path, sixth round").
+        let (eff, up) = (&req.eff.as_slice()[..m], req.u_prev.as_ref().map(|u| &u.as_slice()[..m]));
+        let (lo_out, hi_out) = (&mut self.lo.as_mut_slice()[..m], &mut self.hi.as_mut_slice()[..m]);
+        let (hold_out, free_out) = (&mut self.hold.as_mut_slice()[..m], &mut self.free[..m]);
+        for (i, s) in af.surfaces.iter().enumerate().take(m) {
             let (mut lo, mut hi) = (s.min, s.max);
-            if let Some(up) = &req.u_prev {
+            if let Some(up) = up {
                 let step = s.rate * af.ts;
                 // A previous command outside the limits still gets a non-empty window.
                 lo = lo.max(up[i] - step).min(hi);
                 hi = hi.min(up[i] + step).max(lo);
             }
             let mut hold = s.neutral.clamp(lo, hi);
-            if req.eff[i] <= LOST {
+            if eff[i] <= LOST {
                 lo = hold;
                 hi = hold;
             }
@@ -51,7 +56,7 @@ impl Bounds {
             if !free {
                 hold = lo;
             }
-            (self.lo[i], self.hi[i], self.hold[i], self.free[i]) = (lo, hi, hold, free);
+            (lo_out[i], hi_out[i], hold_out[i], free_out[i]) = (lo, hi, hold, free);
         }
     }
 
