@@ -734,9 +734,10 @@ impl Polish {
 
     /// Maximisers of the inner problem at `u` from a barrier point's τ: the hard case's two
     /// (r₀ ± s v_max, w from the barrier's worst residual) when τ − λ_max ≤ `hard`
-    /// ([`HARD_GAP`]·τ at a converged barrier point), else the one r = τ(τI − G)⁻¹N.
-    fn structure_from(&mut self, n: &Vector3<f64>, g: &Matrix3<f64>, tau_b: f64, hard: f64) {
-        let (p, v) = sym_eigen3(g);
+    /// ([`HARD_GAP`]·τ at a converged barrier point), else the one r = τ(τI − G)⁻¹N. `eig` is
+    /// [`sym_eigen3`] of G, which every caller has already (not computed twice).
+    fn structure_from(&mut self, n: &Vector3<f64>, eig: &(Vector3<f64>, Matrix3<f64>), tau_b: f64, hard: f64) {
+        let (p, v) = *eig;
         let nk = v.transpose() * n;
         let pmax = p[2];
         let t = tau_b - pmax;
@@ -781,12 +782,13 @@ impl Polish {
             return;
         }
         let (n, g) = self.eval(p);
-        let (a, v) = sym_eigen3(&g);
+        let eig = sym_eigen3(&g);
+        let (a, v) = eig;
         let nk = v.transpose() * n;
         let a_max = a[2];
         let d = a.map(|ak| a_max - ak);
         let t = super::centre_tau(&a, &d, &nk.component_mul(&nk), 0.0, self.tau[0] - a_max);
-        self.structure_from(&n, &g, a_max + t, HARD_GAP * (a_max + t));
+        self.structure_from(&n, &eig, a_max + t, HARD_GAP * (a_max + t));
     }
 
     /// The point `x` of a barrier solve, its surfaces within `active` (a fraction of the box
@@ -1153,9 +1155,10 @@ impl Polish {
                 continue;
             }
             if self.k == 1 {
-                let p_max = sym_eigen3(&g).0[2];
+                let eig = sym_eigen3(&g);
+                let p_max = eig.0[2];
                 if self.tau[0] < p_max {
-                    self.structure_from(&n, &g, p_max, 0.0);
+                    self.structure_from(&n, &eig, p_max, 0.0);
                     continue;
                 }
             }
@@ -1293,7 +1296,8 @@ impl RftcaFast {
         pol.give_up = guess.give_up;
         pol.active_set = guess.active_set;
         let (n, g) = pol.eval(&p);
-        let a = sym_eigen3(&g).0;
+        let eig = sym_eigen3(&g);
+        let a = eig.0;
         pol.double = a[2] - a[1] <= (DOUBLE_GAP * a[2]).max(guess.double);
         pol.stats.crossovers += 1;
         let mut steps = 0;
@@ -1309,7 +1313,7 @@ impl RftcaFast {
             }
         }
         if !pol.double {
-            pol.structure_from(&n, &g, tau_b, (HARD_GAP * tau_b).max(guess.hard));
+            pol.structure_from(&n, &eig, tau_b, (HARD_GAP * tau_b).max(guess.hard));
             out = pol.newton_counted(&p, &mut steps);
         }
         pol.stats.crossover_steps += u64::from(steps);
