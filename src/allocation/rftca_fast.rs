@@ -855,7 +855,15 @@ impl RftcaFast {
         let n = ws.free.len() + 1;
         let scale = (0..n).map(|k| ws.hess[k * n + k].abs()).fold(0.0, f64::max).max(1e-300);
         if n <= NMAX {
-            return newton_step_fixed(&ws.hess[..n * n], &ws.grad[..n], scale, &mut ws.dx[..n]);
+            // The smallest padded order that holds n (the padding solves to exact zeros, so every
+            // order gives the same bits; fewer flops for the rate-pinned and lost surfaces).
+            let (h, g, dx) = (&ws.hess[..n * n], &ws.grad[..n], &mut ws.dx[..n]);
+            return match n {
+                0..=5 => newton_step_fixed::<5>(h, g, scale, dx),
+                6 => newton_step_fixed::<6>(h, g, scale, dx),
+                7 => newton_step_fixed::<7>(h, g, scale, dx),
+                _ => newton_step_fixed::<NMAX>(h, g, scale, dx),
+            };
         }
         for shift in [0.0, 1e-12, 1e-8] {
             ws.chol[..n * n].copy_from_slice(&ws.hess[..n * n]);
@@ -1282,17 +1290,17 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 const NMAX: usize = 8;
 
 avx2_twin! {
-    /// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
+    /// [`RftcaFast::newton_step`] for n ≤ N ≤ [`NMAX`]: H (n×n, row-major) embedded in an N×N
     /// array with the identity on the padding (which solves to 0), so every loop has a constant
     /// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
-    fn newton_step_fixed / newton_step_fixed_avx2 =>
+    fn newton_step_fixed<const N: usize> / newton_step_fixed_avx2 =>
         newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool;
 }
 
 #[inline(always)]
-fn newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
+fn newton_step_fixed_body<const N: usize>(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
     let n = grad.len();
-    let mut h = [[0.0; NMAX]; NMAX];
+    let mut h = [[0.0; N]; N];
     for (i, hi) in h.iter_mut().enumerate() {
         if i < n {
             hi[..n].copy_from_slice(&hess[i * n..(i + 1) * n]);
@@ -1300,14 +1308,14 @@ fn newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]
             hi[i] = 1.0;
         }
     }
-    let mut b = [0.0; NMAX];
+    let mut b = [0.0; N];
     for i in 0..n {
         b[i] = -grad[i];
     }
     for shift in [0.0, 1e-12, 1e-8] {
-        let mut l = [[0.0; NMAX]; NMAX];
+        let mut l = [[0.0; N]; N];
         let mut ok = true;
-        for j in 0..NMAX {
+        for j in 0..N {
             let mut d = h[j][j] + if j < n { shift * scale } else { 0.0 };
             for k in 0..j {
                 d -= l[j][k] * l[j][k];
@@ -1318,7 +1326,7 @@ fn newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]
             }
             let d = d.sqrt();
             l[j][j] = d;
-            for i in j + 1..NMAX {
+            for i in j + 1..N {
                 let mut s = h[i][j];
                 for k in 0..j {
                     s -= l[i][k] * l[j][k];
@@ -1330,14 +1338,14 @@ fn newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]
             continue;
         }
         let mut x = b;
-        for i in 0..NMAX {
+        for i in 0..N {
             for k in 0..i {
                 x[i] -= l[i][k] * x[k];
             }
             x[i] /= l[i][i];
         }
-        for i in (0..NMAX).rev() {
-            for k in i + 1..NMAX {
+        for i in (0..N).rev() {
+            for k in i + 1..N {
                 x[i] -= l[k][i] * x[k];
             }
             x[i] /= l[i][i];
@@ -1484,7 +1492,7 @@ mod tests {
             let mut answers = vec![slice_dx];
             if n <= NMAX {
                 let mut dx = vec![0.0; n];
-                assert!(newton_step_fixed(&flat, g.as_slice(), 1.0, &mut dx));
+                assert!(newton_step_fixed::<NMAX>(&flat, g.as_slice(), 1.0, &mut dx));
                 answers.push(dx);
             }
             for dx in answers {
@@ -1548,8 +1556,13 @@ mod tests {
         assert_eq!(bits(&grad), bits(&s.ws.grad[..n]));
         assert_eq!(bits(&hess), bits(&s.ws.hess[..n * n]));
         let (mut dx, mut dx_body) = (vec![0.0; n], vec![0.0; n]);
-        assert!(newton_step_fixed(&hess, &grad, 1.0, &mut dx));
-        assert!(newton_step_fixed_body(&hess, &grad, 1.0, &mut dx_body));
+        assert_eq!(n, 7);
+        assert!(newton_step_fixed::<7>(&hess, &grad, 1.0, &mut dx));
+        assert!(newton_step_fixed_body::<7>(&hess, &grad, 1.0, &mut dx_body));
+        // A larger padding than needed gives the same bits (the dispatch picks the smallest).
+        let mut dx_pad = vec![0.0; n];
+        assert!(newton_step_fixed::<NMAX>(&hess, &grad, 1.0, &mut dx_pad));
+        assert_eq!(bits(&dx), bits(&dx_pad));
         assert_eq!(bits(&dx), bits(&dx_body));
         let (a, dd, n2) = (Vector3::new(0.1, 0.5, 0.9), Vector3::new(0.8, 0.4, 0.0), Vector3::new(0.3, 0.2, 1e-9));
         assert_eq!(centre_tau(&a, &dd, &n2, 1e-3, 0.5).to_bits(), centre_tau_body(&a, &dd, &n2, 1e-3, 0.5).to_bits());
