@@ -482,8 +482,8 @@ impl RftcaFast {
             && ws.key_sigma.to_bits() == ws.sigma.to_bits()
             && req.eff.len() == m
             && bounds.free.len() == m
-            && ws.key_eff.iter().zip(req.eff.iter()).all(|(a, b)| a.to_bits() == b.to_bits())
-            && ws.key_free.iter().zip(&bounds.free).all(|(a, b)| a == b);
+            && ws.key_eff.iter().zip(req.eff.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits())
+            && ws.key_free == bounds.free;
         if !same {
             ws.free.clear();
             ws.free.extend((0..m).filter(|&i| bounds.free[i]));
@@ -494,14 +494,19 @@ impl RftcaFast {
         }
         ws.n0 = -d * inv;
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
+        // Exact-length views of the per-surface inputs (no index checks in the loop).
+        let (eff, free) = (&req.eff.as_slice()[..m], &bounds.free[..m]);
+        let (lo, hi, hold) = (&bounds.lo.as_slice()[..m], &bounds.hi.as_slice()[..m], &bounds.hold.as_slice()[..m]);
+        let (neutral, speed) = (&self.neutral.as_slice()[..m], &self.speed.as_slice()[..m]);
+        let eps_rho = self.epsilon + self.kappa * req.rho * req.rho;
         let mut k = 0;
         for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
-            let w = req.eff[i];
+            let w = eff[i];
             let wi = w * inv;
             // The j of a nonzero column of Bⱼ: the others give A_{k,j} = 0 (finite factors), which
             // is neither stored nor read (A is read only at its nonzeros, nz, or where a_nz says).
             let structural = &self.col_js[self.col_js_off[i]..self.col_js_off[i + 1]];
-            if bounds.free[i] {
+            if free[i] {
                 if !same {
                     ws.c[k] = cols[0] * wi;
                     let a_nz = &mut ws.a_nz[k * q..(k + 1) * q];
@@ -523,13 +528,13 @@ impl RftcaFast {
                         ws.ak[k] = ws.a[k * q + ws.nz[k0]];
                     }
                 }
-                ws.lo[k] = bounds.lo[i];
-                ws.hi[k] = bounds.hi[i];
-                ws.u0[k] = self.neutral[i];
-                ws.eps[k] = self.speed[i] * (self.epsilon + self.kappa * req.rho * req.rho) * inv * inv;
+                ws.lo[k] = lo[i];
+                ws.hi[k] = hi[i];
+                ws.u0[k] = neutral[i];
+                ws.eps[k] = speed[i] * eps_rho * inv * inv;
                 k += 1;
             } else if w != 0.0 {
-                let h = bounds.hold[i];
+                let h = hold[i];
                 ws.n0 += cols[0] * wi * h;
                 // Adding an exact 0 to M₀ changes no bit (M₀ starts at +0).
                 for &j in if wi.is_finite() && h.is_finite() { structural } else { &self.all_js } {
