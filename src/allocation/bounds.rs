@@ -66,8 +66,11 @@ impl Bounds {
     }
 
     pub fn clamp(&self, u: &mut DVector<f64>) {
-        for i in 0..u.len() {
-            u[i] = if self.free[i] { u[i].clamp(self.lo[i], self.hi[i]) } else { self.hold[i] };
+        let n = u.len();
+        let (free, lo, hi, hold) =
+            (&self.free[..n], &self.lo.as_slice()[..n], &self.hi.as_slice()[..n], &self.hold.as_slice()[..n]);
+        for (i, ui) in u.as_mut_slice().iter_mut().enumerate() {
+            *ui = if free[i] { ui.clamp(lo[i], hi[i]) } else { hold[i] };
         }
     }
 
