@@ -75,6 +75,8 @@ use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
+// `macro_use`: the AVX2 dispatch `avx2_twin!` (defined there) also here and in `sym3`.
+#[macro_use]
 #[path = "rftca_polish.rs"]
 mod polish;
 pub use polish::{Certificate, PolishStats, WarmFailure};
@@ -180,6 +182,12 @@ struct Workspace {
     eig_x_valid: bool,
     /// Problem scale σ: B, Bᵢ and d_des enter divided by σ, λ comes out as λ/σ².
     sigma: f64,
+    /// What the free set, cᵢ, A_{i,j} and their sparsity were formed from (eff and the free mask,
+    /// bit for bit, and σ): a request with the same ones reuses them ([`RftcaFast::setup`]).
+    key_eff: Vec<f64>,
+    key_free: Vec<bool>,
+    key_sigma: f64,
+    key_valid: bool,
     /// The final μ of the last solve.
     mu: f64,
 }
@@ -224,6 +232,10 @@ impl Workspace {
             aty: vec![0.0; m * q],
             sa: vec![Vector3::zeros(); m * q],
             sigma: 1.0,
+            key_eff: vec![0.0; m],
+            key_free: vec![false; m],
+            key_sigma: 0.0,
+            key_valid: false,
             mu: 0.0,
             p: vec![0.0; q],
             t_gap: 1.0,
@@ -256,6 +268,13 @@ pub struct RftcaFast {
     /// Column i of B and of each Bⱼ, flat [i·(q + 1)] and [i·(q + 1) + 1 + j]: [`Self::setup`]
     /// reads them per surface without the matrices' index checks.
     cols: Vec<Vector3<f64>>,
+    /// The j with column i of Bⱼ ≠ 0, surface by surface (col_js[col_js_off[i]..col_js_off[i + 1]],
+    /// ascending; only j = i for the per-surface structure), and all j: A_{i,j} = Bⱼ W ξᵢ/σ is 0
+    /// for the others whatever the request, so [`Self::setup`] forms only these (README "The
+    /// cold path, sixth round").
+    col_js: Vec<usize>,
+    col_js_off: Vec<usize>,
+    all_js: Vec<usize>,
     neutral: DVector<f64>,
     /// Position limits: the AMS of the direction preservation.
     u_min: DVector<f64>,
@@ -351,6 +370,14 @@ impl RftcaFast {
                     std::iter::once(col(&af.b)).chain(af.b_unc.iter().map(col))
                 })
                 .collect(),
+            col_js: (0..m).flat_map(|i| (0..q).filter(move |&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0))).collect(),
+            col_js_off: std::iter::once(0)
+                .chain((0..m).scan(0, |n, i| {
+                    *n += (0..q).filter(|&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0)).count();
+                    Some(*n)
+                }))
+                .collect(),
+            all_js: (0..q).collect(),
             neutral: af.u_neutral(),
             u_min: af.u_min(),
             u_max: af.u_max(),
@@ -438,70 +465,116 @@ impl RftcaFast {
         self.b_unc.len()
     }
 
-    /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
-    ///
-    /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
-    /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
-    /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
-    fn setup(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) {
+    avx2_twin! {
+        /// Fill the workspace's problem data from the request: free set, cᵢ, A_{i,j}, M₀, N₀.
+        ///
+        /// Demands beyond any the surfaces can produce (‖d_des‖ > 10³) are scaled:
+        /// B, Bᵢ and d_des enter divided by σ = ‖d_des‖/10³, ε by σ², so that f and
+        /// log det S cannot overflow; the minimiser is the same and λ = σ²·λ_scaled.
+        ///
+        /// The free set, cᵢ, A_{i,j} and their sparsity are kept from the previous call when eff,
+        /// the free mask and σ are the same bit for bit (a control loop's steady state; the
+        /// same values as formed anew); the bounds, u₀, εᵢ, M₀ and N₀ are formed every call.
+        fn setup / setup_avx2 => setup_body(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>);
+    }
+
+    #[inline(always)]
+    fn setup_body(&mut self, req: &Request, bounds: &Bounds, d: &Vector3<f64>) {
         let q = self.q();
         let m = self.b.ncols();
         let ws = &mut self.ws;
         ws.sigma = (d.norm() / 1e3).max(1.0);
         ws.eig_x_valid = false;
         let inv = 1.0 / ws.sigma;
-        ws.free.clear();
-        ws.free.extend((0..m).filter(|&i| bounds.free[i]));
+        // The free set, cᵢ, A_{i,j} and their sparsity depend on eff, the free mask and σ only: in a
+        // control loop they stay for long stretches while d_des and the rate windows move.
+        let same = ws.key_valid
+            && ws.key_sigma.to_bits() == ws.sigma.to_bits()
+            && req.eff.len() == m
+            && bounds.free.len() == m
+            && ws.key_eff.iter().zip(req.eff.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits())
+            && ws.key_free == bounds.free;
+        if !same {
+            ws.free.clear();
+            ws.free.extend((0..m).filter(|&i| bounds.free[i]));
+            ws.nz.clear();
+            ws.nz_off.clear();
+            ws.nz_off.push(0);
+            ws.single = true;
+        }
         ws.n0 = -d * inv;
         ws.m0.iter_mut().for_each(|c| *c = Vector3::zeros());
-        ws.nz.clear();
-        ws.nz_off.clear();
-        ws.nz_off.push(0);
-        ws.single = true;
+        // Exact-length views of the per-surface inputs (no index checks in the loop).
+        let (eff, free) = (&req.eff.as_slice()[..m], &bounds.free[..m]);
+        let (lo, hi, hold) = (&bounds.lo.as_slice()[..m], &bounds.hi.as_slice()[..m], &bounds.hold.as_slice()[..m]);
+        let (neutral, speed) = (&self.neutral.as_slice()[..m], &self.speed.as_slice()[..m]);
+        let eps_rho = self.epsilon + self.kappa * req.rho * req.rho;
         let mut k = 0;
         for (i, cols) in self.cols.chunks_exact(q + 1).enumerate().take(m) {
-            let w = req.eff[i];
+            let w = eff[i];
             let wi = w * inv;
-            if bounds.free[i] {
-                ws.c[k] = cols[0] * wi;
-                for j in 0..q {
-                    let a = cols[1 + j] * wi;
-                    ws.a[k * q + j] = a;
-                    ws.a_nz[k * q + j] = a != Vector3::zeros();
-                    if ws.a_nz[k * q + j] {
-                        ws.nz.push(j);
+            // The j of a nonzero column of Bⱼ: the others give A_{k,j} = 0 (finite factors), which
+            // is neither stored nor read (A is read only at its nonzeros, nz, or where a_nz says).
+            let structural = &self.col_js[self.col_js_off[i]..self.col_js_off[i + 1]];
+            if free[i] {
+                if !same {
+                    ws.c[k] = cols[0] * wi;
+                    let a_nz = &mut ws.a_nz[k * q..(k + 1) * q];
+                    a_nz.fill(false);
+                    for &j in if wi.is_finite() { structural } else { &self.all_js } {
+                        let a = cols[1 + j] * wi;
+                        if a != Vector3::zeros() {
+                            ws.a[k * q + j] = a;
+                            a_nz[j] = true;
+                            ws.nz.push(j);
+                        }
+                    }
+                    ws.nz_off.push(ws.nz.len());
+                    let k0 = ws.nz_off[k];
+                    if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
+                        ws.single = false;
+                    } else {
+                        ws.jk[k] = ws.nz[k0];
+                        ws.ak[k] = ws.a[k * q + ws.nz[k0]];
                     }
                 }
-                ws.nz_off.push(ws.nz.len());
-                let k0 = ws.nz_off[k];
-                if ws.nz.len() != k0 + 1 || ws.nz[..k0].contains(&ws.nz[k0]) {
-                    ws.single = false;
-                } else {
-                    ws.jk[k] = ws.nz[k0];
-                    ws.ak[k] = ws.a[k * q + ws.nz[k0]];
-                }
-                ws.lo[k] = bounds.lo[i];
-                ws.hi[k] = bounds.hi[i];
-                ws.u0[k] = self.neutral[i];
-                ws.eps[k] = self.speed[i] * (self.epsilon + self.kappa * req.rho * req.rho) * inv * inv;
+                ws.lo[k] = lo[i];
+                ws.hi[k] = hi[i];
+                ws.u0[k] = neutral[i];
+                ws.eps[k] = speed[i] * eps_rho * inv * inv;
                 k += 1;
             } else if w != 0.0 {
-                let h = bounds.hold[i];
+                let h = hold[i];
                 ws.n0 += cols[0] * wi * h;
-                for j in 0..q {
+                // Adding an exact 0 to M₀ changes no bit (M₀ starts at +0).
+                for &j in if wi.is_finite() && h.is_finite() { structural } else { &self.all_js } {
                     ws.m0[j] += cols[1 + j] * wi * h;
                 }
             }
         }
+        if !same {
+            ws.key_valid = req.eff.len() == m && bounds.free.len() == m;
+            if ws.key_valid {
+                ws.key_eff.copy_from_slice(req.eff.as_slice());
+                ws.key_free.copy_from_slice(&bounds.free);
+                ws.key_sigma = ws.sigma;
+            }
+        }
     }
 
-    /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
-    /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
-    /// or at the τ stored in the point for None; None outside the domain.
-    ///
-    /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
-    /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
-    fn evaluate(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
+    avx2_twin! {
+        /// Evaluate objective and barrier at u = `x` (or the trial point), with τ set
+        /// to its exact minimiser τ*(u; μ) for `centre = Some(μ)` (see [`centre_tau`]),
+        /// or at the τ stored in the point for None; None outside the domain.
+        ///
+        /// S is handled in the eigenbasis of ρ²M Mᵀ = V diag(a) Vᵀ: S = V diag(τ − aₖ) Vᵀ,
+        /// which keeps S⁻¹ and log det S accurate when τ approaches ρ²λ_max(M Mᵀ).
+        fn evaluate / evaluate_avx2 =>
+            evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point>;
+    }
+
+    #[inline(always)]
+    fn evaluate_body(&mut self, rho: f64, centre: Option<f64>, use_trial: bool) -> Option<Point> {
         let q = self.q();
         let ws = &mut self.ws;
         let nf = ws.free.len();
@@ -677,11 +750,16 @@ impl RftcaFast {
         }
     }
 
-    /// The bound duals after a primal step α·dx from `x` to `xt`: the Newton step of
-    /// s z = μ linearised at the old point, dz = μ/s − z − (z/s) ds, to 0.99 of the
-    /// boundary, then kept within [μ/(κ s), κ μ/s] of the new slack (κ = 1e10; Wächter &
-    /// Biegler 2006, IPOPT Eq. 16), so that the primal–dual Hessian stays near the barrier's.
-    fn update_duals(&mut self, mu: f64, alpha: f64) {
+    avx2_twin! {
+        /// The bound duals after a primal step α·dx from `x` to `xt`: the Newton step of
+        /// s z = μ linearised at the old point, dz = μ/s − z − (z/s) ds, to 0.99 of the
+        /// boundary, then kept within [μ/(κ s), κ μ/s] of the new slack (κ = 1e10; Wächter &
+        /// Biegler 2006, IPOPT Eq. 16), so that the primal–dual Hessian stays near the barrier's.
+        fn update_duals / update_duals_avx2 => update_duals_body(&mut self, mu: f64, alpha: f64);
+    }
+
+    #[inline(always)]
+    fn update_duals_body(&mut self, mu: f64, alpha: f64) {
         const KAPPA: f64 = 1e10;
         let ws = &mut self.ws;
         let nf = ws.free.len();
@@ -707,13 +785,19 @@ impl RftcaFast {
         }
     }
 
-    /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
-    /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
-    /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
-    /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
-    /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
-    /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
-    fn derivatives_single(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
+    avx2_twin! {
+        /// [`Self::derivatives`] when each free surface k enters M through one column j_k of its
+        /// own (the per-surface structure): S_k = −ρ²(a_k m_kᵀ + m_k a_kᵀ) is rank 2
+        /// (a_k = A_{k,j_k}, m_k = M_{j_k}), so with P = S⁻¹
+        /// tr(S⁻¹S_k) = −2ρ² m_kᵀPa_k, tr(S⁻¹S_k S⁻¹S_l) = 2ρ⁴[(m_kᵀPa_l)(m_lᵀPa_k) + (m_kᵀPm_l)(a_kᵀPa_l)],
+        /// tr(S⁻¹S_k S⁻¹) = −2ρ² (Pm_k)ᵀ(Pa_k), and S_kl = 0 for k ≠ l: dot products of
+        /// 3-vectors in place of 3×3 matrix products (the same formulas, term by term).
+        fn derivatives_single / derivatives_single_avx2 =>
+            derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64);
+    }
+
+    #[inline(always)]
+    fn derivatives_single_body(&mut self, pt: &Point, rho: f64, mu: f64, mu_h: f64) {
         let ws = &mut self.ws;
         let nf = ws.free.len();
         let n = nf + 1;
@@ -786,7 +870,15 @@ impl RftcaFast {
         let n = ws.free.len() + 1;
         let scale = (0..n).map(|k| ws.hess[k * n + k].abs()).fold(0.0, f64::max).max(1e-300);
         if n <= NMAX {
-            return newton_step_fixed(&ws.hess[..n * n], &ws.grad[..n], scale, &mut ws.dx[..n]);
+            // The smallest padded order that holds n (the padding solves to exact zeros, so every
+            // order gives the same bits; fewer flops for the rate-pinned and lost surfaces).
+            let (h, g, dx) = (&ws.hess[..n * n], &ws.grad[..n], &mut ws.dx[..n]);
+            return match n {
+                0..=5 => newton_step_fixed::<5>(h, g, scale, dx),
+                6 => newton_step_fixed::<6>(h, g, scale, dx),
+                7 => newton_step_fixed::<7>(h, g, scale, dx),
+                _ => newton_step_fixed::<NMAX>(h, g, scale, dx),
+            };
         }
         for shift in [0.0, 1e-12, 1e-8] {
             ws.chol[..n * n].copy_from_slice(&ws.hess[..n * n]);
@@ -926,16 +1018,22 @@ impl RftcaFast {
         self.early_crossover(pt, rho, mu, &e, stage, iters, &mut 0)
     }
 
-    /// Path following from the cold start (the nominal minimum-norm point), with the crossover
-    /// tried early as `early` says.
-    ///
-    /// `spent`: Newton steps of a failed warm solve before it, which count against the early
-    /// crossovers' [`EARLY_SPENT`] as their own failed steps do, so that a fallback's
-    /// uncertified steps stay bounded (measured on the gateway's step loop, `peer` driver
-    /// `loop-step`: the early crossover in the fallbacks takes the Newton steps' p99 from 43 to
-    /// 22; without this bound a failed homotopy followed by failed early attempts reached 79
-    /// steps, with it 61).
-    fn centre_path(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32) {
+    avx2_twin! {
+        /// Path following from the cold start (the nominal minimum-norm point), with the crossover
+        /// tried early as `early` says.
+        ///
+        /// `spent`: Newton steps of a failed warm solve before it, which count against the early
+        /// crossovers' [`EARLY_SPENT`] as their own failed steps do, so that a fallback's
+        /// uncertified steps stay bounded (measured on the gateway's step loop, `peer` driver
+        /// `loop-step`: the early crossover in the fallbacks takes the Newton steps' p99 from 43 to
+        /// 22; without this bound a failed homotopy followed by failed early attempts reached 79
+        /// steps, with it 61).
+        fn centre_path / centre_path_avx2 =>
+            centre_path_body(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32);
+    }
+
+    #[inline(always)]
+    fn centre_path_body(&mut self, rho: f64, early: Option<EarlyCrossover>, spent: u32) -> (f64, Status, u32) {
         let nf = self.ws.free.len();
         let n = nf + 1;
         {
@@ -1098,13 +1196,19 @@ impl RftcaFast {
     }
 }
 
-/// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
-///
-/// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
-/// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
-/// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
-/// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
-fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
+avx2_twin! {
+    /// τ*(u; μ) − ρ²λ_max: the minimiser over τ of f(u, τ) − μ log det S for fixed u.
+    ///
+    /// In the eigenbasis (aₖ = eigenvalues of ρ²M Mᵀ, nₖ = components of N, t = τ − a_max,
+    /// dₖ = a_max − aₖ), ∂/∂τ = φ(t) = 1 − Σ nₖ²aₖ/(t + dₖ)² − μ Σ 1/(t + dₖ): increasing and
+    /// concave in t, from −∞ at 0⁺ (μ > 0) to 1. Safeguarded Newton on 1/(1 − φ) from `guess`,
+    /// bracketed by the lower bound t ≥ max(|nₖ|√aₖ − dₖ, μ − dₖ).
+    fn centre_tau / centre_tau_avx2 =>
+        centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64;
+}
+
+#[inline(always)]
+fn centre_tau_body(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, guess: f64) -> f64 {
     let eval = |t: f64| -> (f64, f64) {
         let mut phi = 1.0;
         let mut dphi = 0.0;
@@ -1146,6 +1250,37 @@ fn centre_tau(a: &Vector3<f64>, d: &Vector3<f64>, n2: &Vector3<f64>, mu: f64, gu
         t = next;
     }
     t
+}
+
+avx2_twin! {
+    /// The demand the solver allocates for ([`SupportCache::scale_demand`], Durham's AMS scaling),
+    /// compiled also for AVX2 (no FMA: the same bits).
+    #[allow(clippy::too_many_arguments)]
+    fn scaled_demand / scaled_demand_avx2 => scaled_demand_body(
+        supports: &mut SupportCache,
+        normals: &FacetNormals,
+        b: &DMatrix<f64>,
+        eff: &DVector<f64>,
+        limits: (&DVector<f64>, &DVector<f64>),
+        hold: &DVector<f64>,
+        d_des: &Vector3<f64>,
+        gens: &mut Vec<Generator>,
+    ) -> super::attainable::Scaled;
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scaled_demand_body(
+    supports: &mut SupportCache,
+    normals: &FacetNormals,
+    b: &DMatrix<f64>,
+    eff: &DVector<f64>,
+    limits: (&DVector<f64>, &DVector<f64>),
+    hold: &DVector<f64>,
+    d_des: &Vector3<f64>,
+    gens: &mut Vec<Generator>,
+) -> super::attainable::Scaled {
+    supports.scale_demand(normals, b, eff, limits, hold, d_des, gens)
 }
 
 /// Σᵢ aᵢbᵢ over the common length (slices: no bounds checks in the loop).
@@ -1192,12 +1327,18 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 /// fixed-size arrays, [`newton_step_fixed`]; larger airframes take the slice routines.
 const NMAX: usize = 8;
 
-/// [`RftcaFast::newton_step`] for n ≤ [`NMAX`]: H (n×n, row-major) embedded in an NMAX×NMAX
-/// array with the identity on the padding (which solves to 0), so every loop has a constant
-/// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
-fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
+avx2_twin! {
+    /// [`RftcaFast::newton_step`] for n ≤ N ≤ [`NMAX`]: H (n×n, row-major) embedded in an N×N
+    /// array with the identity on the padding (which solves to 0), so every loop has a constant
+    /// trip count and compiles unrolled; the same Cholesky–Crout and shift sequence as the slice path.
+    fn newton_step_fixed<const N: usize> / newton_step_fixed_avx2 =>
+        newton_step_fixed_body(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool;
+}
+
+#[inline(always)]
+fn newton_step_fixed_body<const N: usize>(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> bool {
     let n = grad.len();
-    let mut h = [[0.0; NMAX]; NMAX];
+    let mut h = [[0.0; N]; N];
     for (i, hi) in h.iter_mut().enumerate() {
         if i < n {
             hi[..n].copy_from_slice(&hess[i * n..(i + 1) * n]);
@@ -1205,14 +1346,14 @@ fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> 
             hi[i] = 1.0;
         }
     }
-    let mut b = [0.0; NMAX];
+    let mut b = [0.0; N];
     for i in 0..n {
         b[i] = -grad[i];
     }
     for shift in [0.0, 1e-12, 1e-8] {
-        let mut l = [[0.0; NMAX]; NMAX];
+        let mut l = [[0.0; N]; N];
         let mut ok = true;
-        for j in 0..NMAX {
+        for j in 0..N {
             let mut d = h[j][j] + if j < n { shift * scale } else { 0.0 };
             for k in 0..j {
                 d -= l[j][k] * l[j][k];
@@ -1223,7 +1364,7 @@ fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> 
             }
             let d = d.sqrt();
             l[j][j] = d;
-            for i in j + 1..NMAX {
+            for i in j + 1..N {
                 let mut s = h[i][j];
                 for k in 0..j {
                     s -= l[i][k] * l[j][k];
@@ -1235,14 +1376,14 @@ fn newton_step_fixed(hess: &[f64], grad: &[f64], scale: f64, dx: &mut [f64]) -> 
             continue;
         }
         let mut x = b;
-        for i in 0..NMAX {
+        for i in 0..N {
             for k in 0..i {
                 x[i] -= l[i][k] * x[k];
             }
             x[i] /= l[i][i];
         }
-        for i in (0..NMAX).rev() {
-            for k in i + 1..NMAX {
+        for i in (0..N).rev() {
+            for k in i + 1..N {
                 x[i] -= l[k][i] * x[k];
             }
             x[i] /= l[i][i];
@@ -1279,7 +1420,17 @@ impl RftcaFast {
         let d_des = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
         let d = if self.preserve {
             let limits = (&self.u_min, &self.u_max);
-            self.supports.scale_demand(&self.normals, &self.b, &req.eff, limits, &bounds.hold, &d_des, &mut self.gens).d
+            scaled_demand(
+                &mut self.supports,
+                &self.normals,
+                &self.b,
+                &req.eff,
+                limits,
+                &bounds.hold,
+                &d_des,
+                &mut self.gens,
+            )
+            .d
         } else {
             d_des
         };
@@ -1379,7 +1530,7 @@ mod tests {
             let mut answers = vec![slice_dx];
             if n <= NMAX {
                 let mut dx = vec![0.0; n];
-                assert!(newton_step_fixed(&flat, g.as_slice(), 1.0, &mut dx));
+                assert!(newton_step_fixed::<NMAX>(&flat, g.as_slice(), 1.0, &mut dx));
                 answers.push(dx);
             }
             for dx in answers {
@@ -1406,6 +1557,53 @@ mod tests {
             .map(|j| DMatrix::from_fn(3, m, |r, c| scale * (0.3 * ((r * 7 + c * 3 + j * 5) as f64).sin() + 0.05)))
             .collect();
         check_derivatives(&af, false);
+    }
+
+    /// The barrier's kernels dispatched through `avx2_twin!` (AVX2 where the CPU has it) and
+    /// their baseline bodies give the same bits at the same point: no FMA in either build.
+    #[test]
+    fn avx2_twins_agree_to_the_bit() {
+        let af = Airframe::admire();
+        let mut s = RftcaFast::new(&af);
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[3] = 0.0;
+        let req = Request { d_des: DVector::from_vec(vec![-2.9, 5.4, -7.2]), eff, rho: 0.1, u_prev: None };
+        let bounds = Bounds::new(&af, &req);
+        let d = Vector3::new(req.d_des[0], req.d_des[1], req.d_des[2]);
+        s.setup(&req, &bounds, &d);
+        let nf = s.ws.free.len();
+        let n = nf + 1;
+        for (k, lo_hi) in s.ws.lo.iter().zip(&s.ws.hi).take(nf).enumerate() {
+            s.ws.x[k] = lo_hi.0 + (0.2 + 0.1 * k as f64) * (lo_hi.1 - lo_hi.0);
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mu, x) = (0.05, s.ws.x.clone());
+        let pt = s.evaluate(req.rho, Some(mu), false).unwrap();
+        s.ws.x.copy_from_slice(&x);
+        s.ws.eig_x_valid = false;
+        let pb = s.evaluate_body(req.rho, Some(mu), false).unwrap();
+        assert_eq!(bits(&[pt.objective, pt.barrier, pt.f, pt.t]), bits(&[pb.objective, pb.barrier, pb.f, pb.t]));
+        assert_eq!(bits(pt.s_inv.as_slice()), bits(pb.s_inv.as_slice()));
+        for k in 0..nf {
+            s.ws.zl[k] = mu / (s.ws.x[k] - s.ws.lo[k]);
+            s.ws.zh[k] = mu / (s.ws.hi[k] - s.ws.x[k]);
+        }
+        s.derivatives_single(&pt, req.rho, mu, 2.0 * mu);
+        let (grad, hess) = (s.ws.grad[..n].to_vec(), s.ws.hess[..n * n].to_vec());
+        s.derivatives_single_body(&pt, req.rho, mu, 2.0 * mu);
+        assert_eq!(bits(&grad), bits(&s.ws.grad[..n]));
+        assert_eq!(bits(&hess), bits(&s.ws.hess[..n * n]));
+        let (mut dx, mut dx_body) = (vec![0.0; n], vec![0.0; n]);
+        assert_eq!(n, 7);
+        assert!(newton_step_fixed::<7>(&hess, &grad, 1.0, &mut dx));
+        assert!(newton_step_fixed_body::<7>(&hess, &grad, 1.0, &mut dx_body));
+        // A larger padding than needed gives the same bits (the dispatch picks the smallest).
+        let mut dx_pad = vec![0.0; n];
+        assert!(newton_step_fixed::<NMAX>(&hess, &grad, 1.0, &mut dx_pad));
+        assert_eq!(bits(&dx), bits(&dx_pad));
+        assert_eq!(bits(&dx), bits(&dx_body));
+        let (a, dd, n2) = (Vector3::new(0.1, 0.5, 0.9), Vector3::new(0.8, 0.4, 0.0), Vector3::new(0.3, 0.2, 1e-9));
+        assert_eq!(centre_tau(&a, &dd, &n2, 1e-3, 0.5).to_bits(), centre_tau_body(&a, &dd, &n2, 1e-3, 0.5).to_bits());
     }
 
     fn check_derivatives(af: &Airframe, single: bool) {
