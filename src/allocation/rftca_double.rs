@@ -55,7 +55,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, WarmFailure, lu_solve};
+use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, WarmFailure, lu_fixed, lu_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -288,13 +288,58 @@ impl Polish {
         /// ∂D_k/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩ + ε_kδ_kl,
         /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
         /// (checked against central differences in the unit test).
-        fn reduced_system / reduced_system_avx2 => reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize;
+        fn reduced_system / reduced_system_avx2 => reduced_system_flat(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize;
+    }
+
+    avx2_twin! {
+        /// The Newton step of [`Self::reduced_system`] solved at the fixed order M ≥ ni + 4: the
+        /// system assembled straight into an M×M array on the stack (row stride M, padded with the
+        /// identity as [`super::lu_padded`] pads it) and solved there by [`lu_fixed`], without the
+        /// copy into and out of `jac`; the same operations on the same values, so the same bits
+        /// as `reduced_system` + [`lu_solve`] (`double_step_matches_the_dense_system`). The step
+        /// −J⁻¹F is left in `rhs`; returns ni + 4, or None if a pivot is zero or not finite.
+        fn double_step<const M: usize> / double_step_avx2 => double_step_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> Option<usize>;
     }
 
     #[inline(always)]
-    fn reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+    fn double_step_body<const M: usize>(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> Option<usize> {
+        let mut a = [[0.0; M]; M];
+        let mut b = [0.0; M];
+        let dim = self.reduced_system_body::<M>(p, inn, y, a.as_flattened_mut(), &mut b);
+        for (r, row) in a.iter_mut().enumerate().skip(dim) {
+            row[r] = 1.0;
+        }
+        if !lu_fixed(&mut a, &mut b) {
+            return None;
+        }
+        self.rhs[..dim].copy_from_slice(&b[..dim]);
+        Some(dim)
+    }
+
+    /// [`Self::reduced_system`] into `jac` and `rhs` (row stride ni + 4).
+    #[inline(always)]
+    fn reduced_system_flat(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+        // Taken out of `self` for the body's borrow and put back (no allocation).
+        let (mut jac, mut rhs) = (std::mem::take(&mut self.jac), std::mem::take(&mut self.rhs));
+        let dim = self.reduced_system_body::<0>(p, inn, y, &mut jac, &mut rhs);
+        (self.jac, self.rhs) = (jac, rhs);
+        dim
+    }
+
+    /// The reduced system written into `jac` (row-major, row stride S, or ni + 4 when S = 0;
+    /// with S > 0 `jac` must hold zeros, the 4 conditions' y-block is not written) and `rhs`.
+    #[inline(always)]
+    fn reduced_system_body<const S: usize>(
+        &mut self,
+        p: &Problem,
+        inn: &Inner,
+        y: &[f64; 4],
+        jac: &mut [f64],
+        rhs: &mut [f64],
+    ) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
+        let st = if S == 0 { dim } else { S };
         let r2 = p.rho * p.rho;
         let (tau, p1, v, n1, alpha) = (inn.tau, inn.p1, inn.v, inn.n1, inn.alpha);
         let c = r2 / tau;
@@ -332,21 +377,23 @@ impl Polish {
                 // ∂Dₖ/∂uₖ's terms off the rank-10 product below: (ρ²/τ)a_kᵀRa_k + εₖ.
                 self.diag[row] = c * p.ak[k].dot(&(rr * p.ak[k])) + p.eps[k];
             }
-            self.rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
-            let jr = &mut self.jac[row * dim..(row + 1) * dim];
+            rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
+            let jr = &mut jac[row * st..row * st + dim];
             jr[ni] = p.c[k].dot(&e1) + c * dot6(&dy[0], t);
             jr[ni + 1] = p.c[k].dot(&e2) + c * dot6(&dy[1], t);
             jr[ni + 2] = c * dot6(&dy[2], t);
             jr[ni + 3] = c * dot6(&dy[3], t);
         }
         let ge = [inn.g * e1, inn.g * e2];
-        self.rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
-        self.rhs[ni + 1] = -e1.dot(&ge[1]);
-        self.rhs[ni + 2] = -e1.dot(&inn.n);
-        self.rhs[ni + 3] = -e2.dot(&inn.n);
-        for row in ni..dim {
-            // The 4 conditions do not depend on y (a constant length: no memset call).
-            self.jac[row * dim + ni..row * dim + ni + EXTRA].copy_from_slice(&[0.0; EXTRA]);
+        rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
+        rhs[ni + 1] = -e1.dot(&ge[1]);
+        rhs[ni + 2] = -e1.dot(&inn.n);
+        rhs[ni + 3] = -e2.dot(&inn.n);
+        if S == 0 {
+            for row in ni..dim {
+                // The 4 conditions do not depend on y (a constant length: no memset call).
+                jac[row * st + ni..row * st + ni + EXTRA].copy_from_slice(&[0.0; EXTRA]);
+            }
         }
         let ax = Vector3::ith(inn.axis, 1.0);
         let tp = tau - p1;
@@ -426,11 +473,11 @@ impl Polish {
                 + alpha * alpha * p1 * dtau / (tau * tau);
             let sigma = [dalpha, ds2, delta[0], delta[1], dtau];
             for (row, pi) in self.pi[..ni].iter().enumerate() {
-                self.jac[row * dim + col] = dot5(pi, &sigma);
+                jac[row * st + col] = dot5(pi, &sigma);
             }
             if p.single {
                 // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
-                self.jac[col * dim + col] += self.diag[col];
+                jac[col * st + col] += self.diag[col];
             } else {
                 for (row, &k) in self.inact.iter().enumerate() {
                     let mut direct = 0.0;
@@ -439,14 +486,14 @@ impl Polish {
                             direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
                         }
                     }
-                    self.jac[row * dim + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
+                    jac[row * st + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
                 }
             }
             let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
-            self.jac[ni * dim + col] = h(0) + eg[0] - eg[1];
-            self.jac[(ni + 1) * dim + col] = h(1) + eg[2];
-            self.jac[(ni + 2) * dim + col] = h(2) + e1.dot(&cl);
-            self.jac[(ni + 3) * dim + col] = h(3) + e2.dot(&cl);
+            jac[ni * st + col] = h(0) + eg[0] - eg[1];
+            jac[(ni + 1) * st + col] = h(1) + eg[2];
+            jac[(ni + 2) * st + col] = h(2) + e1.dot(&cl);
+            jac[(ni + 3) * st + col] = h(3) + e2.dot(&cl);
         }
         dim
     }
@@ -545,11 +592,20 @@ impl Polish {
             if *steps >= MAX_STEPS {
                 return self.failed(WarmFailure::Budget);
             }
-            let dim = self.reduced_system(p, &inn, &y);
-            let ni = self.inact.len();
-            if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
+            // At its own order (ni ≤ 7 in the paper's problems), as lu_solve would pad it.
+            let solved = match self.inact.len() + EXTRA {
+                ..=9 => self.double_step::<9>(p, &inn, &y),
+                10 => self.double_step::<10>(p, &inn, &y),
+                11 => self.double_step::<11>(p, &inn, &y),
+                _ => {
+                    let dim = self.reduced_system(p, &inn, &y);
+                    lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim).then_some(dim)
+                }
+            };
+            let Some(dim) = solved else {
                 return self.failed(WarmFailure::Singular);
-            }
+            };
+            let ni = self.inact.len();
             *steps += 1;
             // Apply the step; its size relative to the point (u to its box, y to s and s²).
             let x = &self.rhs[..dim];
@@ -666,6 +722,57 @@ mod tests {
             }
         };
         assert_jacobian(&mut pol, &jac, ni + EXTRA, residual, shift, "double");
+    }
+
+    /// The fused step ([`Polish::double_step`], assembled into an M×M array) against the dense
+    /// system in `jac` solved by [`lu_solve`], to the bit, at orders ni + 4 = 11, 10, 9 and 8 with
+    /// M the order itself and padded (M = 11, 12); a copy of J with one entry changed gives
+    /// another step (the comparison can fail).
+    #[test]
+    fn double_step_matches_the_dense_system() {
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[1] = 0.4;
+        let s = solver_for_jacobian_tests(eff);
+        let p = problem(&s.ws, s.b_unc.len(), RHO);
+        let mut pol = Polish::new(7, 7);
+        arbitrary_start(&mut pol, &p);
+        let y = [0.3, -0.7, 0.45, 0.2];
+        for active in 0..4 {
+            for k in 0..7 {
+                pol.act[k] = if k < active { 1 } else { 0 };
+            }
+            pol.inact.clear();
+            pol.inact.extend((0..7).filter(|&k| pol.act[k] == 0));
+            let inn = pol.double_inner(&p, 0).expect("a simple p₁");
+            let dim = pol.reduced_system(&p, &inn, &y);
+            assert_eq!(dim, 11 - active);
+            let (mut jac, mut dense) = (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].to_vec());
+            let rhs0 = dense.clone();
+            assert!(lu_solve(&mut jac.clone(), &mut dense, dim));
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let fused: Vec<Vec<f64>> = [
+                pol.double_step::<11>(&p, &inn, &y),
+                pol.double_step::<12>(&p, &inn, &y),
+                match dim {
+                    ..=9 => pol.double_step::<9>(&p, &inn, &y),
+                    10 => pol.double_step::<10>(&p, &inn, &y),
+                    _ => pol.double_step::<11>(&p, &inn, &y),
+                },
+            ]
+            .iter()
+            .map(|d| {
+                assert_eq!(*d, Some(dim));
+                pol.rhs[..dim].to_vec()
+            })
+            .collect();
+            for (i, x) in fused.iter().enumerate() {
+                assert_eq!(bits(x), bits(&dense), "order {dim}, variant {i}");
+            }
+            jac[dim + 1] *= 1.0 + 1e-9;
+            let mut other = rhs0;
+            assert!(lu_solve(&mut jac, &mut other, dim));
+            assert_ne!(bits(&other), bits(&fused[2]), "a changed J gives another step");
+        }
     }
 
     /// At a point of the double structure (moments from a measure on the circle), the reduced

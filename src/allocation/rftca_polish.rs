@@ -86,6 +86,29 @@ macro_rules! avx2_twin {
             self.$body($($arg),*)
         }
     };
+    // A method generic over a const size (the double structure's fused step).
+    ($(#[$attr:meta])* $vis:vis fn $name:ident<const $m:ident: usize> / $twin:ident => $body:ident
+        (&mut self $(, $arg:ident: $ty:ty)* $(,)?) $(-> $ret:ty)?;) => {
+        $(#[$attr])*
+        $vis fn $name<const $m: usize>(&mut self $(, $arg: $ty)*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { self.$twin::<$m>($($arg),*) };
+            }
+            self.$body::<$m>($($arg),*)
+        }
+
+        #[doc = concat!("[`Self::", stringify!($name), "`] compiled with AVX2 (see `avx2_twin!`).")]
+        ///
+        /// # Safety
+        /// The CPU must have AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $twin<const $m: usize>(&mut self $(, $arg: $ty)*) $(-> $ret)? {
+            self.$body::<$m>($($arg),*)
+        }
+    };
     ($(#[$attr:meta])* $vis:vis fn $name:ident<const $m:ident: usize> / $twin:ident => $body:ident
         ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?;) => {
         $(#[$attr])*
