@@ -303,9 +303,11 @@ impl Polish {
 
     #[inline(always)]
     fn double_step_body<const M: usize>(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> Option<usize> {
-        let mut a = [[0.0; M]; M];
+        // Rows of 12 (M ≤ 12): whole 4-wide vectors in the row updates; the columns past M
+        // hold zeros and stay zero, the other entries see the same operations.
+        let mut a = [[0.0; 12]; M];
         let mut b = [0.0; M];
-        let dim = self.reduced_system_body::<M>(p, inn, y, a.as_flattened_mut(), &mut b);
+        let dim = self.reduced_system_body::<12>(p, inn, y, a.as_flattened_mut(), &mut b);
         for (r, row) in a.iter_mut().enumerate().skip(dim) {
             row[r] = 1.0;
         }

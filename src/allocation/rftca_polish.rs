@@ -1657,14 +1657,15 @@ fn schur_fixed_body<const M: usize>(a: &[f64], b: &mut [f64], n: usize, ni: usiz
     Some(b.iter().all(|x| x.is_finite()))
 }
 
-/// Solve a x = b in place on a fixed M×M array by Gaussian elimination with partial pivoting
-/// (Golub & Van Loan, Alg. 3.4.1), b overwritten by x; false if a pivot is zero or not finite.
+/// Solve a x = b in place on a fixed M×M array (rows of W ≥ M, the columns past M zero) by
+/// Gaussian elimination with partial pivoting (Golub & Van Loan, Alg. 3.4.1), b overwritten by
+/// x; false if a pivot is zero or not finite.
 /// The row updates run over whole rows (the entries left of the pivot column are dead): a
 /// constant trip count, unrolled and vectorised, fewer instructions than the shrinking range.
 /// The column loop is written out for each size the polish uses ([`lu_column`] with a constant
 /// c), so the pivot search and the rows below the pivot have constant trip counts too.
 #[inline(always)]
-fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
+fn lu_fixed<const M: usize, const W: usize>(a: &mut [[f64; W]; M], b: &mut [f64; M]) -> bool {
     macro_rules! columns {
         ($($c:literal)*) => {{
             $(
@@ -1703,7 +1704,7 @@ fn lu_fixed<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M]) -> bool {
 /// of equals) swapped into row c, then subtracted from the rows below; false if the pivot is
 /// zero or not finite.
 #[inline(always)]
-fn lu_column<const M: usize>(a: &mut [[f64; M]; M], b: &mut [f64; M], c: usize) -> bool {
+fn lu_column<const M: usize, const W: usize>(a: &mut [[f64; W]; M], b: &mut [f64; M], c: usize) -> bool {
     let (mut piv, mut best) = (c, a[c][c].abs());
     for r in c + 1..M {
         let v = a[r][c].abs();
