@@ -329,7 +329,8 @@ impl Polish {
     }
 
     /// The reduced system written into `jac` (row-major, row stride S, or ni + 4 when S = 0;
-    /// with S > 0 `jac` must hold zeros, the 4 conditions' y-block is not written) and `rhs`.
+    /// with S > 0 `jac` must hold zeros, the 4 conditions' y-block is not written, and
+    /// 4 ≤ ni ≤ 8) and `rhs`.
     #[inline(always)]
     fn reduced_system_body<const S: usize>(
         &mut self,
@@ -342,11 +343,17 @@ impl Polish {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
         let st = if S == 0 { dim } else { S };
+        // The u-block's rows are written 8 wide when S > 0 (4 ≤ ni ≤ 8, as `newton_double` has).
+        assert!(S == 0 || (4..=8).contains(&ni) && S >= dim);
         let r2 = p.rho * p.rho;
         let (tau, p1, v, n1, alpha) = (inn.tau, inn.p1, inn.v, inn.n1, inn.alpha);
         let c = r2 / tau;
         let [e1, e2] = inn.e;
         let (rbar, rr, m, z) = inn.moments(y);
+        // With S > 0 (S ≥ 12, ni ≤ 8): the y-columns of the D_I rows and σ_l by column, zero
+        // past ni, for the u-block written row by row (below).
+        let mut jy = [[0.0; EXTRA]; 8];
+        let mut sig = [[0.0; 8]; 5];
         // T_k as the 6-vector t with ⟨X, T_k⟩ = Σ_q X_q t_q for a symmetric X ([`sym6`]).
         for &k in &self.inact {
             let t = if p.single {
@@ -380,11 +387,18 @@ impl Polish {
                 self.diag[row] = c * p.ak[k].dot(&(rr * p.ak[k])) + p.eps[k];
             }
             rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
-            let jr = &mut jac[row * st..row * st + dim];
-            jr[ni] = p.c[k].dot(&e1) + c * dot6(&dy[0], t);
-            jr[ni + 1] = p.c[k].dot(&e2) + c * dot6(&dy[1], t);
-            jr[ni + 2] = c * dot6(&dy[2], t);
-            jr[ni + 3] = c * dot6(&dy[3], t);
+            let jr = [
+                p.c[k].dot(&e1) + c * dot6(&dy[0], t),
+                p.c[k].dot(&e2) + c * dot6(&dy[1], t),
+                c * dot6(&dy[2], t),
+                c * dot6(&dy[3], t),
+            ];
+            if S == 0 {
+                jac[row * st + ni..row * st + dim].copy_from_slice(&jr);
+            } else {
+                // Written after the u-block's rows (below), which are written 8 wide.
+                jy[row] = jr;
+            }
         }
         let ge = [inn.g * e1, inn.g * e2];
         rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
@@ -474,21 +488,14 @@ impl Polish {
             let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
                 + alpha * alpha * p1 * dtau / (tau * tau);
             let sigma = [dalpha, ds2, delta[0], delta[1], dtau];
-            for (row, pi) in self.pi[..ni].iter().enumerate() {
-                jac[row * st + col] = dot5(pi, &sigma);
-            }
-            if p.single {
-                // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
-                jac[col * st + col] += self.diag[col];
+            if S == 0 {
+                for (row, pi) in self.pi[..ni].iter().enumerate() {
+                    jac[row * st + col] = dot5(pi, &sigma);
+                }
+                self.direct_terms(p, &rr, c, jac, st, col);
             } else {
-                for (row, &k) in self.inact.iter().enumerate() {
-                    let mut direct = 0.0;
-                    for &j in p.js(k) {
-                        if p.a_nz[l * p.q + j] {
-                            direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
-                        }
-                    }
-                    jac[row * st + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
+                for (q, &x) in sigma.iter().enumerate() {
+                    sig[q][col] = x;
                 }
             }
             let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
@@ -497,7 +504,42 @@ impl Polish {
             jac[(ni + 2) * st + col] = h(2) + e1.dot(&cl);
             jac[(ni + 3) * st + col] = h(3) + e2.dot(&cl);
         }
+        if S > 0 {
+            // Row k of the u-block: π_k·σ_l for all l at once (the same sums as dot5), 8 wide
+            // over the row's columns 0..8 ⊂ 0..ni + 4, then its y-columns over the tail.
+            for (row, pi) in self.pi[..ni].iter().enumerate() {
+                let r: [f64; 8] = std::array::from_fn(|l| {
+                    pi[0] * sig[0][l] + pi[1] * sig[1][l] + pi[2] * sig[2][l] + pi[3] * sig[3][l] + pi[4] * sig[4][l]
+                });
+                jac[row * st..row * st + 8].copy_from_slice(&r);
+                jac[row * st + ni..row * st + dim].copy_from_slice(&jy[row]);
+            }
+            for col in 0..ni {
+                self.direct_terms(p, &rr, c, jac, st, col);
+            }
+        }
         dim
+    }
+
+    /// Add to column `col` (surface l) of the u-block its terms off π·σ: (ρ²/τ)Σⱼ A_{k,j}ᵀRA_{l,j}
+    /// + ε_kδ_kl (`c` = ρ²/τ, row stride `st`).
+    #[inline(always)]
+    fn direct_terms(&self, p: &Problem, rr: &Matrix3<f64>, c: f64, jac: &mut [f64], st: usize, col: usize) {
+        if p.single {
+            // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
+            jac[col * st + col] += self.diag[col];
+        } else {
+            let l = self.inact[col];
+            for (row, &k) in self.inact.iter().enumerate() {
+                let mut direct = 0.0;
+                for &j in p.js(k) {
+                    if p.a_nz[l * p.q + j] {
+                        direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
+                    }
+                }
+                jac[row * st + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
+            }
+        }
     }
 
     /// The state of [`Double`] at the current u from `inn` and the free moments y (for
