@@ -462,7 +462,53 @@ impl Polish {
             ]
         });
         let (wn, gap) = ([w[0].dot(&inn.n), w[1].dot(&inn.n)], [inn.lam[1] - p1, inn.lam[2] - p1]);
+        if S > 0 && p.single {
+            // The columns below 8 wide, by lane l (surface inact[l], zeros past ni): a_l, M_{j_l}
+            // and c_l by component, then σ_l and the 4 conditions' entries with the same
+            // operations as the loop below (x·y = x₀y₀ + x₁y₁ + x₂y₂, as nalgebra's dot).
+            let mut g = [[0.0; 8]; 9];
+            for (col, &l) in self.inact.iter().enumerate() {
+                let (a, mj, cl) = (p.ak[l], self.mcol[p.jk[l]], p.c[l]);
+                for i in 0..3 {
+                    (g[i][col], g[3 + i][col], g[6 + i][col]) = (a[i], mj[i], cl[i]);
+                }
+            }
+            let mut hr = [[0.0; 8]; EXTRA];
+            let d3 = |x: [f64; 3], y: &Vector3<f64>| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+            for l in 0..8 {
+                let (a, mj, cl) =
+                    ([g[0][l], g[1][l], g[2][l]], [g[3][l], g[4][l], g[5][l]], [g[6][l], g[7][l], g[8][l]]);
+                let (a_v, m_v) = (d3(a, &v), d3(mj, &v));
+                let (aw, mw) = ([d3(a, &w[0]), d3(a, &w[1])], [d3(mj, &w[0]), d3(mj, &w[1])]);
+                let (ae, me) = ([d3(a, &e1), d3(a, &e2)], [d3(mj, &e1), d3(mj, &e2)]);
+                let eg = |x: usize, y: usize| r2 * (ae[x] * me[y] + me[x] * ae[y]);
+                let wgv = [r2 * (aw[0] * m_v + mw[0] * a_v), r2 * (aw[1] * m_v + mw[1] * a_v)];
+                let dp1 = 2.0 * r2 * (a_v * m_v);
+                let tr = 2.0 * r2 * (a[0] * mj[0] + a[1] * mj[1] + a[2] * mj[2]);
+                let dtau = 0.5 * (tr - dp1);
+                let delta = [-wgv[0] / gap[0], -wgv[1] / gap[1]];
+                let dn1 = delta[0] * wn[0] + delta[1] * wn[1] + d3(cl, &v);
+                let dalpha = ((dtau * n1 + tau * dn1) * tp - tau * n1 * (dtau - dp1)) / (tp * tp);
+                let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
+                    + alpha * alpha * p1 * dtau / (tau * tau);
+                (sig[0][l], sig[1][l], sig[2][l], sig[3][l], sig[4][l]) = (dalpha, ds2, delta[0], delta[1], dtau);
+                let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
+                hr[0][l] = h(0) + eg(0, 0) - eg(1, 1);
+                hr[1][l] = h(1) + eg(0, 1);
+                hr[2][l] = h(2) + d3(cl, &e1);
+                hr[3][l] = h(3) + d3(cl, &e2);
+            }
+            for (q, h) in hr.iter().enumerate() {
+                // Columns 0..8 ⊂ 0..ni + 4; the y-block of these rows stays zero.
+                let row = (ni + q) * st;
+                jac[row..row + 8].copy_from_slice(h);
+                jac[row + ni..row + dim].copy_from_slice(&[0.0; EXTRA]);
+            }
+        }
         for (col, &l) in self.inact.iter().enumerate() {
+            if S > 0 && p.single {
+                break;
+            }
             let cl = p.c[l];
             // vᵀG_lv, wᵢᵀG_lv, tr G_l and e_aᵀG_le_b (H₁₁, H₂₂, H₁₂).
             let (dp1, wgv, tr, eg) = if p.single {
