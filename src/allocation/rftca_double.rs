@@ -817,44 +817,47 @@ mod tests {
     /// The fused step ([`Polish::double_step`], assembled into an M×M array) against the dense
     /// system in `jac` solved by [`lu_solve`], to the bit, at orders ni + 4 = 11, 10, 9 and 8 with
     /// M the order itself and padded (M = 11, 12); a copy of J with one entry changed gives
-    /// another step (the comparison can fail).
+    /// another step (the comparison can fail). The problem has one surface per A_{k,j}: its
+    /// columns 8 wide (`single`), and again through the general path with `single` cleared.
     #[test]
     fn double_step_matches_the_dense_system() {
         let mut eff = DVector::from_element(7, 1.0);
         eff[1] = 0.4;
         let s = solver_for_jacobian_tests(eff);
-        let p = problem(&s.ws, s.b_unc.len(), RHO);
+        let single = problem(&s.ws, s.b_unc.len(), RHO);
+        assert!(single.single, "the 8-wide columns are exercised");
+        let mut general = problem(&s.ws, s.b_unc.len(), RHO);
+        general.single = false;
         let mut pol = Polish::new(7, 7);
-        arbitrary_start(&mut pol, &p);
-        let y = [0.3, -0.7, 0.45, 0.2];
-        for active in 0..4 {
+        for (p, active) in [&single, &general].into_iter().flat_map(|p| (0..4).map(move |a| (p, a))) {
+            arbitrary_start(&mut pol, p);
+            let y = [0.3, -0.7, 0.45, 0.2];
             for k in 0..7 {
                 pol.act[k] = if k < active { 1 } else { 0 };
             }
             pol.inact.clear();
             pol.inact.extend((0..7).filter(|&k| pol.act[k] == 0));
-            let inn = pol.double_inner(&p, 0).expect("a simple p₁");
-            let dim = pol.reduced_system(&p, &inn, &y);
+            let inn = pol.double_inner(p, 0).expect("a simple p₁");
+            let dim = pol.reduced_system(p, &inn, &y);
             assert_eq!(dim, 11 - active);
             let (mut jac, mut dense) = (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].to_vec());
             let rhs0 = dense.clone();
             assert!(lu_solve(&mut jac.clone(), &mut dense, dim));
             let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-            let fused: Vec<Vec<f64>> = [
-                pol.double_step::<11>(&p, &inn, &y),
-                pol.double_step::<12>(&p, &inn, &y),
-                match dim {
-                    ..=9 => pol.double_step::<9>(&p, &inn, &y),
-                    10 => pol.double_step::<10>(&p, &inn, &y),
-                    _ => pol.double_step::<11>(&p, &inn, &y),
-                },
-            ]
-            .iter()
-            .map(|d| {
-                assert_eq!(*d, Some(dim));
-                pol.rhs[..dim].to_vec()
-            })
-            .collect();
+            let fused: Vec<Vec<f64>> = (0..3)
+                .map(|variant| {
+                    pol.rhs.fill(f64::NAN);
+                    let d = match (variant, dim) {
+                        (0, _) => pol.double_step::<11>(p, &inn, &y),
+                        (1, _) => pol.double_step::<12>(p, &inn, &y),
+                        (_, ..=9) => pol.double_step::<9>(p, &inn, &y),
+                        (_, 10) => pol.double_step::<10>(p, &inn, &y),
+                        _ => pol.double_step::<11>(p, &inn, &y),
+                    };
+                    assert_eq!(d, Some(dim));
+                    pol.rhs[..dim].to_vec()
+                })
+                .collect();
             for (i, x) in fused.iter().enumerate() {
                 assert_eq!(bits(x), bits(&dense), "order {dim}, variant {i}");
             }
