@@ -817,7 +817,8 @@ mod tests {
     /// The fused step ([`Polish::double_step`], assembled into an M×M array) against the dense
     /// system in `jac` solved by [`lu_solve`], to the bit, at orders ni + 4 = 11, 10, 9 and 8 with
     /// M the order itself and padded (M = 11, 12); a copy of J with one entry changed gives
-    /// another step (the comparison can fail). The problem has one surface per A_{k,j}: its
+    /// another step (the comparison can fail); the baseline build of the body agrees with the
+    /// AVX2 twin. The problem has one surface per A_{k,j}: its
     /// columns 8 wide (`single`), and again through the general path with `single` cleared.
     #[test]
     fn double_step_matches_the_dense_system() {
@@ -861,6 +862,10 @@ mod tests {
             for (i, x) in fused.iter().enumerate() {
                 assert_eq!(bits(x), bits(&dense), "order {dim}, variant {i}");
             }
+            // The baseline build of the body against the dispatched one (AVX2 where the CPU has it).
+            pol.rhs.fill(f64::NAN);
+            assert_eq!(pol.double_step_body::<12>(p, &inn, &y), Some(dim));
+            assert_eq!(bits(&pol.rhs[..dim]), bits(&dense), "baseline build, order {dim}");
             jac[dim + 1] *= 1.0 + 1e-9;
             let mut other = rhs0;
             assert!(lu_solve(&mut jac, &mut other, dim));
