@@ -55,7 +55,7 @@
 //! [`Polish::circle_atoms`] are worst residuals whose convex combination of g_φ is a convex
 //! under-estimator of F, so the Frank–Wolfe bound of [`Polish::certify_points`] holds for them.
 
-use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, WarmFailure, lu_solve};
+use super::{DIVERGING_STEP, MAX_CHANGES, MAX_STEPS, Polish, Problem, WarmFailure, lu_fixed, lu_solve};
 use crate::allocation::sym3::sym_eigen3;
 use nalgebra::{Matrix3, Vector3};
 
@@ -288,18 +288,72 @@ impl Polish {
         /// ∂D_k/∂u_l = c_kᵀdr̄ + (ρ²/τ)(⟨dR, T_k⟩ + Σⱼ A_{k,j}ᵀRA_{l,j}) − (ρ²/τ²)dτ⟨R, T_k⟩ + ε_kδ_kl,
         /// dH_ab = de_aᵀGe_b + e_aᵀG_le_b + e_aᵀG de_b, d(e_aᵀN) = de_aᵀN + e_aᵀc_l
         /// (checked against central differences in the unit test).
-        fn reduced_system / reduced_system_avx2 => reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize;
+        fn reduced_system / reduced_system_avx2 => reduced_system_flat(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize;
+    }
+
+    avx2_twin! {
+        /// The Newton step of [`Self::reduced_system`] solved at the fixed order M ≥ ni + 4: the
+        /// system assembled straight into an M×M array on the stack (row stride M, padded with the
+        /// identity as [`super::lu_padded`] pads it) and solved there by [`lu_fixed`], without the
+        /// copy into and out of `jac`; the same operations on the same values, so the same bits
+        /// as `reduced_system` + [`lu_solve`] (`double_step_matches_the_dense_system`). The step
+        /// −J⁻¹F is left in `rhs`; returns ni + 4, or None if a pivot is zero or not finite.
+        fn double_step<const M: usize> / double_step_avx2 => double_step_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> Option<usize>;
     }
 
     #[inline(always)]
-    fn reduced_system_body(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+    fn double_step_body<const M: usize>(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> Option<usize> {
+        // Rows of 12 (M ≤ 12): whole 4-wide vectors in the row updates; the columns past M
+        // hold zeros and stay zero, the other entries see the same operations.
+        let mut a = [[0.0; 12]; M];
+        let mut b = [0.0; M];
+        let dim = self.reduced_system_body::<12>(p, inn, y, a.as_flattened_mut(), &mut b);
+        for (r, row) in a.iter_mut().enumerate().skip(dim) {
+            row[r] = 1.0;
+        }
+        if !lu_fixed(&mut a, &mut b) {
+            return None;
+        }
+        self.rhs[..dim].copy_from_slice(&b[..dim]);
+        Some(dim)
+    }
+
+    /// [`Self::reduced_system`] into `jac` and `rhs` (row stride ni + 4).
+    #[inline(always)]
+    fn reduced_system_flat(&mut self, p: &Problem, inn: &Inner, y: &[f64; 4]) -> usize {
+        // Taken out of `self` for the body's borrow and put back (no allocation).
+        let (mut jac, mut rhs) = (std::mem::take(&mut self.jac), std::mem::take(&mut self.rhs));
+        let dim = self.reduced_system_body::<0>(p, inn, y, &mut jac, &mut rhs);
+        (self.jac, self.rhs) = (jac, rhs);
+        dim
+    }
+
+    /// The reduced system written into `jac` (row-major, row stride S, or ni + 4 when S = 0;
+    /// with S > 0 `jac` must hold zeros, the 4 conditions' y-block is not written, and
+    /// 4 ≤ ni ≤ 8) and `rhs`.
+    #[inline(always)]
+    fn reduced_system_body<const S: usize>(
+        &mut self,
+        p: &Problem,
+        inn: &Inner,
+        y: &[f64; 4],
+        jac: &mut [f64],
+        rhs: &mut [f64],
+    ) -> usize {
         let ni = self.inact.len();
         let dim = ni + EXTRA;
+        let st = if S == 0 { dim } else { S };
+        // The u-block's rows are written 8 wide when S > 0 (4 ≤ ni ≤ 8, as `newton_double` has).
+        assert!(S == 0 || (4..=8).contains(&ni) && S >= dim);
         let r2 = p.rho * p.rho;
         let (tau, p1, v, n1, alpha) = (inn.tau, inn.p1, inn.v, inn.n1, inn.alpha);
         let c = r2 / tau;
         let [e1, e2] = inn.e;
         let (rbar, rr, m, z) = inn.moments(y);
+        // With S > 0 (S ≥ 12, ni ≤ 8): the y-columns of the D_I rows and σ_l by column, zero
+        // past ni, for the u-block written row by row (below).
+        let mut jy = [[0.0; EXTRA]; 8];
+        let mut sig = [[0.0; 8]; 5];
         // T_k as the 6-vector t with ⟨X, T_k⟩ = Σ_q X_q t_q for a symmetric X ([`sym6`]).
         for &k in &self.inact {
             let t = if p.single {
@@ -332,21 +386,30 @@ impl Polish {
                 // ∂Dₖ/∂uₖ's terms off the rank-10 product below: (ρ²/τ)a_kᵀRa_k + εₖ.
                 self.diag[row] = c * p.ak[k].dot(&(rr * p.ak[k])) + p.eps[k];
             }
-            self.rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
-            let jr = &mut self.jac[row * dim..(row + 1) * dim];
-            jr[ni] = p.c[k].dot(&e1) + c * dot6(&dy[0], t);
-            jr[ni + 1] = p.c[k].dot(&e2) + c * dot6(&dy[1], t);
-            jr[ni + 2] = c * dot6(&dy[2], t);
-            jr[ni + 3] = c * dot6(&dy[3], t);
+            rhs[row] = -(p.c[k].dot(&rbar) + c * s + p.eps[k] * (self.u[k] - p.u0[k]));
+            let jr = [
+                p.c[k].dot(&e1) + c * dot6(&dy[0], t),
+                p.c[k].dot(&e2) + c * dot6(&dy[1], t),
+                c * dot6(&dy[2], t),
+                c * dot6(&dy[3], t),
+            ];
+            if S == 0 {
+                jac[row * st + ni..row * st + dim].copy_from_slice(&jr);
+            } else {
+                // Written after the u-block's rows (below), which are written 8 wide.
+                jy[row] = jr;
+            }
         }
         let ge = [inn.g * e1, inn.g * e2];
-        self.rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
-        self.rhs[ni + 1] = -e1.dot(&ge[1]);
-        self.rhs[ni + 2] = -e1.dot(&inn.n);
-        self.rhs[ni + 3] = -e2.dot(&inn.n);
-        for row in ni..dim {
-            // The 4 conditions do not depend on y (a constant length: no memset call).
-            self.jac[row * dim + ni..row * dim + ni + EXTRA].copy_from_slice(&[0.0; EXTRA]);
+        rhs[ni] = -(e1.dot(&ge[0]) - e2.dot(&ge[1]));
+        rhs[ni + 1] = -e1.dot(&ge[1]);
+        rhs[ni + 2] = -e1.dot(&inn.n);
+        rhs[ni + 3] = -e2.dot(&inn.n);
+        if S == 0 {
+            for row in ni..dim {
+                // The 4 conditions do not depend on y (a constant length: no memset call).
+                jac[row * st + ni..row * st + ni + EXTRA].copy_from_slice(&[0.0; EXTRA]);
+            }
         }
         let ax = Vector3::ith(inn.axis, 1.0);
         let tp = tau - p1;
@@ -399,7 +462,53 @@ impl Polish {
             ]
         });
         let (wn, gap) = ([w[0].dot(&inn.n), w[1].dot(&inn.n)], [inn.lam[1] - p1, inn.lam[2] - p1]);
+        if S > 0 && p.single {
+            // The columns below 8 wide, by lane l (surface inact[l], zeros past ni): a_l, M_{j_l}
+            // and c_l by component, then σ_l and the 4 conditions' entries with the same
+            // operations as the loop below (x·y = x₀y₀ + x₁y₁ + x₂y₂, as nalgebra's dot).
+            let mut g = [[0.0; 8]; 9];
+            for (col, &l) in self.inact.iter().enumerate() {
+                let (a, mj, cl) = (p.ak[l], self.mcol[p.jk[l]], p.c[l]);
+                for i in 0..3 {
+                    (g[i][col], g[3 + i][col], g[6 + i][col]) = (a[i], mj[i], cl[i]);
+                }
+            }
+            let mut hr = [[0.0; 8]; EXTRA];
+            let d3 = |x: [f64; 3], y: &Vector3<f64>| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+            for l in 0..8 {
+                let (a, mj, cl) =
+                    ([g[0][l], g[1][l], g[2][l]], [g[3][l], g[4][l], g[5][l]], [g[6][l], g[7][l], g[8][l]]);
+                let (a_v, m_v) = (d3(a, &v), d3(mj, &v));
+                let (aw, mw) = ([d3(a, &w[0]), d3(a, &w[1])], [d3(mj, &w[0]), d3(mj, &w[1])]);
+                let (ae, me) = ([d3(a, &e1), d3(a, &e2)], [d3(mj, &e1), d3(mj, &e2)]);
+                let eg = |x: usize, y: usize| r2 * (ae[x] * me[y] + me[x] * ae[y]);
+                let wgv = [r2 * (aw[0] * m_v + mw[0] * a_v), r2 * (aw[1] * m_v + mw[1] * a_v)];
+                let dp1 = 2.0 * r2 * (a_v * m_v);
+                let tr = 2.0 * r2 * (a[0] * mj[0] + a[1] * mj[1] + a[2] * mj[2]);
+                let dtau = 0.5 * (tr - dp1);
+                let delta = [-wgv[0] / gap[0], -wgv[1] / gap[1]];
+                let dn1 = delta[0] * wn[0] + delta[1] * wn[1] + d3(cl, &v);
+                let dalpha = ((dtau * n1 + tau * dn1) * tp - tau * n1 * (dtau - dp1)) / (tp * tp);
+                let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
+                    + alpha * alpha * p1 * dtau / (tau * tau);
+                (sig[0][l], sig[1][l], sig[2][l], sig[3][l], sig[4][l]) = (dalpha, ds2, delta[0], delta[1], dtau);
+                let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
+                hr[0][l] = h(0) + eg(0, 0) - eg(1, 1);
+                hr[1][l] = h(1) + eg(0, 1);
+                hr[2][l] = h(2) + d3(cl, &e1);
+                hr[3][l] = h(3) + d3(cl, &e2);
+            }
+            for (q, h) in hr.iter().enumerate() {
+                // Columns 0..8 ⊂ 0..ni + 4; the y-block of these rows stays zero.
+                let row = (ni + q) * st;
+                jac[row..row + 8].copy_from_slice(h);
+                jac[row + ni..row + dim].copy_from_slice(&[0.0; EXTRA]);
+            }
+        }
         for (col, &l) in self.inact.iter().enumerate() {
+            if S > 0 && p.single {
+                break;
+            }
             let cl = p.c[l];
             // vᵀG_lv, wᵢᵀG_lv, tr G_l and e_aᵀG_le_b (H₁₁, H₂₂, H₁₂).
             let (dp1, wgv, tr, eg) = if p.single {
@@ -425,30 +534,58 @@ impl Polish {
             let ds2 = dtau - (2.0 * alpha * dalpha * p1 + alpha * alpha * dp1) / tau
                 + alpha * alpha * p1 * dtau / (tau * tau);
             let sigma = [dalpha, ds2, delta[0], delta[1], dtau];
-            for (row, pi) in self.pi[..ni].iter().enumerate() {
-                self.jac[row * dim + col] = dot5(pi, &sigma);
-            }
-            if p.single {
-                // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
-                self.jac[col * dim + col] += self.diag[col];
+            if S == 0 {
+                for (row, pi) in self.pi[..ni].iter().enumerate() {
+                    jac[row * st + col] = dot5(pi, &sigma);
+                }
+                self.direct_terms(p, &rr, c, jac, st, col);
             } else {
-                for (row, &k) in self.inact.iter().enumerate() {
-                    let mut direct = 0.0;
-                    for &j in p.js(k) {
-                        if p.a_nz[l * p.q + j] {
-                            direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
-                        }
-                    }
-                    self.jac[row * dim + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
+                for (q, &x) in sigma.iter().enumerate() {
+                    sig[q][col] = x;
                 }
             }
             let h = |q: usize| delta[0] * hi[0][q] + delta[1] * hi[1][q];
-            self.jac[ni * dim + col] = h(0) + eg[0] - eg[1];
-            self.jac[(ni + 1) * dim + col] = h(1) + eg[2];
-            self.jac[(ni + 2) * dim + col] = h(2) + e1.dot(&cl);
-            self.jac[(ni + 3) * dim + col] = h(3) + e2.dot(&cl);
+            jac[ni * st + col] = h(0) + eg[0] - eg[1];
+            jac[(ni + 1) * st + col] = h(1) + eg[2];
+            jac[(ni + 2) * st + col] = h(2) + e1.dot(&cl);
+            jac[(ni + 3) * st + col] = h(3) + e2.dot(&cl);
+        }
+        if S > 0 {
+            // Row k of the u-block: π_k·σ_l for all l at once (the same sums as dot5), 8 wide
+            // over the row's columns 0..8 ⊂ 0..ni + 4, then its y-columns over the tail.
+            for (row, pi) in self.pi[..ni].iter().enumerate() {
+                let r: [f64; 8] = std::array::from_fn(|l| {
+                    pi[0] * sig[0][l] + pi[1] * sig[1][l] + pi[2] * sig[2][l] + pi[3] * sig[3][l] + pi[4] * sig[4][l]
+                });
+                jac[row * st..row * st + 8].copy_from_slice(&r);
+                jac[row * st + ni..row * st + dim].copy_from_slice(&jy[row]);
+            }
+            for col in 0..ni {
+                self.direct_terms(p, &rr, c, jac, st, col);
+            }
         }
         dim
+    }
+
+    /// Add to column `col` (surface l) of the u-block its terms off π·σ: (ρ²/τ)Σⱼ A_{k,j}ᵀRA_{l,j}
+    /// + ε_kδ_kl (`c` = ρ²/τ, row stride `st`).
+    #[inline(always)]
+    fn direct_terms(&self, p: &Problem, rr: &Matrix3<f64>, c: f64, jac: &mut [f64], st: usize, col: usize) {
+        if p.single {
+            // Σⱼ A_{k,j}ᵀRA_{l,j} and ε have their one term at l = k (`diag`).
+            jac[col * st + col] += self.diag[col];
+        } else {
+            let l = self.inact[col];
+            for (row, &k) in self.inact.iter().enumerate() {
+                let mut direct = 0.0;
+                for &j in p.js(k) {
+                    if p.a_nz[l * p.q + j] {
+                        direct += p.a[k * p.q + j].dot(&(rr * p.a[l * p.q + j]));
+                    }
+                }
+                jac[row * st + col] += c * direct + if row == col { p.eps[k] } else { 0.0 };
+            }
+        }
     }
 
     /// The state of [`Double`] at the current u from `inn` and the free moments y (for
@@ -545,11 +682,20 @@ impl Polish {
             if *steps >= MAX_STEPS {
                 return self.failed(WarmFailure::Budget);
             }
-            let dim = self.reduced_system(p, &inn, &y);
-            let ni = self.inact.len();
-            if !lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim) {
+            // At its own order (ni ≤ 7 in the paper's problems), as lu_solve would pad it.
+            let solved = match self.inact.len() + EXTRA {
+                ..=9 => self.double_step::<9>(p, &inn, &y),
+                10 => self.double_step::<10>(p, &inn, &y),
+                11 => self.double_step::<11>(p, &inn, &y),
+                _ => {
+                    let dim = self.reduced_system(p, &inn, &y);
+                    lu_solve(&mut self.jac[..dim * dim], &mut self.rhs[..dim], dim).then_some(dim)
+                }
+            };
+            let Some(dim) = solved else {
                 return self.failed(WarmFailure::Singular);
-            }
+            };
+            let ni = self.inact.len();
             *steps += 1;
             // Apply the step; its size relative to the point (u to its box, y to s and s²).
             let x = &self.rhs[..dim];
@@ -666,6 +812,65 @@ mod tests {
             }
         };
         assert_jacobian(&mut pol, &jac, ni + EXTRA, residual, shift, "double");
+    }
+
+    /// The fused step ([`Polish::double_step`], assembled into an M×M array) against the dense
+    /// system in `jac` solved by [`lu_solve`], to the bit, at orders ni + 4 = 11, 10, 9 and 8 with
+    /// M the order itself and padded (M = 11, 12); a copy of J with one entry changed gives
+    /// another step (the comparison can fail); the baseline build of the body agrees with the
+    /// AVX2 twin. The problem has one surface per A_{k,j}: its
+    /// columns 8 wide (`single`), and again through the general path with `single` cleared.
+    #[test]
+    fn double_step_matches_the_dense_system() {
+        let mut eff = DVector::from_element(7, 1.0);
+        eff[1] = 0.4;
+        let s = solver_for_jacobian_tests(eff);
+        let single = problem(&s.ws, s.b_unc.len(), RHO);
+        assert!(single.single, "the 8-wide columns are exercised");
+        let mut general = problem(&s.ws, s.b_unc.len(), RHO);
+        general.single = false;
+        let mut pol = Polish::new(7, 7);
+        for (p, active) in [&single, &general].into_iter().flat_map(|p| (0..4).map(move |a| (p, a))) {
+            arbitrary_start(&mut pol, p);
+            let y = [0.3, -0.7, 0.45, 0.2];
+            for k in 0..7 {
+                pol.act[k] = if k < active { 1 } else { 0 };
+            }
+            pol.inact.clear();
+            pol.inact.extend((0..7).filter(|&k| pol.act[k] == 0));
+            let inn = pol.double_inner(p, 0).expect("a simple p₁");
+            let dim = pol.reduced_system(p, &inn, &y);
+            assert_eq!(dim, 11 - active);
+            let (mut jac, mut dense) = (pol.jac[..dim * dim].to_vec(), pol.rhs[..dim].to_vec());
+            let rhs0 = dense.clone();
+            assert!(lu_solve(&mut jac.clone(), &mut dense, dim));
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let fused: Vec<Vec<f64>> = (0..3)
+                .map(|variant| {
+                    pol.rhs.fill(f64::NAN);
+                    let d = match (variant, dim) {
+                        (0, _) => pol.double_step::<11>(p, &inn, &y),
+                        (1, _) => pol.double_step::<12>(p, &inn, &y),
+                        (_, ..=9) => pol.double_step::<9>(p, &inn, &y),
+                        (_, 10) => pol.double_step::<10>(p, &inn, &y),
+                        _ => pol.double_step::<11>(p, &inn, &y),
+                    };
+                    assert_eq!(d, Some(dim));
+                    pol.rhs[..dim].to_vec()
+                })
+                .collect();
+            for (i, x) in fused.iter().enumerate() {
+                assert_eq!(bits(x), bits(&dense), "order {dim}, variant {i}");
+            }
+            // The baseline build of the body against the dispatched one (AVX2 where the CPU has it).
+            pol.rhs.fill(f64::NAN);
+            assert_eq!(pol.double_step_body::<12>(p, &inn, &y), Some(dim));
+            assert_eq!(bits(&pol.rhs[..dim]), bits(&dense), "baseline build, order {dim}");
+            jac[dim + 1] *= 1.0 + 1e-9;
+            let mut other = rhs0;
+            assert!(lu_solve(&mut jac, &mut other, dim));
+            assert_ne!(bits(&other), bits(&fused[2]), "a changed J gives another step");
+        }
     }
 
     /// At a point of the double structure (moments from a measure on the circle), the reduced
