@@ -361,6 +361,9 @@ impl RftcaFast {
         let m = af.n_surfaces();
         let q = af.b_unc.len();
         let normals = FacetNormals::new(&af.b);
+        // Surface by surface, the j with column i of Bⱼ ≠ 0 ([`Self::col_js`]).
+        let js: Vec<Vec<usize>> =
+            (0..m).map(|i| (0..q).filter(|&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0)).collect()).collect();
         Self {
             b: af.b.clone(),
             b_unc: af.b_unc.clone(),
@@ -370,10 +373,10 @@ impl RftcaFast {
                     std::iter::once(col(&af.b)).chain(af.b_unc.iter().map(col))
                 })
                 .collect(),
-            col_js: (0..m).flat_map(|i| (0..q).filter(move |&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0))).collect(),
+            col_js: js.concat(),
             col_js_off: std::iter::once(0)
-                .chain((0..m).scan(0, |n, i| {
-                    *n += (0..q).filter(|&j| (0..3).any(|r| af.b_unc[j][(r, i)] != 0.0)).count();
+                .chain(js.iter().scan(0, |n, v| {
+                    *n += v.len();
                     Some(*n)
                 }))
                 .collect(),
