@@ -9,6 +9,10 @@
 //! - [`simulation`]: the ADMIRE plant with faults, the paper's scenario, the closed loop;
 //! - [`sdp`]: the thin modelling layer over clarabel used by the above.
 
+// `macro_use`: the SIMD dispatch `avx2_twin!` in every module declared after it.
+#[macro_use]
+mod simd;
+
 pub mod airframe;
 pub mod allocation;
 pub mod bench;

@@ -12,8 +12,6 @@ pub mod cgi;
 pub mod lines;
 pub mod pinv;
 pub mod rftca;
-// `macro_use`: `avx2_twin!` (rftca_polish.rs) for the modules declared after it (`sym3`).
-#[macro_use]
 pub mod rftca_fast;
 pub mod rlsca;
 pub mod sym3;

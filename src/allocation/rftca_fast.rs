@@ -75,8 +75,6 @@ use super::{Allocation, Allocator, Bounds, Method, Request, Status};
 use crate::airframe::Airframe;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-// `macro_use`: the AVX2 dispatch `avx2_twin!` (defined there) also here and in `sym3`.
-#[macro_use]
 #[path = "rftca_polish.rs"]
 mod polish;
 pub use polish::{Certificate, PolishStats, WarmFailure};

@@ -58,9 +58,15 @@ impl PairBound {
         }
     }
 
-    /// [`ub`](Self::ub) for the followed columns `cols` (ascending; see
-    /// [`Signatures::sums`]) of every candidate.
-    pub fn compute(&mut self, sig: &Signatures, cols: &[usize]) {
+    avx2_twin! {
+        /// [`ub`](Self::ub) for the followed columns `cols` (ascending; see
+        /// [`Signatures::sums`]) of every candidate (4 per instruction in the AVX2 build).
+        pub fn compute / compute_avx2 => compute_body(&mut self, sig: &Signatures, cols: &[usize]);
+    }
+
+    /// [`compute`](Self::compute)'s body.
+    #[inline(always)]
+    fn compute_body(&mut self, sig: &Signatures, cols: &[usize]) {
         let (ns, f) = (self.ns, cols.len());
         let (gram, rhs, nb) = sig.sums();
         debug_assert_eq!(nb, self.nb);

@@ -210,9 +210,23 @@ impl Signatures {
         (&self.gram, &self.rhs, self.nb)
     }
 
-    /// One sample: `h` (3 × n), the gain `k` (n × 3) the filter uses at it,
-    /// S⁻¹, the innovation `e` and φ̂ before the update.
-    pub fn push(
+    avx2_twin! {
+        /// One sample: `h` (3 × n), the gain `k` (n × 3) the filter uses at it,
+        /// S⁻¹, the innovation `e` and φ̂ before the update. Every loop runs over the
+        /// candidates, so the AVX2 build does 4 of them per instruction (the same bits).
+        pub fn push / push_avx2 => push_body(
+            &mut self,
+            h: &DMatrix<f64>,
+            k: &DMatrix<f64>,
+            s_inv: &Matrix3<f64>,
+            e: &Vector3<f64>,
+            phi: &DVector<f64>,
+        );
+    }
+
+    /// [`push`](Self::push)'s body.
+    #[inline(always)]
+    fn push_body(
         &mut self,
         h: &DMatrix<f64>,
         k: &DMatrix<f64>,
