@@ -71,6 +71,7 @@ mod model_error;
 mod signature;
 #[cfg(test)]
 mod signature_reference;
+mod single;
 mod small_spd;
 
 use crate::airframe::Airframe;
@@ -79,6 +80,7 @@ use bound::PairBound;
 use model_error::{Gyroscopic, N_NUISANCE};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
 use signature::Signatures;
+use single::SingleFits;
 
 /// A hypothesis's fit: the GLR statistic, the coefficients (a, c per surface)
 /// and their variances.
@@ -208,6 +210,8 @@ pub struct Fdi {
     sig: Signatures,
     /// The bound per candidate that rules the pair hypotheses out (`bound.rs`).
     pair_bound: PairBound,
+    /// The one-surface fits of every candidate, computed together (`single.rs`).
+    single: SingleFits,
     /// Fit every pair at every candidate (the bound unused): for the tests' comparison.
     #[cfg(test)]
     fit_every_pair: bool,
@@ -401,6 +405,7 @@ impl Fdi {
             declared: vec![false; m],
             sig: Signatures::new(2 * m + N_NUISANCE, &af.b, cfg.window, ONSET_STEP),
             pair_bound: PairBound::new(m + 3, cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
+            single: SingleFits::new(cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
             #[cfg(test)]
             fit_every_pair: false,
             best: None,
@@ -796,14 +801,7 @@ impl Fdi {
         if dim == 0 || dim > 4 {
             return None;
         }
-        let min_len = (self.cfg.window / 5).max(1);
-        // Columns (aᵢ, cᵢ) of surface i at 2i, 2i + 1.
-        let mut cols = [0usize; 4];
-        for (k, &i) in set.iter().enumerate() {
-            cols[2 * k] = 2 * i;
-            cols[2 * k + 1] = 2 * i + 1;
-        }
-        let cols = &cols[..dim];
+        let min_len = self.min_len();
         // The best candidate's fit, with its N, g and φ⁰ for the variances.
         type Best = (Fit, Matrix4<f64>, Vector4<f64>, [f64; 2]);
         let mut best: Option<Best> = None;
@@ -811,20 +809,7 @@ impl Fdi {
             if !self.sig.has(slot, min_len) || skip(slot) {
                 continue;
             }
-            let mut phi0 = [0.0; 2];
-            for (k, &i) in set.iter().enumerate() {
-                phi0[k] = self.sig.phi0(slot, i);
-            }
-            let mut n: Matrix4<f64> = Matrix4::zeros();
-            let mut g: Vector4<f64> = Vector4::zeros();
-            for (r, &cr) in cols.iter().enumerate() {
-                g[r] = self.sig.rhs(slot, cr);
-                // Symmetric (the same number either way): the upper triangle, mirrored.
-                for (c, &cc) in cols.iter().enumerate().skip(r) {
-                    n[(r, c)] = self.sig.gram(slot, cr, cc);
-                    n[(c, r)] = n[(r, c)];
-                }
-            }
+            let (phi0, n, g) = self.normal_equations(set, slot);
             if let Some(f) = self.fit_constrained(set, &phi0, &n, &g, false)
                 && best.as_ref().is_none_or(|b| f.glr > b.0.glr)
             {
@@ -834,6 +819,46 @@ impl Fdi {
         // The best fit again, with its variances.
         let (f, n, g, phi0) = best?;
         self.fit_constrained(set, &phi0, &n, &g, true).map(|v| Fit { slot: f.slot, ..v })
+    }
+
+    /// [`fit`](Self::fit) of the one surface `i` (no candidate skipped), the candidates'
+    /// GLRs computed together (`single.rs`; the same numbers and the same choice), the best
+    /// refitted with its variances as `fit` does.
+    fn fit_single(&mut self, i: usize) -> Option<Fit> {
+        let min_len = self.min_len();
+        self.single.compute(&self.sig, i, min_len, 1.0 + self.rho);
+        let slot = self.single.best()?;
+        let (phi0, n, g) = self.normal_equations(&[i], slot);
+        self.fit_constrained(&[i], &phi0, &n, &g, true).map(|v| Fit { slot, ..v })
+    }
+
+    /// The fewest samples since τ a candidate is fitted with: N/5.
+    fn min_len(&self) -> usize {
+        (self.cfg.window / 5).max(1)
+    }
+
+    /// φ⁰, N and g of the hypothesis `set` (one or two surfaces, columns (aᵢ, cᵢ) of the
+    /// k-th at 2k, 2k + 1) at candidate `slot`; zero beyond 2·|set|.
+    fn normal_equations(&self, set: &[usize], slot: usize) -> ([f64; 2], Matrix4<f64>, Vector4<f64>) {
+        let mut cols = [0usize; 4];
+        let mut phi0 = [0.0; 2];
+        for (k, &i) in set.iter().enumerate() {
+            cols[2 * k] = 2 * i;
+            cols[2 * k + 1] = 2 * i + 1;
+            phi0[k] = self.sig.phi0(slot, i);
+        }
+        let cols = &cols[..2 * set.len()];
+        let mut n: Matrix4<f64> = Matrix4::zeros();
+        let mut g: Vector4<f64> = Vector4::zeros();
+        for (r, &cr) in cols.iter().enumerate() {
+            g[r] = self.sig.rhs(slot, cr);
+            // Symmetric (the same number either way): the upper triangle, mirrored.
+            for (c, &cc) in cols.iter().enumerate().skip(r) {
+                n[(r, c)] = self.sig.gram(slot, cr, cc);
+                n[(c, r)] = n[(r, c)];
+            }
+        }
+        (phi0, n, g)
     }
 
     /// The constrained maximum of the log likelihood ratio 2 θᵀg − θᵀNθ: the
@@ -888,15 +913,18 @@ impl Fdi {
         if self.sig.count() < self.cfg.window.max(1) {
             return None;
         }
-        let free = |i: usize| !self.declared[i];
         let mut single: Option<(Set, Fit)> = None;
-        for i in (0..m).filter(|&i| free(i)) {
-            let Some(f) = self.fit(&[i], |_| false) else { continue };
+        for i in 0..m {
+            if self.declared[i] {
+                continue;
+            }
+            let Some(f) = self.fit_single(i) else { continue };
             self.glr[i] = f.glr;
             if single.as_ref().is_none_or(|b| f.glr > b.1.glr) {
                 single = Some((Set::of(&[i]), f));
             }
         }
+        let free = |i: usize| !self.declared[i];
         let (mut set, mut fit) = single?;
         // Two simultaneous changes (a loss and a damaged rudder, say) only when
         // they explain clearly more than the best single one: more than t (the best

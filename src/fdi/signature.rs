@@ -203,6 +203,21 @@ impl Signatures {
         }
     }
 
+    /// Per candidate: followed, and its samples since τ (see [`has`](Self::has)).
+    pub fn followed(&self) -> (&[bool], &[usize]) {
+        (&self.active, &self.len)
+    }
+
+    /// φ̂ᵢ at every candidate's onset (see [`phi0`](Self::phi0)).
+    pub fn phi0_row(&self, i: usize) -> &[f64] {
+        &self.phi0[i * self.ns..(i + 1) * self.ns]
+    }
+
+    /// bᵢ, surface i's column of the nominal B.
+    pub fn b_col(&self, i: usize) -> &[f64] {
+        &self.b[3 * i..3 * i + 3]
+    }
+
     /// The upper triangle of Σ ρᵀ S⁻¹ ρ and Σ ρᵀ S⁻¹ e of the followed columns (aᵢ at i,
     /// q_r at m + r) of every candidate, laid out as described at the fields (for loops
     /// over all candidates at once), and their number m + 3.

@@ -346,3 +346,85 @@ fn pair_bound_holds_and_leaving_pairs_out_changes_nothing() {
     assert!(checked > 100_000 && pruned > 10_000);
     assert!(pairs_declared >= 1, "no pair declared: the comparison did not cover one");
 }
+
+#[test]
+fn single_fits_equal_the_scalar_fit_to_the_bit() {
+    // The one-surface fits of all candidates at once (single.rs, baseline and dispatched
+    // builds) against the scalar fit, candidate by candidate: the same fits exist and their
+    // GLRs are the same to the bit, and the detector's choice is the scalar scan's. The data
+    // put the effectiveness on both bounds (a lost surface fitted below 0, a healthy one
+    // above 1 + ρ) and declare, so both branches of the box and the declared-surface
+    // bookkeeping are covered.
+    let af = Airframe::admire();
+    let mut cfg = FdiConfig::for_airframe(&af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.excitation = 0.0;
+    let m = af.n_surfaces();
+    let (mut compared, mut at_zero, mut at_top, mut missing, mut declared) = (0usize, 0usize, 0usize, 0usize, 0usize);
+    // (effectiveness after the onset, seed, declarations allowed): the undeclared lost surface
+    // keeps being fitted around 0.
+    let cases: [([f64; 7], u64, bool); 4] = [
+        ([1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], 41, true),
+        ([1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 0.0], 42, true),
+        ([1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0], 43, false),
+        ([1.0; 7], 44, true),
+    ];
+    for (phi, seed, declare) in cases {
+        let mut c = cfg.clone();
+        if !declare {
+            c.fault_eff = -10.0;
+        }
+        let mut fdis = [Fdi::new(&af, c)];
+        let mut fits = [SingleFits::new(fdis[0].sig.slots()), SingleFits::new(fdis[0].sig.slots())];
+        drive_split(
+            &af,
+            &mut fdis,
+            (&phi, 250),
+            700,
+            seed,
+            |_, _| {},
+            |fs, _| {
+                let f = &fs[0];
+                let min_len = f.min_len();
+                for i in (0..m).filter(|&i| !f.declared[i]) {
+                    fits[0].compute_body(&f.sig, i, min_len, 1.0 + f.rho);
+                    fits[1].compute(&f.sig, i, min_len, 1.0 + f.rho);
+                    let mut scan: Option<(usize, f64)> = None;
+                    for s in 0..f.sig.slots() {
+                        let scalar = if f.sig.has(s, min_len) {
+                            let (phi0, n, g) = f.normal_equations(&[i], s);
+                            f.fit_constrained(&[i], &phi0, &n, &g, false).map(|v| (v, phi0[0]))
+                        } else {
+                            None
+                        };
+                        for v in &fits {
+                            assert_eq!(v.ok[s], scalar.is_some(), "surface {i}, candidate {s}");
+                        }
+                        missing += usize::from(f.sig.has(s, min_len) && scalar.is_none());
+                        let Some((sf, phi0)) = scalar else { continue };
+                        for v in &fits {
+                            assert_eq!(v.glr[s].to_bits(), sf.glr.to_bits(), "surface {i}, candidate {s}");
+                        }
+                        let eff = phi0 + sf.coef[0];
+                        at_zero += usize::from(sf.coef[0] != sf.coef_free[0] && eff == 0.0);
+                        at_top += usize::from(sf.coef[0] != sf.coef_free[0] && eff == 1.0 + f.rho);
+                        if scan.is_none_or(|b| sf.glr > b.1) {
+                            scan = Some((s, sf.glr));
+                        }
+                        compared += 1;
+                    }
+                    for v in &fits {
+                        assert_eq!(v.best(), scan.map(|b| b.0), "surface {i}: the chosen candidate");
+                    }
+                }
+            },
+        );
+        declared += fdis[0].detections.len();
+    }
+    println!(
+        "{compared} fits compared ({at_zero} at effectiveness 0, {at_top} at 1 + ρ, {missing} without a fit); {declared} declarations"
+    );
+    assert!(compared > 200_000, "{compared}");
+    assert!(at_zero > 1_000 && at_top > 1_000, "both bounds: {at_zero}, {at_top}");
+    assert!(declared >= 2, "{declared}");
+}
