@@ -381,6 +381,7 @@ impl Fdi {
             let gj = Vector3::new(g[(0, j)], g[(1, j)], g[(2, j)]);
             r += gj * gj.transpose() * cfg.w_variance;
         }
+        let sig = Signatures::new(2 * m + N_NUISANCE, &af.b, cfg.window, ONSET_STEP);
         let mut s = Self {
             m,
             bv_pinv: bv_pinv.clone(),
@@ -403,9 +404,9 @@ impl Fdi {
             p: DVector::zeros(2 * m + N_NUISANCE),
             cov: DMatrix::zeros(2 * m + N_NUISANCE, 2 * m + N_NUISANCE),
             declared: vec![false; m],
-            sig: Signatures::new(2 * m + N_NUISANCE, &af.b, cfg.window, ONSET_STEP),
-            pair_bound: PairBound::new(m + 3, cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
-            single: SingleFits::new(cfg.window.max(1).div_ceil(ONSET_STEP) + 1),
+            pair_bound: PairBound::new(m + 3, sig.slots()),
+            single: SingleFits::new(sig.slots()),
+            sig,
             #[cfg(test)]
             fit_every_pair: false,
             best: None,

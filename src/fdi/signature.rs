@@ -47,6 +47,10 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
+/// The slots' count is a multiple of this, so that the loops over them have no scalar
+/// remainder (the compiler's vector loop does 4 × 4 in the AVX2 build).
+const PAD: usize = 8;
+
 /// The onset candidates of the last `window` samples, candidate-innermost (see above).
 pub(super) struct Signatures {
     m: usize,
@@ -56,8 +60,11 @@ pub(super) struct Signatures {
     b: Vec<f64>,
     /// Filter states (G's rows).
     n: usize,
-    /// Candidates (slots of the ring), the innermost stride of every array.
+    /// Slots, the innermost stride of every array: the ring's, padded to a multiple of
+    /// [`PAD`] (the padding slots are never started, so never followed).
     ns: usize,
+    /// The ring's slots: one per onset within the window, and the one starting now.
+    ring: usize,
     step: usize,
     window: usize,
     /// Samples pushed since the last reset.
@@ -97,7 +104,8 @@ impl Signatures {
         let m = b.ncols();
         let step = step.max(1);
         let window = window.max(1);
-        let ns = window.div_ceil(step) + 1;
+        let ring = window.div_ceil(step) + 1;
+        let ns = ring.div_ceil(PAD) * PAD;
         let nb = m + 3;
         let ws = Work {
             rho: vec![0.0; 3 * nb * ns],
@@ -112,6 +120,7 @@ impl Signatures {
             b: b.as_slice().to_vec(),
             n,
             ns,
+            ring,
             step,
             window,
             count: 0,
@@ -254,7 +263,7 @@ impl Signatures {
         if self.count.is_multiple_of(self.step) {
             // A new candidate τ at this sample: G(τ) = [e_φᵢ 0] (q columns 0), empty sums.
             let s = self.next;
-            self.next = (self.next + 1) % ns;
+            self.next = (self.next + 1) % self.ring;
             self.active[s] = true;
             self.len[s] = 0;
             for i in 0..m {
@@ -304,13 +313,17 @@ impl Signatures {
             r0.fill(0.0);
             r1.fill(0.0);
             r2.fill(0.0);
-            for &j in &ws.rows_h {
-                let (h0, h1, h2) = (ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]);
-                let gj = &self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns];
-                for (((a, b), d), g) in r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut()).zip(gj) {
-                    *a += h0 * g;
-                    *b += h1 * g;
-                    *d += h2 * g;
+            // Four rows of G per pass over the candidates: ρ stays in registers between them.
+            for js in ws.rows_h.chunks(ROWS) {
+                let row = |q: usize| {
+                    let j = js[q.min(js.len() - 1)];
+                    (&self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns], [ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]])
+                };
+                match js.len() {
+                    4 => rho_rows::<4>(r0, r1, r2, [row(0), row(1), row(2), row(3)]),
+                    3 => rho_rows::<3>(r0, r1, r2, [row(0), row(1), row(2)]),
+                    2 => rho_rows::<2>(r0, r1, r2, [row(0), row(1)]),
+                    _ => rho_rows::<1>(r0, r1, r2, [row(0)]),
                 }
             }
             if c >= m {
@@ -339,8 +352,10 @@ impl Signatures {
                 let row = r * ns..(r + 1) * ns;
                 let (p, q, t) = (&rho0[row.clone()], &rho1[row.clone()], &rho2[row]);
                 let acc = &mut self.gram[(r * nb + c) * ns..(r * nb + c + 1) * ns];
-                for ((((((v, p), q), t), a), b), d) in acc.iter_mut().zip(p).zip(q).zip(t).zip(x0).zip(x1).zip(x2) {
-                    *v += p * a + q * b + t * d;
+                let (x0, x1, x2) = (&x0[..ns], &x1[..ns], &x2[..ns]);
+                let (p, q, t) = (&p[..ns], &q[..ns], &t[..ns]);
+                for s in 0..ns {
+                    acc[s] += p[s] * x0[s] + q[s] * x1[s] + t[s] * x2[s];
                 }
             }
             for (((v, a), b), d) in self.rhs[col].iter_mut().zip(x0).zip(x1).zip(x2) {
@@ -351,11 +366,18 @@ impl Signatures {
         for c in 0..nb {
             let col = c * ns..(c + 1) * ns;
             let (p, q, t) = (&rho0[col.clone()], &rho1[col.clone()], &rho2[col]);
-            for &j in &ws.rows_k {
-                let (k0, k1, k2) = (ks[j], ks[n + j], ks[2 * n + j]);
-                let gj = &mut self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns];
-                for (((g, p), q), t) in gj.iter_mut().zip(p).zip(q).zip(t) {
-                    *g -= k0 * p + k1 * q + k2 * t;
+            // Four rows per pass, ρ loaded once for them.
+            for js in ws.rows_k.chunks(ROWS) {
+                let at = |q: usize| {
+                    let j = js[q];
+                    ((j * nb + c) * ns..(j * nb + c + 1) * ns, [ks[j], ks[n + j], ks[2 * n + j]])
+                };
+                let g = &mut self.g;
+                match js.len() {
+                    4 => g_rows::<4>(g, [at(0), at(1), at(2), at(3)], p, q, t),
+                    3 => g_rows::<3>(g, [at(0), at(1), at(2)], p, q, t),
+                    2 => g_rows::<2>(g, [at(0), at(1)], p, q, t),
+                    _ => g_rows::<1>(g, [at(0)], p, q, t),
                 }
             }
         }
@@ -369,5 +391,54 @@ impl Signatures {
     /// Samples pushed since the last reset.
     pub fn count(&self) -> usize {
         self.count
+    }
+}
+
+/// Rows of G per pass of [`rho_rows`].
+const ROWS: usize = 4;
+
+/// ρ += Σ_q h_q G_q over `J` rows of G (each with its H column h_q), in the order given: for
+/// every candidate the same sums in the same order as one row at a time, with ρ loaded and
+/// stored once for all `J`.
+#[inline(always)]
+fn rho_rows<const J: usize>(r0: &mut [f64], r1: &mut [f64], r2: &mut [f64], rows: [(&[f64], [f64; 3]); J]) {
+    let ns = r0.len();
+    let (r1, r2) = (&mut r1[..ns], &mut r2[..ns]);
+    let g: [&[f64]; J] = std::array::from_fn(|q| &rows[q].0[..ns]);
+    for s in 0..ns {
+        let (mut a, mut b, mut d) = (r0[s], r1[s], r2[s]);
+        for q in 0..J {
+            let [h0, h1, h2] = rows[q].1;
+            a += h0 * g[q][s];
+            b += h1 * g[q][s];
+            d += h2 * g[q][s];
+        }
+        r0[s] = a;
+        r1[s] = b;
+        r2[s] = d;
+    }
+}
+
+/// G_q −= K_q ρ for `J` rows of G (their ranges in `g`, disjoint, and K's rows), ρ = (p, q, t)
+/// loaded once for all: each entry by the same expression as one row at a time.
+#[inline(always)]
+fn g_rows<const J: usize>(
+    g: &mut [f64],
+    rows: [(std::ops::Range<usize>, [f64; 3]); J],
+    p: &[f64],
+    q: &[f64],
+    t: &[f64],
+) {
+    let ns = p.len();
+    let (q, t) = (&q[..ns], &t[..ns]);
+    let k: [[f64; 3]; J] = std::array::from_fn(|r| rows[r].1);
+    let gs = g.get_disjoint_mut(rows.map(|r| r.0)).expect("distinct rows of G");
+    let gs: [&mut [f64]; J] = gs.map(|r| &mut r[..ns]);
+    for s in 0..ns {
+        let (a, b, d) = (p[s], q[s], t[s]);
+        for r in 0..J {
+            let [k0, k1, k2] = k[r];
+            gs[r][s] -= k0 * a + k1 * b + k2 * d;
+        }
     }
 }
