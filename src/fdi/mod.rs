@@ -212,6 +212,8 @@ pub struct Fdi {
     pair_bound: PairBound,
     /// The one-surface fits of every candidate, computed together (`single.rs`).
     single: SingleFits,
+    /// The candidates the pair hypotheses are fitted at, this sample (capacity: all slots).
+    pair_slots: Vec<usize>,
     /// Fit every pair at every candidate (the bound unused): for the tests' comparison.
     #[cfg(test)]
     fit_every_pair: bool,
@@ -406,6 +408,7 @@ impl Fdi {
             declared: vec![false; m],
             pair_bound: PairBound::new(m + 3, sig.slots()),
             single: SingleFits::new(sig.slots()),
+            pair_slots: Vec::with_capacity(sig.slots()),
             sig,
             #[cfg(test)]
             fit_every_pair: false,
@@ -795,9 +798,9 @@ impl Fdi {
     /// of the window that have at least N/5 samples (Willsky & Jones's
     /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
-    /// `fit_constrained`). χ²(2·|set|) under no change. The candidates where `skip` is
-    /// true are left out (the pairs' bound, `bound.rs`).
-    fn fit(&self, set: &[usize], skip: impl Fn(usize) -> bool) -> Option<Fit> {
+    /// `fit_constrained`). χ²(2·|set|) under no change. Only the candidates in `slots`
+    /// (ascending) are fitted (the pairs' bound leaves some out, `bound.rs`).
+    fn fit(&self, set: &[usize], slots: impl Iterator<Item = usize>) -> Option<Fit> {
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
@@ -806,8 +809,8 @@ impl Fdi {
         // The best candidate's fit, with its N, g and φ⁰ for the variances.
         type Best = (Fit, Matrix4<f64>, Vector4<f64>, [f64; 2]);
         let mut best: Option<Best> = None;
-        for slot in 0..self.sig.slots() {
-            if !self.sig.has(slot, min_len) || skip(slot) {
+        for slot in slots {
+            if !self.sig.has(slot, min_len) {
                 continue;
             }
             let (phi0, n, g) = self.normal_equations(set, slot);
@@ -953,9 +956,14 @@ impl Fdi {
         #[cfg(not(test))]
         let every = false;
         let skip = |s: usize| !every && bounded && self.pair_bound.ub[s] <= t;
-        for i in (0..m).filter(|&i| free(i)) {
+        // The candidates left to the pairs, found once for all of them (none: no pair fitted).
+        let min_len = self.min_len();
+        self.pair_slots.clear();
+        self.pair_slots.extend((0..self.sig.slots()).filter(|&s| self.sig.has(s, min_len) && !skip(s)));
+        let free = |i: usize| !self.declared[i];
+        for i in (0..m).filter(|&i| free(i) && !self.pair_slots.is_empty()) {
             for j in (i + 1..m).filter(|&j| free(j)) {
-                if let Some(f) = self.fit(&[i, j], skip)
+                if let Some(f) = self.fit(&[i, j], self.pair_slots.iter().copied())
                     && f.glr > fit.glr + self.cfg.pair_margin
                     && (set.len == 1 || f.glr > fit.glr)
                 {

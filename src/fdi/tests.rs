@@ -329,7 +329,7 @@ fn pair_bound_holds_and_leaving_pairs_out_changes_nothing() {
                     pruned += usize::from(ub <= t);
                     for (x, &i) in free.iter().enumerate() {
                         for &j in &free[x + 1..] {
-                            if let Some(f) = a.fit(&[i, j], |o| o != s) {
+                            if let Some(f) = a.fit(&[i, j], std::iter::once(s)) {
                                 assert!(f.glr <= ub, "pair ({i}, {j}) at {s}: GLR {} above the bound {ub}", f.glr);
                                 checked += 1;
                             }
