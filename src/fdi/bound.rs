@@ -64,9 +64,9 @@ impl PairBound {
         pub fn compute / compute_avx2 => compute_body(&mut self, sig: &Signatures, cols: &[usize]);
     }
 
-    /// [`compute`](Self::compute)'s body.
+    /// [`compute`](Self::compute)'s body (the baseline build; for the tests too).
     #[inline(always)]
-    fn compute_body(&mut self, sig: &Signatures, cols: &[usize]) {
+    pub(super) fn compute_body(&mut self, sig: &Signatures, cols: &[usize]) {
         let (ns, f) = (self.ns, cols.len());
         let (gram, rhs, nb) = sig.sums();
         debug_assert_eq!(nb, self.nb);

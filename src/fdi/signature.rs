@@ -248,9 +248,9 @@ impl Signatures {
         );
     }
 
-    /// [`push`](Self::push)'s body.
+    /// [`push`](Self::push)'s body (the baseline build; for the tests too).
     #[inline(always)]
-    fn push_body(
+    pub(super) fn push_body(
         &mut self,
         h: &DMatrix<f64>,
         k: &DMatrix<f64>,

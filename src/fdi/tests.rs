@@ -428,3 +428,64 @@ fn single_fits_equal_the_scalar_fit_to_the_bit() {
     assert!(at_zero > 1_000 && at_top > 1_000, "both bounds: {at_zero}, {at_top}");
     assert!(declared >= 2, "{declared}");
 }
+
+#[test]
+fn bank_builds_agree_to_the_bit() {
+    // The bank's kernels in the build the CPU dispatches to (AVX2 where it has it) against
+    // the baseline build, fed the same filter data at every sample: Σ ρᵀS⁻¹ρ, Σ ρᵀS⁻¹e, G
+    // and the pairs' bound bit for bit (no FMA: the same IEEE operations in the same order).
+    // The padding slots are never followed. Through declarations (one surface lost).
+    let af = Airframe::admire();
+    let mut cfg = FdiConfig::for_airframe(&af);
+    cfg.actuators = ActuatorModel::IDEAL;
+    cfg.excitation = 0.0;
+    let m = af.n_surfaces();
+    let n = 2 * m + N_NUISANCE;
+    let baseline = std::cell::RefCell::new(Signatures::new(n, &af.b, cfg.window, ONSET_STEP));
+    let mut fdis = [Fdi::new(&af, cfg.clone())];
+    let ns = fdis[0].sig.slots();
+    let ring = cfg.window.div_ceil(ONSET_STEP) + 1;
+    let (mut bounds, mut bounds_base) = (PairBound::new(m + 3, ns), PairBound::new(m + 3, ns));
+    let cols: Vec<usize> = (0..m + 3).collect();
+    let (mut compared, mut declared) = (0usize, 0usize);
+    drive_split(
+        &af,
+        &mut fdis,
+        (&[1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0], 250),
+        700,
+        51,
+        |f, _| {
+            if f.pending() {
+                baseline.borrow_mut().push_body(&f.ws.h, &f.ws.k, &f.s_inv, &f.e, &f.phi_before);
+            }
+        },
+        |fs, _| {
+            let f = &fs[0];
+            let mut base = baseline.borrow_mut();
+            if f.detections.len() > declared {
+                declared = f.detections.len();
+                base.reset();
+            }
+            let (gram, rhs, _) = f.sig.sums();
+            let (gram_b, rhs_b, _) = base.sums();
+            assert!(gram.iter().zip(gram_b).all(|(a, b)| a.to_bits() == b.to_bits()), "Σ ρᵀS⁻¹ρ");
+            assert!(rhs.iter().zip(rhs_b).all(|(a, b)| a.to_bits() == b.to_bits()), "Σ ρᵀS⁻¹e");
+            for s in 0..ns {
+                for j in 0..n {
+                    for c in 0..2 * m {
+                        assert_eq!(f.sig.g(s, j, c).to_bits(), base.g(s, j, c).to_bits(), "G({j}, {c}) at {s}");
+                    }
+                }
+                assert_eq!(f.sig.has(s, 0), base.has(s, 0));
+                assert!(s < ring || !f.sig.has(s, 0), "padding slot {s} followed");
+            }
+            bounds.compute(&f.sig, &cols);
+            bounds_base.compute_body(&base, &cols);
+            assert!(bounds.ub.iter().zip(&bounds_base.ub).all(|(a, b)| a.to_bits() == b.to_bits()), "the pairs' bound");
+            compared += 1;
+        },
+    );
+    println!("{compared} samples compared, {declared} declarations; {} slots ({ring} in the ring)", ns);
+    assert!(compared == 700 && declared >= 1, "{compared}, {declared}");
+    assert!(ns > ring, "the test should cover padding slots");
+}
