@@ -44,6 +44,10 @@
 //! time (`signature_reference.rs`, kept for the tests). Rows
 //! j of G whose H column is zero (the offsets cⱼ of undeclared surfaces) add nothing to ρ,
 //! and rows whose K row is zero (the same) do not change: both are skipped, exactly.
+//! (Session 10.) The slots are padded to a multiple of [`PAD`] so that those loops have no
+//! scalar remainder, and ρ = H G and G ← G − K ρ take [`ROWS`] rows of G per pass over the
+//! candidates ([`rho_rows`], [`g_rows`]), ρ held in registers between them; AVX2 builds
+//! through `avx2_twin!`. Every entry still by the same expression in the same order.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 

@@ -50,11 +50,18 @@ fn drive(
     data
 }
 
-fn quiet_cfg(af: &Airframe) -> FdiConfig {
+/// The default tuning for the open-loop data of `drive` and `drive_split`: ideal actuators
+/// (δ = u) and no excitation (u is random already).
+fn open_loop_cfg(af: &Airframe) -> FdiConfig {
     let mut cfg = FdiConfig::for_airframe(af);
     cfg.actuators = ActuatorModel::IDEAL;
-    cfg.q_eff = 0.0;
     cfg.excitation = 0.0;
+    cfg
+}
+
+fn quiet_cfg(af: &Airframe) -> FdiConfig {
+    let mut cfg = open_loop_cfg(af);
+    cfg.q_eff = 0.0;
     cfg.fault_eff = -10.0; // never declare
     // The batch solution below has no nuisance parameters (model_error): none here.
     cfg.p0_bias = 0.0;
@@ -139,9 +146,7 @@ fn never_more_than_max_declared_and_offsets_within_the_limits() {
     // MAX_DECLARED at once, and every offset estimate stays within its surface's limits
     // (plus the margin): an implausible multiple failure is not allowed to cascade.
     let af = Airframe::admire();
-    let mut cfg = FdiConfig::for_airframe(&af);
-    cfg.actuators = ActuatorModel::IDEAL;
-    cfg.excitation = 0.0;
+    let cfg = open_loop_cfg(&af);
     let r = noise_cov(&af, &cfg);
     let mut fdi = Fdi::new(&af, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -206,9 +211,7 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
     // order), the offsets' to rounding. Through declarations (one surface lost at sample
     // 250; two others, one partly).
     let af = Airframe::admire();
-    let mut cfg = FdiConfig::for_airframe(&af);
-    cfg.actuators = ActuatorModel::IDEAL;
-    cfg.excitation = 0.0;
+    let cfg = open_loop_cfg(&af);
     let m = af.n_surfaces();
     let n = 2 * m + N_NUISANCE;
     let reference = std::cell::RefCell::new(signature_reference::Signatures::new(n, m, cfg.window, ONSET_STEP));
@@ -289,9 +292,7 @@ fn pair_bound_holds_and_leaving_pairs_out_changes_nothing() {
     // within the bound. Data: one surface lost, two lost (a pair is the right answer),
     // a partial loss of two, and no fault.
     let af = Airframe::admire();
-    let mut cfg = FdiConfig::for_airframe(&af);
-    cfg.actuators = ActuatorModel::IDEAL;
-    cfg.excitation = 0.0;
+    let cfg = open_loop_cfg(&af);
     let m = af.n_surfaces();
     let min_len = (cfg.window / 5).max(1);
     let (mut checked, mut pruned, mut pairs_declared) = (0usize, 0usize, 0usize);
@@ -356,9 +357,7 @@ fn single_fits_equal_the_scalar_fit_to_the_bit() {
     // above 1 + ρ) and declare, so both branches of the box and the declared-surface
     // bookkeeping are covered.
     let af = Airframe::admire();
-    let mut cfg = FdiConfig::for_airframe(&af);
-    cfg.actuators = ActuatorModel::IDEAL;
-    cfg.excitation = 0.0;
+    let cfg = open_loop_cfg(&af);
     let m = af.n_surfaces();
     let (mut compared, mut at_zero, mut at_top, mut missing, mut declared) = (0usize, 0usize, 0usize, 0usize, 0usize);
     // (effectiveness after the onset, seed, declarations allowed): the undeclared lost surface
@@ -436,9 +435,7 @@ fn bank_builds_agree_to_the_bit() {
     // and the pairs' bound bit for bit (no FMA: the same IEEE operations in the same order).
     // The padding slots are never followed. Through declarations (one surface lost).
     let af = Airframe::admire();
-    let mut cfg = FdiConfig::for_airframe(&af);
-    cfg.actuators = ActuatorModel::IDEAL;
-    cfg.excitation = 0.0;
+    let cfg = open_loop_cfg(&af);
     let m = af.n_surfaces();
     let n = 2 * m + N_NUISANCE;
     let baseline = std::cell::RefCell::new(Signatures::new(n, &af.b, cfg.window, ONSET_STEP));
