@@ -92,11 +92,7 @@ impl PairBound {
             for ((v, d), t) in self.v.iter_mut().zip(nf(c, c)).zip(&self.sigma) {
                 *v = d - t;
             }
-            for k in 0..c {
-                for (v, l) in self.v.iter_mut().zip(&self.l[at(c, k)]) {
-                    *v -= l * l;
-                }
-            }
+            sub_products(&mut self.v, c, |k| &self.l[at(c, k)], |k| &self.l[at(c, k)]);
             for (v, bad) in self.v.iter_mut().zip(self.bad.iter_mut()) {
                 if !(*v > 0.0 && v.is_finite()) {
                     *bad = true;
@@ -107,12 +103,7 @@ impl PairBound {
             self.l[at(c, c)].copy_from_slice(&self.v);
             for r in c + 1..f {
                 self.v.copy_from_slice(nf(r, c));
-                for k in 0..c {
-                    let (lr, lc) = (&self.l[at(r, k)], &self.l[at(c, k)]);
-                    for ((v, a), b) in self.v.iter_mut().zip(lr).zip(lc) {
-                        *v -= a * b;
-                    }
-                }
+                sub_products(&mut self.v, c, |k| &self.l[at(r, k)], |k| &self.l[at(c, k)]);
                 let (head, tail) = self.l.split_at_mut(at(r, c).start);
                 for ((o, v), d) in tail[..ns].iter_mut().zip(&self.v).zip(&head[at(c, c)]) {
                     *o = v / d;
@@ -123,11 +114,7 @@ impl PairBound {
         self.ub.fill(0.0);
         for c in 0..f {
             self.v.copy_from_slice(&rhs[cols[c] * ns..(cols[c] + 1) * ns]);
-            for k in 0..c {
-                for ((v, l), z) in self.v.iter_mut().zip(&self.l[at(c, k)]).zip(&self.z[k * ns..(k + 1) * ns]) {
-                    *v -= l * z;
-                }
-            }
+            sub_products(&mut self.v, c, |k| &self.l[at(c, k)], |k| &self.z[k * ns..(k + 1) * ns]);
             let zc = &mut self.z[c * ns..(c + 1) * ns];
             for (((z, v), d), u) in zc.iter_mut().zip(&self.v).zip(&self.l[at(c, c)]).zip(self.ub.iter_mut()) {
                 *z = v / d;
@@ -138,5 +125,34 @@ impl PairBound {
         for (u, bad) in self.ub.iter_mut().zip(&self.bad) {
             *u = if *bad || !u.is_finite() { f64::INFINITY } else { *u * (1.0 + 1e-9) };
         }
+    }
+}
+
+/// v −= Σ_{k < c} a(k) ∘ b(k), per candidate in the order of k (the same numbers as one k at
+/// a time), four k per pass over the candidates so that v is loaded and stored once for them.
+#[inline(always)]
+fn sub_products<'a>(v: &mut [f64], c: usize, a: impl Fn(usize) -> &'a [f64], b: impl Fn(usize) -> &'a [f64]) {
+    let mut k = 0;
+    while k + 4 <= c {
+        sub_rows::<4>(v, std::array::from_fn(|q| a(k + q)), std::array::from_fn(|q| b(k + q)));
+        k += 4;
+    }
+    while k < c {
+        sub_rows::<1>(v, [a(k)], [b(k)]);
+        k += 1;
+    }
+}
+
+/// v −= Σ_q a_q ∘ b_q over `J` pairs of rows, in the order given.
+#[inline(always)]
+fn sub_rows<const J: usize>(v: &mut [f64], a: [&[f64]; J], b: [&[f64]; J]) {
+    let ns = v.len();
+    let (a, b) = (a.map(|x| &x[..ns]), b.map(|x| &x[..ns]));
+    for s in 0..ns {
+        let mut x = v[s];
+        for q in 0..J {
+            x -= a[q][s] * b[q][s];
+        }
+        v[s] = x;
     }
 }
