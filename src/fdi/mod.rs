@@ -799,20 +799,18 @@ impl Fdi {
     /// GLR: samples before τ are H0 under both hypotheses, so fits of different τ
     /// compare), with (a, c) constrained to the physical range (see
     /// `fit_constrained`). χ²(2·|set|) under no change. Only the candidates in `slots`
-    /// (ascending) are fitted (the pairs' bound leaves some out, `bound.rs`).
+    /// (ascending, each followed with at least N/5 samples: the callers filter them) are
+    /// fitted (the pairs' bound leaves some out, `bound.rs`).
     fn fit(&self, set: &[usize], slots: impl Iterator<Item = usize>) -> Option<Fit> {
         let dim = 2 * set.len();
         if dim == 0 || dim > 4 {
             return None;
         }
-        let min_len = self.min_len();
         // The best candidate's fit, with its N, g and φ⁰ for the variances.
         type Best = (Fit, Matrix4<f64>, Vector4<f64>, [f64; 2]);
         let mut best: Option<Best> = None;
         for slot in slots {
-            if !self.sig.has(slot, min_len) {
-                continue;
-            }
+            debug_assert!(self.sig.has(slot, self.min_len()), "candidate {slot} not to be fitted");
             let (phi0, n, g) = self.normal_equations(set, slot);
             if let Some(f) = self.fit_constrained(set, &phi0, &n, &g, false)
                 && best.as_ref().is_none_or(|b| f.glr > b.0.glr)
@@ -960,7 +958,6 @@ impl Fdi {
         let min_len = self.min_len();
         self.pair_slots.clear();
         self.pair_slots.extend((0..self.sig.slots()).filter(|&s| self.sig.has(s, min_len) && !skip(s)));
-        let free = |i: usize| !self.declared[i];
         for i in (0..m).filter(|&i| free(i) && !self.pair_slots.is_empty()) {
             for j in (i + 1..m).filter(|&j| free(j)) {
                 if let Some(f) = self.fit(&[i, j], self.pair_slots.iter().copied())

@@ -320,7 +320,7 @@ impl Signatures {
             // Four rows of G per pass over the candidates: ρ stays in registers between them.
             for js in ws.rows_h.chunks(ROWS) {
                 let row = |q: usize| {
-                    let j = js[q.min(js.len() - 1)];
+                    let j = js[q];
                     (&self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns], [ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]])
                 };
                 match js.len() {
