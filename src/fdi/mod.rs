@@ -67,6 +67,7 @@
 //! from the others' unless it is declared (then it is the only free offset).
 
 mod bound;
+mod dense;
 mod model_error;
 mod signature;
 #[cfg(test)]
@@ -660,9 +661,16 @@ impl Fdi {
         (self.m <= 64).then(|| self.declared.iter().enumerate().filter(|(_, d)| **d).fold(0, |f, (i, _)| f | (1 << i)))
     }
 
-    /// The filter's prediction and measurement update with y (and the clamps after it);
-    /// None when S is singular (then no bank update either).
-    fn update(&mut self, y: &Vector3<f64>) -> Option<()> {
+    avx2_twin! {
+        /// The filter's prediction and measurement update with y (and the clamps after it);
+        /// None when S is singular (then no bank update either). On the state → command
+        /// path with FDI on: an AVX2 build for the dense products (`dense.rs`), the same bits.
+        fn update / update_avx2 => update_body(&mut self, y: &Vector3<f64>) -> Option<()>;
+    }
+
+    /// [`update`](Self::update)'s body.
+    #[inline(always)]
+    fn update_body(&mut self, y: &Vector3<f64>) -> Option<()> {
         let m = self.m;
         let n = self.p.len();
         // While a change is under test (the best hypothesis passed the threshold at
@@ -722,10 +730,10 @@ impl Fdi {
             }
             if !self.declared[i] {
                 self.p[m + i] = 0.0;
-                for j in 0..n {
-                    self.cov[(m + i, j)] = 0.0;
-                    self.cov[(j, m + i)] = 0.0;
-                }
+                // Row and column m + i of P (column-major: the column is contiguous).
+                let c = self.cov.as_mut_slice();
+                c[(m + i) * n..(m + i + 1) * n].fill(0.0);
+                c.iter_mut().skip(m + i).step_by(n).for_each(|v| *v = 0.0);
             }
         }
         Some(())
@@ -736,57 +744,58 @@ impl Fdi {
     /// (Joseph's form with the bias gain zeroed while `frozen`) and p; S⁻¹, e and φ̂
     /// before the update are kept for the bank ([`Fdi::finish`], with H and K left in
     /// `w`). None, and nothing updated, when S is singular.
+    #[inline(always)]
     fn filter_update(&mut self, w: &mut Workspace, y: &Vector3<f64>, frozen: bool) -> Option<()> {
         let m = self.m;
+        let n = self.cov.nrows();
         self.regressor(&mut w.h);
-        w.h.mul_to(&self.p, &mut w.pred);
+        dense::mul_to(w.h.as_slice(), 3, n, self.p.as_slice(), 1, w.pred.as_mut_slice());
         let e = y - Vector3::new(w.pred[0], w.pred[1], w.pred[2]);
         w.h.transpose_to(&mut w.ht);
-        self.cov.mul_to(&w.ht, &mut w.ph); // n × 3
-        w.h.mul_to(&w.ph, &mut w.hph);
+        dense::mul_to(self.cov.as_slice(), n, n, w.ht.as_slice(), 3, w.ph.as_mut_slice()); // P Hᵀ, n × 3
+        dense::mul_to(w.h.as_slice(), 3, n, w.ph.as_slice(), 3, w.hph.as_mut_slice());
         let hph = Matrix3::from_fn(|r, c| w.hph[(r, c)]);
         // Multiplicative model error (model_error): m₀ is known to a relative σₘ only.
         let s = hph + self.r + self.scale_col * self.scale_col.transpose() * self.cfg.scale_noise;
         let s_inv = s.try_inverse()?;
         // Update.
         w.s_inv.copy_from(&s_inv);
-        w.ph.mul_to(&w.s_inv, &mut w.k); // n × 3
+        dense::mul_to(w.ph.as_slice(), n, 3, w.s_inv.as_slice(), 3, w.k.as_mut_slice()); // K, n × 3
         w.e.copy_from(&e);
         if frozen {
             // A suboptimal gain: no bias update.
             w.k.rows_mut(2 * m, 3).fill(0.0);
-        }
-        w.ph.transpose_to(&mut w.pht);
-        w.k.mul_to(&w.pht, &mut w.nn_a); // K H P
-        if frozen {
             // Joseph's form keeps P the covariance of a suboptimal gain:
             // P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ = P − K H P − P Hᵀ Kᵀ + K S Kᵀ
             // (S = H P Hᵀ + R, P symmetric): rank-3 products, no n × n × n one.
+            w.ph.transpose_to(&mut w.pht);
+            dense::mul_to(w.k.as_slice(), n, 3, w.pht.as_slice(), n, w.nn_a.as_mut_slice()); // K H P
             self.cov -= &w.nn_a;
             w.nn_a.transpose_to(&mut w.nn_b);
             self.cov -= &w.nn_b;
             w.s_inv.copy_from(&s); // S, into the 3 × 3 buffer
-            w.k.mul_to(&w.s_inv, &mut w.kr);
+            dense::mul_to(w.k.as_slice(), n, 3, w.s_inv.as_slice(), 3, w.kr.as_mut_slice());
             w.k.transpose_to(&mut w.kt);
-            w.kr.mul_to(&w.kt, &mut w.nn_a);
+            dense::mul_to(w.kr.as_slice(), n, 3, w.kt.as_slice(), n, w.nn_a.as_mut_slice());
             self.cov += &w.nn_a;
         } else {
-            self.cov -= &w.nn_a;
+            // P ← P − K H P, with K H P = K (P Hᵀ)ᵀ formed entry by entry.
+            dense::sub_mul_tr(&mut self.cov, &w.k, &w.ph);
         }
         // The GLR bank's data for this sample (the signatures under the gain used), for
         // `finish`: H and K stay in `w` until the next update.
         self.phi_before.copy_from(&self.p.rows(0, m));
         self.s_inv = s_inv;
         self.e = e;
-        w.k.mul_to(&w.e, &mut w.ke);
+        dense::mul_to(w.k.as_slice(), n, 3, w.e.as_slice(), 1, w.ke.as_mut_slice());
         self.p += &w.ke;
-        // Symmetric again: (P + Pᵀ)/2, in place.
-        let n = self.cov.nrows();
+        // Symmetric again: (P + Pᵀ)/2, in place (column-major: (r, c) at r + c n).
+        let p = self.cov.as_mut_slice();
         for c in 0..n {
             for r in 0..c {
-                let v = (self.cov[(r, c)] + self.cov[(c, r)]) * 0.5;
-                self.cov[(r, c)] = v;
-                self.cov[(c, r)] = v;
+                let v = (p[r + c * n] + p[c + r * n]) * 0.5;
+                p[r + c * n] = v;
+                p[c + r * n] = v;
             }
         }
         Some(())
