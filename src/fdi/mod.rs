@@ -215,6 +215,8 @@ pub struct Fdi {
     single: SingleFits,
     /// The candidates the pair hypotheses are fitted at, this sample (capacity: all slots).
     pair_slots: Vec<usize>,
+    /// A candidate's G for the correction on a declaration (`Signatures::g_of`), n × (m + 3).
+    g_buf: Vec<f64>,
     /// Fit every pair at every candidate (the bound unused): for the tests' comparison.
     #[cfg(test)]
     fit_every_pair: bool,
@@ -410,6 +412,7 @@ impl Fdi {
             pair_bound: PairBound::new(m + 3, sig.slots()),
             single: SingleFits::new(sig.slots()),
             pair_slots: Vec::with_capacity(sig.slots()),
+            g_buf: vec![0.0; (2 * m + N_NUISANCE) * (m + 3)],
             sig,
             #[cfg(test)]
             fit_every_pair: false,
@@ -1030,10 +1033,11 @@ impl Fdi {
         // τ: correct them by its estimated effect Δp = G θ̂ (Willsky & Jones's state
         // correction on detection, eq. 3.13), so that the declared surfaces'
         // parameters take the fault.
+        self.sig.g_of(fit.slot, &mut self.g_buf);
         for (k, &i) in set.as_slice().iter().enumerate() {
             for (col, th) in [(2 * i, fit.coef[2 * k]), (2 * i + 1, fit.coef[2 * k + 1])] {
                 for j in 0..n {
-                    self.p[j] += th * self.sig.g(fit.slot, j, col);
+                    self.p[j] += th * self.sig.g_entry(&self.g_buf, j, col);
                 }
             }
         }

@@ -36,18 +36,29 @@
 //! Σ ρᵀS⁻¹e and G from them when read: N(aᵢ, cⱼ) = N(aᵢ, q) bⱼ, N(cᵢ, cⱼ) = bᵢᵀ N(q, q) bⱼ,
 //! g(cᵢ) = bᵢᵀ g(q), G e_cⱼ = G_q bⱼ (the same numbers to rounding).
 //!
-//! The layout (issue 12): every candidate obeys the same recursion with
-//! the same H, K and S⁻¹, so the candidates are the innermost index of every array (G's
-//! entry (j, c) of all candidates is one contiguous run): each product above is a loop
-//! over the candidates with the same coefficient, which the compiler vectorises. Each
-//! entry is still computed by the same expression in the same order as one candidate at a
-//! time (`signature_reference.rs`, kept for the tests). Rows
-//! j of G whose H column is zero (the offsets cⱼ of undeclared surfaces) add nothing to ρ,
-//! and rows whose K row is zero (the same) do not change: both are skipped, exactly.
-//! (Session 10.) The slots are padded to a multiple of [`PAD`] so that those loops have no
-//! scalar remainder, and ρ = H G and G ← G − K ρ take [`ROWS`] rows of G per pass over the
-//! candidates ([`rho_rows`], [`g_rows`]), ρ held in registers between them; AVX2 builds
-//! through `avx2_twin!`. Every entry still by the same expression in the same order.
+//! The layout (issue 12): the candidates are the innermost index of the sums' arrays (entry
+//! (r, c) of Σ ρᵀS⁻¹ρ of all candidates is one contiguous run), so that accumulating them
+//! is a loop over the candidates with the same coefficients (S⁻¹, e), which the compiler
+//! vectorises. The slots are padded to a multiple of [`PAD`] (no scalar remainder); AVX2
+//! builds through `avx2_twin!`.
+//!
+//! **ρ of every candidate by one backward sweep (session 11).** Every column of every
+//! candidate goes through the same maps: with Φ(k, τ) = (I − K(k−1)H(k−1)) ⋯ (I − K(τ)H(τ)),
+//! G's a columns are Φ(k, τ) e_φ and its q columns −Σ_{j=τ}^{k−1} Φ(k, j+1) K(j), so
+//!
+//!   ρ(k, τ) = [L_τ e_φ   I₃ − Σ_{j=τ}^{k−1} L_{j+1} K(j)],   L_τ = H(k) Φ(k, τ),
+//!
+//! and L obeys L_k = H(k), L_τ = L_{τ+1} − (L_{τ+1} K(τ)) H(τ): one 3 × n row block swept
+//! back over the window, 2 · 9n multiply-adds per step (the product L K of each step is the
+//! term of the q columns' sum), instead of following G (n × (m + 3) per candidate) forward,
+//! 2 · 3n(m + 3) per candidate. The sweep reads H and K of the last `window` samples (the
+//! history); the same products associated the other way, so the sums agree with the
+//! forward recursion to rounding (`tests::signature_bank_equals_the_one_candidate_at_a_time_reference`:
+//! within 2.2e-14 relative). G itself is needed only on a declaration, for the correction
+//! Δp = G θ̂: [`Signatures::g_of`] replays the forward recursion for that one candidate
+//! from the history, with the expressions of `signature_reference.rs` (its numbers to the
+//! bit). The sweep's two kernels ([`l_times_k`], [`l_minus_mh`]) use AVX2 intrinsics where
+//! the CPU has them: lane by lane the scalar form's operations (no FMA), the same bits.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -80,9 +91,14 @@ pub(super) struct Signatures {
     len: Vec<usize>,
     /// φ̂ at τ, the effectiveness the change is measured from: (i, s) at i·ns + s.
     phi0: Vec<f64>,
-    /// G: n × (m + 3) per candidate, columns aᵢ at i, q_r at m + r: (j, c, s) at
-    /// (j·nb + c)·ns + s.
-    g: Vec<f64>,
+    /// n padded to a multiple of 4 (the backward sweep's rows, 4 lanes).
+    np: usize,
+    /// The filter data of the last `hl` = `window` samples, sample t at t mod hl: H's rows
+    /// and K's columns (3 × np each, zero-padded), for the backward sweep and for
+    /// [`g_of`](Self::g_of)'s forward replay.
+    hl: usize,
+    hist_h: Vec<f64>,
+    hist_k: Vec<f64>,
     /// Σ ρᵀ S⁻¹ ρ (nb × nb, symmetric: the upper triangle r ≤ c kept, (r, c, s) at
     /// (r·nb + c)·ns + s) and Σ ρᵀ S⁻¹ e (nb: (c, s) at c·ns + s) since τ, of those columns.
     gram: Vec<f64>,
@@ -96,9 +112,9 @@ pub(super) struct Signatures {
 struct Work {
     rho: Vec<f64>,
     w: Vec<f64>,
-    ht: Vec<f64>,
-    rows_h: Vec<usize>,
-    rows_k: Vec<usize>,
+    /// The sweep's L = H(k) Φ(k, k − d) (3 × np) and the candidate at each depth d.
+    l: Vec<f64>,
+    at_depth: Vec<usize>,
 }
 
 impl Signatures {
@@ -111,12 +127,13 @@ impl Signatures {
         let ring = window.div_ceil(step) + 1;
         let ns = ring.div_ceil(PAD) * PAD;
         let nb = m + 3;
+        let np = n.div_ceil(4) * 4;
+        let hl = window;
         let ws = Work {
             rho: vec![0.0; 3 * nb * ns],
             w: vec![0.0; 3 * nb * ns],
-            ht: vec![0.0; 3 * n],
-            rows_h: Vec::with_capacity(n),
-            rows_k: Vec::with_capacity(n),
+            l: vec![0.0; 3 * np],
+            at_depth: vec![NONE; hl],
         };
         Self {
             m,
@@ -132,7 +149,10 @@ impl Signatures {
             active: vec![false; ns],
             len: vec![0; ns],
             phi0: vec![0.0; m * ns],
-            g: vec![0.0; n * nb * ns],
+            np,
+            hl,
+            hist_h: vec![0.0; hl * 3 * np],
+            hist_k: vec![0.0; hl * 3 * np],
             gram: vec![0.0; nb * nb * ns],
             rhs: vec![0.0; nb * ns],
             ws,
@@ -204,10 +224,51 @@ impl Signatures {
         }
     }
 
-    /// Entry (j, c) of candidate `s`'s G (columns as [`gram`](Self::gram)).
+    /// Candidate `s`'s G = ∂Δp/∂[a; q] (n × (m + 3), (j, c) at j·nb + c; read it with
+    /// [`g_entry`](Self::g_entry)), for the correction on a declaration (Willsky & Jones
+    /// eq. 3.13): the forward recursion G ← G − K (H G + [0 I₃]) from G(τ) = [e_φ 0] over
+    /// the candidate's samples, replayed from the history (the rows of G that H reads and K
+    /// changes, in order, as one candidate at a time: `signature_reference.rs`'s numbers to the
+    /// bit). The start G(τ) for a candidate not followed.
+    pub fn g_of(&self, s: usize, out: &mut [f64]) {
+        let (m, n, nb, np) = (self.m, self.n, self.nb, self.np);
+        assert_eq!(out.len(), n * nb, "g_of: an n × (m + 3) buffer");
+        for (j, row) in out.chunks_exact_mut(nb).enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = if j == c && c < m { 1.0 } else { 0.0 };
+            }
+        }
+        if !self.active[s] {
+            return;
+        }
+        for t in self.count - self.len[s]..self.count {
+            let at = (t % self.hl) * 3 * np;
+            let (h, kt) = (&self.hist_h[at..at + 3 * np], &self.hist_k[at..at + 3 * np]);
+            for c in 0..nb {
+                let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
+                for j in (0..n).filter(|&j| h[j] != 0.0 || h[np + j] != 0.0 || h[2 * np + j] != 0.0) {
+                    let g = out[j * nb + c];
+                    a += h[j] * g;
+                    b += h[np + j] * g;
+                    d += h[2 * np + j] * g;
+                }
+                match c.checked_sub(m) {
+                    Some(0) => a += 1.0,
+                    Some(1) => b += 1.0,
+                    Some(_) => d += 1.0,
+                    None => {}
+                }
+                for j in (0..n).filter(|&j| kt[j] != 0.0 || kt[np + j] != 0.0 || kt[2 * np + j] != 0.0) {
+                    out[j * nb + c] -= kt[j] * a + kt[np + j] * b + kt[2 * np + j] * d;
+                }
+            }
+        }
+    }
+
+    /// Entry (j, c) of a G from [`g_of`](Self::g_of) (columns as [`gram`](Self::gram)).
     #[inline]
-    pub fn g(&self, s: usize, j: usize, c: usize) -> f64 {
-        let at = |c: usize| self.g[(j * self.nb + c) * self.ns + s];
+    pub fn g_entry(&self, g: &[f64], j: usize, c: usize) -> f64 {
+        let at = |c: usize| g[j * self.nb + c];
         if c.is_multiple_of(2) {
             at(c / 2)
         } else {
@@ -240,8 +301,9 @@ impl Signatures {
 
     avx2_twin! {
         /// One sample: `h` (3 × n), the gain `k` (n × 3) the filter uses at it,
-        /// S⁻¹, the innovation `e` and φ̂ before the update. Every loop runs over the
-        /// candidates, so the AVX2 build does 4 of them per instruction (the same bits).
+        /// S⁻¹, the innovation `e` and φ̂ before the update: ρ of every candidate by the
+        /// backward sweep, then the sums, whose loops run over the candidates (the AVX2
+        /// build does 4 of them per instruction; the same bits in both builds).
         pub fn push / push_avx2 => push_body(
             &mut self,
             h: &DMatrix<f64>,
@@ -262,7 +324,7 @@ impl Signatures {
         e: &Vector3<f64>,
         phi: &DVector<f64>,
     ) {
-        let (m, n, ns) = (self.m, self.n, self.ns);
+        let (m, n, ns, np) = (self.m, self.n, self.ns, self.np);
         let nb = self.nb;
         if self.count.is_multiple_of(self.step) {
             // A new candidate τ at this sample: G(τ) = [e_φᵢ 0] (q columns 0), empty sums.
@@ -273,16 +335,20 @@ impl Signatures {
             for i in 0..m {
                 self.phi0[i * ns + s] = phi[i];
             }
-            for j in 0..n {
-                for c in 0..nb {
-                    self.g[(j * nb + c) * ns + s] = if j == c && c < m { 1.0 } else { 0.0 };
-                }
-            }
             for rc in 0..nb * nb {
                 self.gram[rc * ns + s] = 0.0;
             }
             for c in 0..nb {
                 self.rhs[c * ns + s] = 0.0;
+            }
+        }
+        // This sample's H (rows) and K (columns) into the history, zero-padded to np.
+        let t = self.count;
+        let at = (t % self.hl) * 3 * np;
+        for r in 0..3 {
+            for j in 0..n {
+                self.hist_h[at + r * np + j] = h[(r, j)];
+                self.hist_k[at + r * np + j] = k[(j, r)];
             }
         }
         self.count += 1;
@@ -292,56 +358,68 @@ impl Signatures {
             }
         }
         let ws = &mut self.ws;
-        // H's rows, contiguous, and the rows of G that matter (see the module's doc).
-        for r in 0..3 {
-            for j in 0..n {
-                ws.ht[r * n + j] = h[(r, j)];
-            }
+        // The candidate at each depth d = k − τ (its samples before this one).
+        ws.at_depth.fill(NONE);
+        let mut depth = 0;
+        for s in (0..ns).filter(|&s| self.active[s]) {
+            ws.at_depth[self.len[s]] = s;
+            depth = depth.max(self.len[s]);
         }
-        ws.rows_h.clear();
-        ws.rows_h.extend((0..n).filter(|&j| (0..3).any(|r| h[(r, j)] != 0.0)));
-        ws.rows_k.clear();
-        ws.rows_k.extend((0..n).filter(|&j| (0..3).any(|r| k[(j, r)] != 0.0)));
-        let ks = k.as_slice(); // n × 3, column-major
-        // The inactive candidates are carried along (their numbers are not read; a new
-        // candidate starts from G(τ)), so that every loop runs over all of them.
         let cm = nb * ns;
         let (rho0, rest) = ws.rho.split_at_mut(cm);
         let (rho1, rho2) = rest.split_at_mut(cm);
-        let (w0, rest) = ws.w.split_at_mut(cm);
-        let (w1, w2) = rest.split_at_mut(cm);
-        // ρ = H G + [0 I₃], column by column: Σⱼ over the rows in order (as a dot product).
-        for c in 0..nb {
-            let col = c * ns..(c + 1) * ns;
-            let (r0, r1, r2) = (&mut rho0[col.clone()], &mut rho1[col.clone()], &mut rho2[col.clone()]);
-            r0.fill(0.0);
-            r1.fill(0.0);
-            r2.fill(0.0);
-            // Four rows of G per pass over the candidates: ρ stays in registers between them.
-            for js in ws.rows_h.chunks(ROWS) {
-                let row = |q: usize| {
-                    let j = js[q];
-                    (&self.g[(j * nb + c) * ns..(j * nb + c + 1) * ns], [ws.ht[j], ws.ht[n + j], ws.ht[2 * n + j]])
-                };
-                match js.len() {
-                    4 => rho_rows::<4>(r0, r1, r2, [row(0), row(1), row(2), row(3)]),
-                    3 => rho_rows::<3>(r0, r1, r2, [row(0), row(1), row(2)]),
-                    2 => rho_rows::<2>(r0, r1, r2, [row(0), row(1)]),
-                    _ => rho_rows::<1>(r0, r1, r2, [row(0)]),
+        let mut rho = [rho0, rho1, rho2];
+        // The ring's candidates not followed get ρ = 0 (their sums are not read; the
+        // padding slots' ρ stays 0 from the start).
+        for s in (0..self.ring).filter(|&s| !self.active[s]) {
+            for rr in rho.iter_mut() {
+                for c in 0..nb {
+                    rr[c * ns + s] = 0.0;
                 }
             }
-            if c >= m {
-                let r = match c - m {
-                    0 => &mut *r0,
-                    1 => &mut *r1,
-                    _ => &mut *r2,
-                };
-                r.iter_mut().for_each(|v| *v += 1.0);
+        }
+        // ρ(k, τ) of every candidate by one backward sweep (see the module's doc):
+        // L = H(k) Φ(k, τ), Σq = Σ_{j=τ}^{k−1} L_{j+1} K(j); ρ's a columns are L's φ columns,
+        // its q columns I − Σq.
+        let l = &mut ws.l;
+        l.copy_from_slice(&self.hist_h[at..at + 3 * np]);
+        let mut sq = [[0.0f64; 3]; 3];
+        for d in 0..=depth {
+            if d > 0 {
+                let aj = ((t - d) % self.hl) * 3 * np;
+                let (hj, kj) = (&self.hist_h[aj..aj + 3 * np], &self.hist_k[aj..aj + 3 * np]);
+                // M = L K(j) (3 × 3), then L ← L − M H(j).
+                let mm = l_times_k(l, kj, np);
+                for (sr, mr) in sq.iter_mut().zip(&mm) {
+                    for c in 0..3 {
+                        sr[c] += mr[c];
+                    }
+                }
+                l_minus_mh(l, hj, &mm, np);
             }
+            let s = ws.at_depth[d];
+            if s == NONE {
+                continue;
+            }
+            for (r, rr) in rho.iter_mut().enumerate() {
+                for c in 0..m {
+                    rr[c * ns + s] = l[r * np + c];
+                }
+                for q in 0..3 {
+                    rr[(m + q) * ns + s] = if q == r { 1.0 - sq[r][q] } else { -sq[r][q] };
+                }
+            }
+        }
+        let [rho0, rho1, rho2] = rho;
+        let (w0, rest) = ws.w.split_at_mut(cm);
+        let (w1, w2) = rest.split_at_mut(cm);
+        for c in 0..nb {
+            let col = c * ns..(c + 1) * ns;
+            let (r0, r1, r2) = (&rho0[col.clone()], &rho1[col.clone()], &rho2[col.clone()]);
             // W = S⁻¹ ρ.
             let (x0, x1, x2) = (&mut w0[col.clone()], &mut w1[col.clone()], &mut w2[col]);
             for (((((a, b), d), p), q), t) in
-                x0.iter_mut().zip(x1.iter_mut()).zip(x2.iter_mut()).zip(&*r0).zip(&*r1).zip(&*r2)
+                x0.iter_mut().zip(x1.iter_mut()).zip(x2.iter_mut()).zip(r0).zip(r1).zip(r2)
             {
                 *a = s_inv[(0, 0)] * p + s_inv[(0, 1)] * q + s_inv[(0, 2)] * t;
                 *b = s_inv[(1, 0)] * p + s_inv[(1, 1)] * q + s_inv[(1, 2)] * t;
@@ -366,25 +444,6 @@ impl Signatures {
                 *v += a * e[0] + b * e[1] + d * e[2];
             }
         }
-        // G ← G − K ρ.
-        for c in 0..nb {
-            let col = c * ns..(c + 1) * ns;
-            let (p, q, t) = (&rho0[col.clone()], &rho1[col.clone()], &rho2[col]);
-            // Four rows per pass, ρ loaded once for them.
-            for js in ws.rows_k.chunks(ROWS) {
-                let at = |q: usize| {
-                    let j = js[q];
-                    ((j * nb + c) * ns..(j * nb + c + 1) * ns, [ks[j], ks[n + j], ks[2 * n + j]])
-                };
-                let g = &mut self.g;
-                match js.len() {
-                    4 => g_rows::<4>(g, [at(0), at(1), at(2), at(3)], p, q, t),
-                    3 => g_rows::<3>(g, [at(0), at(1), at(2)], p, q, t),
-                    2 => g_rows::<2>(g, [at(0), at(1)], p, q, t),
-                    _ => g_rows::<1>(g, [at(0)], p, q, t),
-                }
-            }
-        }
         for s in 0..ns {
             if self.active[s] {
                 self.len[s] += 1;
@@ -398,51 +457,160 @@ impl Signatures {
     }
 }
 
-/// Rows of G per pass of [`rho_rows`].
-const ROWS: usize = 4;
+/// No candidate at a depth of the sweep.
+const NONE: usize = usize::MAX;
 
-/// ρ += Σ_q h_q G_q over `J` rows of G (each with its H column h_q), in the order given: for
-/// every candidate the same sums in the same order as one row at a time, with ρ loaded and
-/// stored once for all `J`.
+/// M = L K(j) for L (3 rows) and K(j) (3 columns), each of `np` (a multiple of 4) entries:
+/// M_rc in four lanes (lane q sums the entries 4p + q in order), then (l₀ + l₁) + (l₂ + l₃).
+/// With AVX2 the lanes are one vector register per sum (`_mm256_mul_pd`, `_mm256_add_pd`:
+/// lane by lane the same IEEE operations as the scalar loop, so the same bits); the
+/// compiler does not vectorise the scalar form itself.
 #[inline(always)]
-fn rho_rows<const J: usize>(r0: &mut [f64], r1: &mut [f64], r2: &mut [f64], rows: [(&[f64], [f64; 3]); J]) {
-    let ns = r0.len();
-    let (r1, r2) = (&mut r1[..ns], &mut r2[..ns]);
-    let g: [&[f64]; J] = std::array::from_fn(|q| &rows[q].0[..ns]);
-    for s in 0..ns {
-        let (mut a, mut b, mut d) = (r0[s], r1[s], r2[s]);
-        for q in 0..J {
-            let [h0, h1, h2] = rows[q].1;
-            a += h0 * g[q][s];
-            b += h1 * g[q][s];
-            d += h2 * g[q][s];
+fn l_times_k(l: &[f64], kj: &[f64], np: usize) -> [[f64; 3]; 3] {
+    assert!(np.is_multiple_of(4) && l.len() >= 3 * np && kj.len() >= 3 * np);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above); the lengths are checked above.
+        return unsafe { simd4::l_times_k(l, kj, np) };
+    }
+    l_times_k_scalar(l, kj, np)
+}
+
+/// [`l_times_k`] without AVX2 (and the reference its intrinsics are tested against).
+#[inline(always)]
+fn l_times_k_scalar(l: &[f64], kj: &[f64], np: usize) -> [[f64; 3]; 3] {
+    let mut mm = [[0.0f64; 3]; 3];
+    for (r, mr) in mm.iter_mut().enumerate() {
+        for (c, v) in mr.iter_mut().enumerate() {
+            let mut acc = [0.0f64; 4];
+            for p in (0..np / 4).map(|p| 4 * p) {
+                for (q, a) in acc.iter_mut().enumerate() {
+                    *a += l[r * np + p + q] * kj[c * np + p + q];
+                }
+            }
+            *v = (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
-        r0[s] = a;
-        r1[s] = b;
-        r2[s] = d;
+    }
+    mm
+}
+
+/// L_r ← L_r − (M_r0 H₀ + M_r1 H₁ + M_r2 H₂) over the `np` entries (a multiple of 4) of
+/// L's rows and H(j)'s (AVX2 as in [`l_times_k`], the same bits).
+#[inline(always)]
+fn l_minus_mh(l: &mut [f64], hj: &[f64], mm: &[[f64; 3]; 3], np: usize) {
+    assert!(np.is_multiple_of(4) && l.len() >= 3 * np && hj.len() >= 3 * np);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above); the lengths are checked above.
+        return unsafe { simd4::l_minus_mh(l, hj, mm, np) };
+    }
+    l_minus_mh_scalar(l, hj, mm, np);
+}
+
+/// [`l_minus_mh`] without AVX2 (and the reference its intrinsics are tested against).
+#[inline(always)]
+fn l_minus_mh_scalar(l: &mut [f64], hj: &[f64], mm: &[[f64; 3]; 3], np: usize) {
+    for (r, mr) in mm.iter().enumerate() {
+        for i in 0..np {
+            l[r * np + i] -= mr[0] * hj[i] + mr[1] * hj[np + i] + mr[2] * hj[2 * np + i];
+        }
     }
 }
 
-/// G_q −= K_q ρ for `J` rows of G (their ranges in `g`, disjoint, and K's rows), ρ = (p, q, t)
-/// loaded once for all: each entry by the same expression as one row at a time.
-#[inline(always)]
-fn g_rows<const J: usize>(
-    g: &mut [f64],
-    rows: [(std::ops::Range<usize>, [f64; 3]); J],
-    p: &[f64],
-    q: &[f64],
-    t: &[f64],
-) {
-    let ns = p.len();
-    let (q, t) = (&q[..ns], &t[..ns]);
-    let k: [[f64; 3]; J] = std::array::from_fn(|r| rows[r].1);
-    let gs = g.get_disjoint_mut(rows.map(|r| r.0)).expect("distinct rows of G");
-    let gs: [&mut [f64]; J] = gs.map(|r| &mut r[..ns]);
-    for s in 0..ns {
-        let (a, b, d) = (p[s], q[s], t[s]);
-        for r in 0..J {
-            let [k0, k1, k2] = k[r];
-            gs[r][s] -= k0 * a + k1 * b + k2 * d;
+/// The sweep's two kernels with AVX2 intrinsics: each lane does what the scalar form does
+/// to its entry, in the same order (no FMA).
+#[cfg(target_arch = "x86_64")]
+mod simd4 {
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// The CPU must have AVX2; `l` and `kj` hold at least 3 × `np` entries, `np` a multiple of 4.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn l_times_k(l: &[f64], kj: &[f64], np: usize) -> [[f64; 3]; 3] {
+        let (lp, kp) = (l.as_ptr(), kj.as_ptr());
+        let mut acc = [[_mm256_setzero_pd(); 3]; 3];
+        for p in (0..np / 4).map(|p| 4 * p) {
+            // SAFETY: p + 3 < np and the rows lie within the slices (the caller's contract).
+            unsafe {
+                let x =
+                    [_mm256_loadu_pd(lp.add(p)), _mm256_loadu_pd(lp.add(np + p)), _mm256_loadu_pd(lp.add(2 * np + p))];
+                let y =
+                    [_mm256_loadu_pd(kp.add(p)), _mm256_loadu_pd(kp.add(np + p)), _mm256_loadu_pd(kp.add(2 * np + p))];
+                for r in 0..3 {
+                    for c in 0..3 {
+                        acc[r][c] = _mm256_add_pd(acc[r][c], _mm256_mul_pd(x[r], y[c]));
+                    }
+                }
+            }
+        }
+        let mut mm = [[0.0f64; 3]; 3];
+        for r in 0..3 {
+            for c in 0..3 {
+                let mut v = [0.0f64; 4];
+                // SAFETY: v holds four f64.
+                unsafe { _mm256_storeu_pd(v.as_mut_ptr(), acc[r][c]) };
+                mm[r][c] = (v[0] + v[1]) + (v[2] + v[3]);
+            }
+        }
+        mm
+    }
+
+    /// # Safety
+    /// As [`l_times_k`], with `hj` for `kj`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn l_minus_mh(l: &mut [f64], hj: &[f64], mm: &[[f64; 3]; 3], np: usize) {
+        let (lp, hp) = (l.as_mut_ptr(), hj.as_ptr());
+        for (r, mr) in mm.iter().enumerate() {
+            let (m0, m1, m2) = (_mm256_set1_pd(mr[0]), _mm256_set1_pd(mr[1]), _mm256_set1_pd(mr[2]));
+            for p in (0..np / 4).map(|p| 4 * p) {
+                // SAFETY: as in l_times_k.
+                unsafe {
+                    let (a, b, c) = (
+                        _mm256_loadu_pd(hp.add(p)),
+                        _mm256_loadu_pd(hp.add(np + p)),
+                        _mm256_loadu_pd(hp.add(2 * np + p)),
+                    );
+                    // mr0 a + mr1 b + mr2 c, left to right, then subtracted: as the scalar form.
+                    let t =
+                        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(m0, a), _mm256_mul_pd(m1, b)), _mm256_mul_pd(m2, c));
+                    let v = lp.add(r * np + p);
+                    _mm256_storeu_pd(v, _mm256_sub_pd(_mm256_loadu_pd(v), t));
+                }
+            }
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The sweep's AVX2 kernels against their scalar forms, bit for bit, on data over ten
+    /// decades with both signs (the bank test's two builds both dispatch to the intrinsics
+    /// on an AVX2 machine, so this is where the scalar forms are compared).
+    #[test]
+    fn sweep_kernels_agree_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut v = |len: usize| -> Vec<f64> {
+            (0..len).map(|_| rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-6..4))).collect()
+        };
+        for np in [4, 8, 24] {
+            for _ in 0..500 {
+                let (l, k, h) = (v(3 * np), v(3 * np), v(3 * np));
+                // SAFETY: the CPU has AVX2 (checked above); the slices hold 3 × np entries.
+                let mm = unsafe { simd4::l_times_k(&l, &k, np) };
+                let want = l_times_k_scalar(&l, &k, np);
+                assert!(mm.iter().flatten().zip(want.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()));
+                let (mut a, mut b) = (l.clone(), l.clone());
+                // SAFETY: as above.
+                unsafe { simd4::l_minus_mh(&mut a, &h, &mm, np) };
+                l_minus_mh_scalar(&mut b, &h, &mm, np);
+                assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
         }
     }
 }

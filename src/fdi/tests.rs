@@ -204,11 +204,13 @@ fn drive_split(
 
 #[test]
 fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
-    // The candidate-innermost bank with the offsets' signatures formed from the three q
-    // columns (signature.rs), against the bank it replaced (signature_reference.rs, one
-    // candidate at a time, all 2m columns), fed the same filter data at every sample:
-    // the effectiveness columns' sums and G bit for bit (the same expressions in the same
-    // order), the offsets' to rounding. Through declarations (one surface lost at sample
+    // The bank (signature.rs: ρ of every candidate by one backward sweep, the offsets'
+    // signatures formed from the three q columns, G replayed forward on a declaration)
+    // against the forward recursion one candidate at a time (signature_reference.rs, all 2m
+    // columns, G carried along), fed the same filter data at every sample: G's effectiveness
+    // columns bit for bit (the same expressions in the same order), its offsets' to
+    // rounding, the sums Σ ρᵀS⁻¹ρ and Σ ρᵀS⁻¹e to rounding (the sweep associates the
+    // products Φ(k, τ) the other way). Through declarations (one surface lost at sample
     // 250; two others, one partly).
     let af = Airframe::admire();
     let cfg = open_loop_cfg(&af);
@@ -216,8 +218,9 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
     let n = 2 * m + N_NUISANCE;
     let reference = std::cell::RefCell::new(signature_reference::Signatures::new(n, m, cfg.window, ONSET_STEP));
     let mut fdis = [Fdi::new(&af, cfg.clone())];
-    let (mut compared, mut worst) = (0usize, 0.0f64);
+    let (mut compared, mut worst, mut worst_sums) = (0usize, 0.0f64, 0.0f64);
     let mut declared = 0;
+    let mut g = vec![0.0; n * (m + 3)];
     for (phi, seed) in [([1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], 21), ([1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 0.0], 22)] {
         fdis[0].restart();
         reference.borrow_mut().reset();
@@ -248,21 +251,16 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
                     }
                     assert!(f.sig.has(s, slot.len) && !f.sig.has(s, slot.len + 1), "candidate {s}'s length");
                     let scale = slot.gram.amax().max(1.0);
+                    f.sig.g_of(s, &mut g);
                     for r in 0..2 * m {
                         for c in 0..2 * m {
                             let (new, old) = (f.sig.gram(s, r, c), slot.gram[(r, c)]);
-                            if r % 2 == 0 && c % 2 == 0 {
-                                assert_eq!(new.to_bits(), old.to_bits(), "N({r}, {c}) at {s}");
-                            }
-                            worst = worst.max((new - old).abs() / scale);
+                            worst_sums = worst_sums.max((new - old).abs() / scale);
                         }
                         let (new, old) = (f.sig.rhs(s, r), slot.rhs[r]);
-                        if r % 2 == 0 {
-                            assert_eq!(new.to_bits(), old.to_bits(), "g({r}) at {s}");
-                        }
-                        worst = worst.max((new - old).abs() / slot.rhs.amax().max(1.0));
+                        worst_sums = worst_sums.max((new - old).abs() / slot.rhs.amax().max(1.0));
                         for j in 0..n {
-                            let (new, old) = (f.sig.g(s, j, r), slot.g[(j, r)]);
+                            let (new, old) = (f.sig.g_entry(&g, j, r), slot.g[(j, r)]);
                             if r % 2 == 0 {
                                 assert_eq!(new.to_bits(), old.to_bits(), "G({j}, {r}) at {s}");
                             }
@@ -277,10 +275,13 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
             },
         );
     }
-    println!("{compared} candidates compared, {declared} declarations; offsets' entries within {worst:.1e} relative");
+    println!(
+        "{compared} candidates compared, {declared} declarations; G's offset entries within {worst:.1e} relative, the sums within {worst_sums:.1e}"
+    );
     assert!(declared >= 2, "the data should make the estimator declare: {declared}");
     assert!(compared > 50_000);
-    assert!(worst < 1e-12, "offsets' entries off by {worst:e} relative");
+    assert!(worst < 1e-12, "G's offset entries off by {worst:e} relative");
+    assert!(worst_sums < 1e-11, "the sums off by {worst_sums:e} relative");
 }
 
 #[test]
@@ -445,6 +446,7 @@ fn bank_builds_agree_to_the_bit() {
     let (mut bounds, mut bounds_base) = (PairBound::new(m + 3, ns), PairBound::new(m + 3, ns));
     let cols: Vec<usize> = (0..m + 3).collect();
     let (mut compared, mut declared) = (0usize, 0usize);
+    let (mut g, mut g_base) = (vec![0.0; n * (m + 3)], vec![0.0; n * (m + 3)]);
     drive_split(
         &af,
         &mut fdis,
@@ -468,11 +470,9 @@ fn bank_builds_agree_to_the_bit() {
             assert!(gram.iter().zip(gram_b).all(|(a, b)| a.to_bits() == b.to_bits()), "Σ ρᵀS⁻¹ρ");
             assert!(rhs.iter().zip(rhs_b).all(|(a, b)| a.to_bits() == b.to_bits()), "Σ ρᵀS⁻¹e");
             for s in 0..ns {
-                for j in 0..n {
-                    for c in 0..2 * m {
-                        assert_eq!(f.sig.g(s, j, c).to_bits(), base.g(s, j, c).to_bits(), "G({j}, {c}) at {s}");
-                    }
-                }
+                f.sig.g_of(s, &mut g);
+                base.g_of(s, &mut g_base);
+                assert!(g.iter().zip(&g_base).all(|(a, b)| a.to_bits() == b.to_bits()), "G at {s}");
                 assert_eq!(f.sig.has(s, 0), base.has(s, 0));
                 assert!(s < ring || !f.sig.has(s, 0), "padding slot {s} followed");
             }
