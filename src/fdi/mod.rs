@@ -412,7 +412,7 @@ impl Fdi {
             pair_bound: PairBound::new(m + 3, sig.slots()),
             single: SingleFits::new(sig.slots()),
             pair_slots: Vec::with_capacity(sig.slots()),
-            g_buf: vec![0.0; (2 * m + N_NUISANCE) * (m + 3)],
+            g_buf: vec![0.0; sig.g_len()],
             sig,
             #[cfg(test)]
             fit_every_pair: false,

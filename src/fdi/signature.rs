@@ -93,10 +93,9 @@ pub(super) struct Signatures {
     phi0: Vec<f64>,
     /// n padded to a multiple of 4 (the backward sweep's rows, 4 lanes).
     np: usize,
-    /// The filter data of the last `hl` = `window` samples, sample t at t mod hl: H's rows
+    /// The filter data of the last `window` samples, sample t at t mod window: H's rows
     /// and K's columns (3 × np each, zero-padded), for the backward sweep and for
     /// [`g_of`](Self::g_of)'s forward replay.
-    hl: usize,
     hist_h: Vec<f64>,
     hist_k: Vec<f64>,
     /// Σ ρᵀ S⁻¹ ρ (nb × nb, symmetric: the upper triangle r ≤ c kept, (r, c, s) at
@@ -128,12 +127,11 @@ impl Signatures {
         let ns = ring.div_ceil(PAD) * PAD;
         let nb = m + 3;
         let np = n.div_ceil(4) * 4;
-        let hl = window;
         let ws = Work {
             rho: vec![0.0; 3 * nb * ns],
             w: vec![0.0; 3 * nb * ns],
             l: vec![0.0; 3 * np],
-            at_depth: vec![NONE; hl],
+            at_depth: vec![NONE; window],
         };
         Self {
             m,
@@ -150,9 +148,8 @@ impl Signatures {
             len: vec![0; ns],
             phi0: vec![0.0; m * ns],
             np,
-            hl,
-            hist_h: vec![0.0; hl * 3 * np],
-            hist_k: vec![0.0; hl * 3 * np],
+            hist_h: vec![0.0; window * 3 * np],
+            hist_k: vec![0.0; window * 3 * np],
             gram: vec![0.0; nb * nb * ns],
             rhs: vec![0.0; nb * ns],
             ws,
@@ -232,7 +229,7 @@ impl Signatures {
     /// bit). The start G(τ) for a candidate not followed.
     pub fn g_of(&self, s: usize, out: &mut [f64]) {
         let (m, n, nb, np) = (self.m, self.n, self.nb, self.np);
-        assert_eq!(out.len(), n * nb, "g_of: an n × (m + 3) buffer");
+        assert_eq!(out.len(), self.g_len(), "g_of: an n × (m + 3) buffer");
         for (j, row) in out.chunks_exact_mut(nb).enumerate() {
             for (c, v) in row.iter_mut().enumerate() {
                 *v = if j == c && c < m { 1.0 } else { 0.0 };
@@ -242,7 +239,7 @@ impl Signatures {
             return;
         }
         for t in self.count - self.len[s]..self.count {
-            let at = (t % self.hl) * 3 * np;
+            let at = (t % self.window) * 3 * np;
             let (h, kt) = (&self.hist_h[at..at + 3 * np], &self.hist_k[at..at + 3 * np]);
             for c in 0..nb {
                 let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
@@ -263,6 +260,11 @@ impl Signatures {
                 }
             }
         }
+    }
+
+    /// The length of [`g_of`](Self::g_of)'s buffer: n × (m + 3).
+    pub fn g_len(&self) -> usize {
+        self.n * self.nb
     }
 
     /// Entry (j, c) of a G from [`g_of`](Self::g_of) (columns as [`gram`](Self::gram)).
@@ -344,7 +346,7 @@ impl Signatures {
         }
         // This sample's H (rows) and K (columns) into the history, zero-padded to np.
         let t = self.count;
-        let at = (t % self.hl) * 3 * np;
+        let at = (t % self.window) * 3 * np;
         for r in 0..3 {
             for j in 0..n {
                 self.hist_h[at + r * np + j] = h[(r, j)];
@@ -386,7 +388,7 @@ impl Signatures {
         let mut sq = [[0.0f64; 3]; 3];
         for d in 0..=depth {
             if d > 0 {
-                let aj = ((t - d) % self.hl) * 3 * np;
+                let aj = ((t - d) % self.window) * 3 * np;
                 let (hj, kj) = (&self.hist_h[aj..aj + 3 * np], &self.hist_k[aj..aj + 3 * np]);
                 // M = L K(j) (3 × 3), then L ← L − M H(j).
                 let mm = l_times_k(l, kj, np);

@@ -220,7 +220,7 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
     let mut fdis = [Fdi::new(&af, cfg.clone())];
     let (mut compared, mut worst, mut worst_sums) = (0usize, 0.0f64, 0.0f64);
     let mut declared = 0;
-    let mut g = vec![0.0; n * (m + 3)];
+    let mut g = vec![0.0; fdis[0].sig.g_len()];
     for (phi, seed) in [([1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], 21), ([1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 0.0], 22)] {
         fdis[0].restart();
         reference.borrow_mut().reset();
@@ -281,6 +281,13 @@ fn signature_bank_equals_the_one_candidate_at_a_time_reference() {
     assert!(declared >= 2, "the data should make the estimator declare: {declared}");
     assert!(compared > 50_000);
     assert!(worst < 1e-12, "G's offset entries off by {worst:e} relative");
+    // Why 1e-11: both sides are the same products Φ(k, τ) of at most `window` = 50 factors
+    // I − KH over n = 23 states, associated the other way; to first order each entry of ρ
+    // then differs by about window · n · 2⁻⁵³ ≈ 1.3e-13 of the scale of H Φ (with the
+    // filter's gain I − KH = P⁺P⁻¹ has its eigenvalues in (0, 1], so the factors do not
+    // amplify it), the sums of products of ρ twice that. 1e-11 is some 40 times that bound; a wrong term (a q column's sum
+    // off by 1e-7 relative) is far above it. No BLAS and no FMA on either side, so the
+    // figure does not depend on the machine.
     assert!(worst_sums < 1e-11, "the sums off by {worst_sums:e} relative");
 }
 
@@ -446,7 +453,7 @@ fn bank_builds_agree_to_the_bit() {
     let (mut bounds, mut bounds_base) = (PairBound::new(m + 3, ns), PairBound::new(m + 3, ns));
     let cols: Vec<usize> = (0..m + 3).collect();
     let (mut compared, mut declared) = (0usize, 0usize);
-    let (mut g, mut g_base) = (vec![0.0; n * (m + 3)], vec![0.0; n * (m + 3)]);
+    let (mut g, mut g_base) = (vec![0.0; fdis[0].sig.g_len()], vec![0.0; baseline.borrow().g_len()]);
     drive_split(
         &af,
         &mut fdis,
